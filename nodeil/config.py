@@ -1,0 +1,311 @@
+"""The one typed schema of ``params.yaml``.
+
+Every section is a frozen dataclass. ``load_params`` rejects unknown keys, wrong types and
+out-of-range values *before any work starts*, naming the dotted key, the bad value and what is
+allowed. Field docstrings live in ``metadata["help"]`` so the schema documents itself
+(``python -m nodeil.config`` prints it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+import yaml
+
+
+class ParamsError(ValueError):
+    """A params.yaml problem, with the dotted key path in the message."""
+
+
+def _f(default: Any, help: str, *, lo: float | None = None, hi: float | None = None,
+       lo_open: bool = False, hi_open: bool = False) -> Any:
+    meta = {"help": help, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: default.copy(), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+SolverName = Literal["dopri5", "rk4", "euler", "midpoint", "bosh3"]
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    method: SolverName = _f("rk4", "ODE solver (torchdiffeq name). Paper: dopri5.")
+    steps_per_interval: int = _f(1, "fixed-step solvers: steps per control interval", lo=1)
+    rtol: float = _f(1e-3, "adaptive solvers: relative tolerance (paper 1e-3)", lo=0, lo_open=True)
+    atol: float = _f(1e-3, "adaptive solvers: absolute tolerance (paper 1e-3)", lo=0, lo_open=True)
+    adjoint: bool = _f(False, "backpropagate with the adjoint method (paper: true)")
+    max_num_steps: int = _f(2000, "adaptive solvers: step budget per solve before the stage fails", lo=1)
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    optimizer: Literal["rmsprop", "adam"] = _f("rmsprop", "optimizer (Table I: RMSProp)")
+    lr: float = _f(1e-3, "learning rate (Table I: 1e-3)", lo=0, lo_open=True)
+    lr_schedule: Literal["step", "cosine", "constant"] = _f("step", "step = Table I's x0.1 per lr_decay_every iterations")
+    lr_decay_every: int = _f(1000, "step schedule: iterations between decays (Table I: 100 epochs)", lo=1)
+    lr_decay_factor: float = _f(0.1, "step schedule: decay factor (Table I: 0.1)", lo=0, hi=1, lo_open=True)
+    weight_decay: float = _f(1e-4, "weight decay (Table I: 1e-4)", lo=0)
+    batch_size: int = _f(16, "windows per model per iteration (Table I: 16)", lo=1)
+    iterations: int = _f(10000, "training iterations (Table I: 10k)", lo=1)
+    grad_clip: float = _f(0.0, "global gradient-norm clip; 0 disables", lo=0)
+    val_every: int = _f(100, "iterations between validation passes (best checkpoint kept)", lo=1)
+
+
+@dataclass(frozen=True)
+class BaseConfig:
+    profile: str = _f("default", "name of the params profile (reported beside every number)")
+    seed: int = _f(0, "master seed: splits, training, evaluation noise", lo=0)
+    tasks: list[str] = _f(["peg_insertion"], "tasks to run (see nodeil.tasks.task_names())")
+    n_splits: int = _f(5, "random train/test splits (paper: 5)", lo=1)
+    train_fraction: float = _f(0.7, "train share of the demos in each split (paper: 0.7)", lo=0, hi=1, lo_open=True, hi_open=True)
+    val_fraction: float = _f(0.15, "share of each split's *train* demos held out for checkpoint selection", lo=0, hi=1, hi_open=True)
+    torch_threads: int = _f(1, "torch intra-op threads per process (1 is fastest for these sizes here)", lo=1)
+
+
+@dataclass(frozen=True)
+class RLConfig:
+    algo: Literal["sac", "ppo"] = _f("sac", "stable-baselines3 algorithm")
+    total_timesteps: int = _f(20000, "environment steps of RL training", lo=1)
+    control_mode: Literal["pd_ee_delta_pose", "pd_joint_delta_pos"] = _f("pd_ee_delta_pose", "RL action space")
+    max_episode_steps: int = _f(100, "RL episode length", lo=1)
+    learning_starts: int = _f(1000, "SAC: steps before updates start", lo=0)
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    source: Literal["planner", "rl"] = _f("planner", "planner = ManiSkill motion planning (mplib); rl = SB3 policy")
+    check_episodes: int = _f(10, "episodes the expert stage runs to measure the expert's success rate", lo=1)
+    min_success_rate: float = _f(0.3, "demos fail loudly if the expert's measured success is below this", lo=0, hi=1)
+    rl: RLConfig = field(default_factory=RLConfig, metadata={"help": "the SB3 RL expert"})
+
+
+@dataclass(frozen=True)
+class DemosConfig:
+    n_demos: int = _f(100, "successful demonstrations per task (paper: 100)", lo=2)
+    max_attempts: int = _f(400, "expert episodes tried at most before the stage fails", lo=1)
+    max_episode_steps: int = _f(600, "step limit of one expert episode", lo=1)
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    gripper_settle_tol: float = _f(2e-4, "gripper rule: a grasp ends when the finger opening moves less than this (m/step)", lo=0, lo_open=True)
+    distance_threshold: float = _f(0.02, "distance rule: a skill ends within this TCP-to-target distance (m)", lo=0, lo_open=True)
+    min_segment_steps: int = _f(2, "segments shorter than this are an error (bad demo)", lo=1)
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    hidden: int = _f(320, "hidden width of f_dyn (Table I: 320)", lo=1)
+    layers: int = _f(3, "hidden layers (Table I: 3)", lo=1)
+    augment_dim: int = _f(8, "ANODE zero augmentation", lo=0)
+    rollout_horizon: int = _f(1, "steps of the multi-step rollout loss (1 = the paper's one-step MSE)", lo=1)
+    solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
+    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    hidden: int = _f(640, "hidden width of f_ctrl (Table I: 640)", lo=1)
+    layers: int = _f(3, "hidden layers (Table I: 3)", lo=1)
+    augment_dim: int = _f(8, "ANODE zero augmentation", lo=0)
+    horizon: int = _f(10, "N, actions predicted per plan", lo=1)
+    alpha: float = _f(500.0, "weight of the state-sequence MSE (paper: 500)", lo=0)
+    beta: float = _f(100.0, "weight of the terminal-state MSE (paper: 100)", lo=0)
+    first_state_weight: float = _f(0.0, "extra weight on x_1 (the state the MPC's applied action reaches); 0 = paper", lo=0)
+    action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning state's TCP, goal relative to the TCP")
+    solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
+    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    methods: list[str] = _f(["node_il"], "methods to evaluate (registry names)")
+    max_steps_factor: float = _f(1.5, "episode step limit = this x the longest demo", lo=1)
+    video_episodes: int = _f(1, "rollout videos rendered per task (split 0's first test episodes)", lo=0)
+    workers: int = _f(2, "parallel evaluation processes (one torch thread each)", lo=1)
+
+
+@dataclass(frozen=True)
+class AblateConfig:
+    noise_sigmas: list[float] = _f([0.1, 0.2, 0.3, 0.4, 0.5], "std of Gaussian noise on the standardised observed state (paper: 0.1..0.5)")
+    splits: int = _f(5, "ablate on the first this-many splits", lo=1)
+    without_dynamics: bool = _f(True, "also train/evaluate NODE-IL without Dynamic-NODE")
+
+
+@dataclass(frozen=True)
+class Params:
+    base: BaseConfig = field(default_factory=BaseConfig)
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+    demos: DemosConfig = field(default_factory=DemosConfig)
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    ablate: AblateConfig = field(default_factory=AblateConfig)
+
+
+# ---------------------------------------------------------------------------------------------
+def _type_name(tp: Any) -> str:
+    if get_origin(tp) is Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(tp))
+    if get_origin(tp) is list:
+        return f"a list of {_type_name(get_args(tp)[0])}"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(value: Any, tp: Any, path: str) -> Any:
+    origin = get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ParamsError(f"{path}: expected a mapping (section), got {value!r}")
+        return _build(tp, value, path)
+    if origin is Literal:
+        if value not in get_args(tp):
+            raise ParamsError(f"{path}: {value!r} is not allowed; allowed values: {', '.join(map(repr, get_args(tp)))}")
+        return value
+    if origin is list:
+        if not isinstance(value, list):
+            raise ParamsError(f"{path}: expected {_type_name(tp)}, got {value!r}")
+        return [_coerce(v, get_args(tp)[0], f"{path}[{i}]") for i, v in enumerate(value)]
+    if origin in (typing.Union, types.UnionType):
+        for arg in get_args(tp):
+            try:
+                return _coerce(value, arg, path)
+            except ParamsError:
+                continue
+        raise ParamsError(f"{path}: {value!r} matches none of {get_args(tp)}")
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ParamsError(f"{path}: expected true/false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParamsError(f"{path}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParamsError(f"{path}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ParamsError(f"{path}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def _check_range(value: Any, meta: dict, path: str) -> None:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    values = value if isinstance(value, list) else [value]
+    for v in values:
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            continue
+        bad_lo = lo is not None and (v <= lo if meta.get("lo_open") else v < lo)
+        bad_hi = hi is not None and (v >= hi if meta.get("hi_open") else v > hi)
+        if bad_lo or bad_hi:
+            lb = "(" if meta.get("lo_open") else "["
+            rb = ")" if meta.get("hi_open") else "]"
+            allowed = f"{lb}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{rb}"
+            raise ParamsError(f"{path}: {value!r} is out of range; allowed: {allowed}")
+
+
+def _build(cls: type, data: dict, path: str) -> Any:
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        where = f"{path}." if path else ""
+        raise ParamsError(f"unknown key {where}{unknown[0]!r}; allowed keys{' in ' + path if path else ''}: {', '.join(fields)}")
+    kwargs = {}
+    for name, value in data.items():
+        sub = f"{path}.{name}" if path else name
+        kwargs[name] = _coerce(value, hints[name], sub)
+        _check_range(kwargs[name], dict(fields[name].metadata), sub)
+    return cls(**kwargs)
+
+
+def _validate_semantics(p: Params) -> None:
+    from nodeil.methods import method_names
+    from nodeil.tasks import task_names
+
+    if not p.base.tasks:
+        raise ParamsError("base.tasks: the task list is empty; allowed tasks: " + ", ".join(task_names()))
+    for i, t in enumerate(p.base.tasks):
+        if t not in task_names():
+            raise ParamsError(f"base.tasks[{i}]: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
+    if not p.evaluate.methods:
+        raise ParamsError("evaluate.methods: the method list is empty; allowed: " + ", ".join(method_names()))
+    for i, m in enumerate(p.evaluate.methods):
+        if m not in method_names():
+            raise ParamsError(f"evaluate.methods[{i}]: unknown method {m!r}; allowed: {', '.join(method_names())}")
+    for i, s in enumerate(p.ablate.noise_sigmas):
+        if s < 0:
+            raise ParamsError(f"ablate.noise_sigmas[{i}]: {s!r} is out of range; allowed: [0, inf)")
+    n_train = int(round(p.demos.n_demos * p.base.train_fraction))
+    if n_train < 2 or n_train >= p.demos.n_demos:
+        raise ParamsError(f"demos.n_demos={p.demos.n_demos} with base.train_fraction={p.base.train_fraction} leaves "
+                          f"{n_train} train / {p.demos.n_demos - n_train} test demos; need >= 2 train and >= 1 test")
+    if p.ablate.splits > p.base.n_splits:
+        raise ParamsError(f"ablate.splits: {p.ablate.splits} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")
+
+
+def params_from_dict(data: dict) -> Params:
+    if not isinstance(data, dict):
+        raise ParamsError(f"params must be a mapping of sections, got {type(data).__name__}")
+    p = _build(Params, data, "")
+    _validate_semantics(p)
+    return p
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    path = Path(path)
+    if not path.exists():
+        raise ParamsError(f"{path}: params file not found")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise ParamsError(f"{path}: not valid YAML: {e}") from e
+    return params_from_dict(data)
+
+
+def to_dict(obj: Any) -> Any:
+    return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+
+
+def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, dict):
+            out.update(flatten(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def params_hash(sections: dict[str, Any]) -> str:
+    blob = json.dumps({k: to_dict(v) for k, v in sections.items()}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def describe(cls: type = Params, prefix: str = "") -> list[str]:
+    lines = []
+    hints = get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        key = f"{prefix}.{f.name}" if prefix else f.name
+        if dataclasses.is_dataclass(hints[f.name]):
+            lines += describe(hints[f.name], key)
+        else:
+            lines.append(f"{key}: {_type_name(hints[f.name])} — {f.metadata.get('help', '')}")
+    return lines
+
+
+if __name__ == "__main__":
+    print("\n".join(describe()))

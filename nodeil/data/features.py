@@ -1,0 +1,123 @@
+"""Standardisation and action/goal frames, per ensemble member (one member = one split x skill).
+
+Raw quantities: x (D,) task state; u (8,) TCP-pose action (nodeil.tasks.base.ACTION_DIM);
+g (G,) skill goal from ``task.goal``. Learned models only ever see standardised features:
+
+* state features    (x - mean_x) / std_x
+* action features   (u - mean_u) / std_u                       (what Dynamic-NODE consumes)
+* control outputs   (u - off(x_0) - mean_d) / std_d            (what Control-NODE emits)
+  with off(x_0) = the planning state's normalised TCP position in "relative" frame, 0 otherwise
+* goal features     (g - [tcp(x_0), 0] - mean_g) / std_g        (relative) or (g - mean_g) / std_g
+
+Statistics come from the member's *train* demos only. Std is floored (STD_FLOOR) so that
+near-constant dimensions (e.g. a fixed hole height) do not amplify noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from nodeil.tasks.base import Task
+
+STD_FLOOR = 1e-2
+
+
+def _stats(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return a.mean(0), np.maximum(a.std(0), STD_FLOOR)
+
+
+def action_offset(task: Task, x: np.ndarray, relative: bool) -> np.ndarray:
+    """off(x) (..., 8): the normalised TCP position of x in the position slots (relative frame)."""
+    off = np.zeros((*x.shape[:-1], 8))
+    if relative:
+        off[..., :3] = task.normalize_pos(x[..., task.part_slice("tcp_pose")][..., :3])
+    return off
+
+
+def goal_offset(task: Task, x: np.ndarray, goal_dim: int, relative: bool) -> np.ndarray:
+    off = np.zeros((*x.shape[:-1], goal_dim))
+    if relative:
+        off[..., :3] = x[..., task.part_slice("tcp_pose")][..., :3]
+    return off
+
+
+@dataclass
+class MemberStats:
+    """Arrays of shape (D,), (8,), (8,), (G,) ... for one (split, skill) member."""
+
+    mean_x: np.ndarray
+    std_x: np.ndarray
+    mean_u: np.ndarray
+    std_u: np.ndarray
+    mean_d: np.ndarray
+    std_d: np.ndarray
+    mean_g: np.ndarray
+    std_g: np.ndarray
+
+    @staticmethod
+    def fit(task: Task, skill: int, states: np.ndarray, actions: np.ndarray, relative: bool) -> MemberStats:
+        """states (n, D) at which actions (n, 8) were taken."""
+        g = task.goal(states, skill)
+        mx, sx = _stats(states)
+        mu, su = _stats(actions)
+        md, sd = _stats(actions - action_offset(task, states, relative))
+        mg, sg = _stats(g - goal_offset(task, states, g.shape[-1], relative))
+        return MemberStats(mx, sx, mu, su, md, sd, mg, sg)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {k: v.tolist() for k, v in self.__dict__.items()}
+
+    @staticmethod
+    def from_dict(d: dict) -> MemberStats:
+        return MemberStats(**{k: np.asarray(v, dtype=np.float64) for k, v in d.items()})
+
+
+class EnsembleFeatures(torch.nn.Module):
+    """Torch-side feature maps for E members; every buffer is (E, 1, dim) to broadcast over batch."""
+
+    def __init__(self, task: Task, stats: list[MemberStats], relative: bool):
+        super().__init__()
+        self.relative = relative
+        self.tcp = task.part_slice("tcp_pose")
+        c = (task.workspace_high + task.workspace_low) / 2
+        h = (task.workspace_high - task.workspace_low) / 2
+        self.register_buffer("ws_c", torch.tensor(c, dtype=torch.float32))
+        self.register_buffer("ws_h", torch.tensor(h, dtype=torch.float32))
+        for name in stats[0].__dict__:
+            arr = np.stack([getattr(s, name) for s in stats])[:, None, :]
+            self.register_buffer(name, torch.tensor(arr, dtype=torch.float32))
+
+    def _bcast(self, buf: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+        return buf.reshape(buf.shape[0], *([1] * (ref.dim() - 2)), buf.shape[-1])
+
+    def state(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self._bcast(self.mean_x, x)) / self._bcast(self.std_x, x)
+
+    def state_inv(self, xf: torch.Tensor) -> torch.Tensor:
+        return xf * self._bcast(self.std_x, xf) + self._bcast(self.mean_x, xf)
+
+    def _action_off(self, x0: torch.Tensor) -> torch.Tensor:
+        off = torch.zeros(*x0.shape[:-1], 8, dtype=x0.dtype)
+        if self.relative:
+            off[..., :3] = (x0[..., self.tcp][..., :3] - self.ws_c) / self.ws_h
+        return off
+
+    def goal(self, g: torch.Tensor, x0: torch.Tensor) -> torch.Tensor:
+        if self.relative:
+            g = torch.cat([g[..., :3] - x0[..., self.tcp][..., :3], g[..., 3:]], dim=-1)
+        return (g - self._bcast(self.mean_g, g)) / self._bcast(self.std_g, g)
+
+    def action(self, u: torch.Tensor) -> torch.Tensor:
+        return (u - self._bcast(self.mean_u, u)) / self._bcast(self.std_u, u)
+
+    def control_to_action(self, cf: torch.Tensor, x0: torch.Tensor) -> torch.Tensor:
+        """Control-NODE output features (E, B, N, 8) + planning state x0 (E, B, D) -> raw u (E, B, N, 8)."""
+        off = self._action_off(x0).unsqueeze(2)
+        return cf * self._bcast(self.std_d, cf) + self._bcast(self.mean_d, cf) + off
+
+    def action_to_control(self, u: torch.Tensor, x0: torch.Tensor) -> torch.Tensor:
+        off = self._action_off(x0).unsqueeze(2)
+        return (u - off - self._bcast(self.mean_d, u)) / self._bcast(self.std_d, u)

@@ -1,0 +1,82 @@
+"""Skill decoupling (paper Sec. IV-B): one rule applied offline to demos and online during MPC.
+
+* ``gripper`` rule (tasks with grasping): skill 0 (reach) lasts until the gripper command first
+  switches to closed (psi = -1); skill 1 (grasp) lasts while the fingers are still closing
+  (opening changes by more than ``settle_tol`` per step); the rest is skill 2 (reach target).
+* ``distance`` rule (tasks without grasping): skill k ends once the TCP is within ``threshold``
+  of skill k's target position (``task.goal(x, k)[:3]``).
+
+``SkillTracker`` is the online form: it sees the same per-step signals the offline rule sees, so
+the skill a rollout is in at step t is the one a demo would be labelled with at step t.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nodeil.tasks.base import Task
+
+
+@dataclass
+class SkillTracker:
+    task: Task
+    settle_tol: float
+    threshold: float
+    skill: int = 0
+    _prev_opening: float | None = None
+
+    def update(self, x: np.ndarray, psi_cmd: float | None) -> int:
+        """Advance on the state x_t (and the gripper command about to be applied); return the skill."""
+        n = len(self.task.skills)
+        if self.task.segmentation_rule == "gripper":
+            opening = float(x[self.task.part_slice("gripper_opening")][0])
+            if self.skill == 0 and psi_cmd is not None and psi_cmd < 0:
+                self.skill = 1
+            elif self.skill == 1 and self._prev_opening is not None and abs(opening - self._prev_opening) < self.settle_tol:
+                self.skill = 2
+            self._prev_opening = opening
+        else:
+            while self.skill < n - 1:
+                target = self.task.goal(x, self.skill)[:3]
+                if np.linalg.norm(x[self.task.part_slice("tcp_pose")][:3] - target) >= self.threshold:
+                    break
+                self.skill += 1
+        return min(self.skill, n - 1)
+
+
+def segment_demo(task: Task, states: np.ndarray, actions: np.ndarray, settle_tol: float, threshold: float,
+                 min_steps: int = 2) -> list[tuple[int, int]]:
+    """Skill boundaries of one demo: [(start, end)] per skill, step indices [start, end) into actions.
+
+    For the gripper rule the skill of step t is decided by the command at t (the step the switch
+    happens belongs to the grasp). The state at ``end`` is the skill's last state.
+    """
+    tracker = SkillTracker(task, settle_tol, threshold)
+    labels = []
+    for t in range(len(actions)):
+        labels.append(tracker.update(states[t], float(actions[t, -1])))
+    labels_arr = np.asarray(labels)
+    bounds = []
+    for k in range(len(task.skills)):
+        idx = np.flatnonzero(labels_arr == k)
+        if len(idx) < min_steps:
+            raise ValueError(f"skill {k} ({task.skills[k]}) has {len(idx)} steps (< {min_steps}): "
+                             f"the demo does not show this skill; check the expert or the segmentation params")
+        bounds.append((int(idx[0]), int(idx[-1]) + 1))
+    return bounds
+
+
+def make_splits(n_demos: int, n_splits: int, train_fraction: float, val_fraction: float, seed: int) -> list[dict]:
+    """Seeded random splits of demo indices: train (minus a validation hold-out), val, test."""
+    rng = np.random.default_rng(seed)
+    n_train = int(round(n_demos * train_fraction))
+    splits = []
+    for k in range(n_splits):
+        perm = rng.permutation(n_demos)
+        train, test = perm[:n_train], perm[n_train:]
+        n_val = int(round(len(train) * val_fraction))
+        splits.append({"split": k, "train": sorted(int(i) for i in train[n_val:]),
+                       "val": sorted(int(i) for i in train[:n_val]), "test": sorted(int(i) for i in test)})
+    return splits

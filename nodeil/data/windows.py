@@ -1,0 +1,76 @@
+"""Training windows cut from skill segments, padded into one (E, n_max, ...) tensor per ensemble."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from nodeil.data.demos import Demo
+
+
+@dataclass
+class Windows:
+    """states (E, n_max, H+1, D), actions (E, n_max, H, U), mask (E, n_max, H), goals_src (E, n_max, D), count (E,)."""
+
+    states: torch.Tensor
+    actions: torch.Tensor
+    mask: torch.Tensor
+    count: torch.Tensor
+
+    def sample(self, batch: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        E = self.states.shape[0]
+        idx = (torch.rand(E, batch, generator=gen) * self.count[:, None]).long()
+        take = lambda a: a[torch.arange(E)[:, None], idx]  # noqa: E731
+        return take(self.states), take(self.actions), take(self.mask)
+
+    def subset(self, max_per_member: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """A fixed evaluation batch: the first ``max_per_member`` windows of a seeded permutation."""
+        n = int(min(max_per_member, int(self.count.min())))
+        E = self.states.shape[0]
+        idx = torch.stack([torch.randperm(int(c), generator=gen)[:n] for c in self.count])
+        take = lambda a: a[torch.arange(E)[:, None], idx]  # noqa: E731
+        return take(self.states), take(self.actions), take(self.mask)
+
+
+def member_windows(demos: list[Demo], bounds: list[list[tuple[int, int]]], demo_ids: list[int], skill: int,
+                   horizon: int, pad: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Windows of ``horizon`` steps starting at every step of skill ``skill`` in the given demos.
+
+    Windows run on past the skill's end into the demo's own future (the next skill's first
+    steps): the reach policy must see the gripper close at the end of its horizon, or it never
+    hands over to the grasp skill. Past the demo's end, pad="mask" masks steps out (dynamics:
+    no fake transitions) and pad="hold" repeats the final state and action with mask 1
+    (control: the plan should come to rest).
+    """
+    xs, us, ms = [], [], []
+    for i in demo_ids:
+        d = demos[i]
+        T = len(d.actions)
+        start, end = bounds[i][skill]
+        for t in range(start, end):
+            idx = np.arange(t, t + horizon + 1)
+            valid = idx[1:] <= T
+            xs.append(d.states[np.minimum(idx, T)])
+            us.append(d.actions[np.minimum(idx[:-1], T - 1)])
+            ms.append(valid.astype(np.float32) if pad == "mask" else np.ones(horizon, np.float32))
+    if not xs:
+        raise ValueError(f"skill {skill}: no training windows (empty segments in demos {demo_ids})")
+    return np.stack(xs), np.stack(us), np.stack(ms)
+
+
+def stack_members(per_member: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> Windows:
+    n_max = max(len(x) for x, _, _ in per_member)
+
+    def pad(a: np.ndarray) -> np.ndarray:
+        out = np.zeros((n_max, *a.shape[1:]), dtype=np.float32)
+        out[: len(a)] = a
+        return out
+
+    return Windows(
+        states=torch.tensor(np.stack([pad(x) for x, _, _ in per_member])),
+        actions=torch.tensor(np.stack([pad(u) for _, u, _ in per_member])),
+        mask=torch.tensor(np.stack([pad(m) for _, _, m in per_member])),
+        count=torch.tensor([len(x) for x, _, _ in per_member]),
+    )

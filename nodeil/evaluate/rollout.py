@@ -1,0 +1,81 @@
+"""Closed-loop evaluation: MPC rollouts from the initial states of test episodes.
+
+At every control step: observe x (plus optional Gaussian noise, in units of each state
+dimension's training std), update the skill by the segmentation rule, plan, apply u_0. An
+episode ends at the first success or after ``max_steps``; its record holds the metrics at that
+moment.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from nodeil.data.segment import SkillTracker
+from nodeil.experts.recording import POLICY_CONTROL_MODE
+from nodeil.tasks.base import Task
+
+
+@dataclass
+class EpisodeRecord:
+    seed: int
+    success: float
+    translation_error_m: float
+    rotation_error_deg: float
+    length: int
+    final_skill: int
+    plan_ms: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def rollout(task: Task, env, policy, seed: int, max_steps: int, settle_tol: float, threshold: float,
+            noise_sigma: float = 0.0, noise_seed: int = 0, frames: list | None = None) -> EpisodeRecord:
+    env.reset(seed=seed)
+    rng = np.random.default_rng(noise_seed)
+    tracker = SkillTracker(task, settle_tol, threshold)
+    plan_s, m, steps = 0.0, task.metrics(env), 0
+    for steps in range(1, max_steps + 1):
+        x = task.state(env)
+        skill = tracker.skill
+        obs = x + (rng.normal(0.0, noise_sigma, x.shape) * policy.state_std(skill) if noise_sigma > 0 else 0.0)
+        t0 = time.perf_counter()
+        u = policy.act(obs, skill)
+        new_skill = tracker.update(obs, float(u[-1]))
+        if new_skill != skill:  # hand over within the same step, as the demos' labels do
+            u = policy.act(obs, new_skill)
+        plan_s += time.perf_counter() - t0
+        env.step(task.env_action(env, u))
+        if frames is not None:
+            img = env.render()
+            img = img.cpu().numpy() if hasattr(img, "cpu") else np.asarray(img)
+            frames.append(img[0] if img.ndim == 4 else img)
+        m = task.metrics(env)
+        if m["success"]:
+            break
+    return EpisodeRecord(seed=seed, success=m["success"], translation_error_m=m["translation_error_m"],
+                         rotation_error_deg=m["rotation_error_deg"], length=steps, final_skill=tracker.skill,
+                         plan_ms=1000 * plan_s / max(steps, 1))
+
+
+def evaluate_policy(task: Task, policy, seeds: list[int], max_steps: int, settle_tol: float, threshold: float,
+                    noise_sigma: float = 0.0, noise_seed: int = 0, desc: str = "") -> list[EpisodeRecord]:
+    from tqdm import tqdm
+
+    env = task.make_env(POLICY_CONTROL_MODE, max_steps + 10)
+    try:
+        return [rollout(task, env, policy, s, max_steps, settle_tol, threshold, noise_sigma, noise_seed + i)
+                for i, s in enumerate(tqdm(seeds, desc=desc, mininterval=2.0, leave=False))]
+    finally:
+        env.close()
+
+
+def aggregate(records: list[EpisodeRecord]) -> dict[str, float]:
+    a = {k: float(np.mean([getattr(r, k) for r in records])) for k in
+         ("success", "translation_error_m", "rotation_error_deg", "length", "plan_ms")}
+    a["n_episodes"] = len(records)
+    return {("success_rate" if k == "success" else k): v for k, v in a.items()}

@@ -1,0 +1,258 @@
+"""NODE-IL: fit Dynamic-NODEs, fit Control-NODEs through them, and the MPC policy.
+
+One ensemble member per (split, skill); the ensemble is trained as one model (see
+nodeil.models.ode). Artifacts are single ``.pt`` files holding weights, feature statistics,
+the config and the member list, validated on load.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from nodeil.config import ControlConfig, DynamicsConfig, SolverConfig
+from nodeil.data.demos import Demo
+from nodeil.data.features import EnsembleFeatures, MemberStats
+from nodeil.data.windows import member_windows, stack_members
+from nodeil.io import atomic_path
+from nodeil.models.nodes import ControlNODE, DynamicNODE
+from nodeil.tasks.base import ACTION_DIM, Task
+from nodeil.train.loop import History, fit
+
+
+class CheckpointError(ValueError):
+    pass
+
+
+def members_of(n_splits: int, n_skills: int) -> list[tuple[int, int]]:
+    return [(s, k) for s in range(n_splits) for k in range(n_skills)]
+
+
+def _member_stats(task: Task, demos: list[Demo], bounds, splits, members, relative: bool) -> list[MemberStats]:
+    out = []
+    for split, skill in members:
+        xs, us = [], []
+        for i in splits[split]["train"]:
+            a, b = bounds[i][skill]
+            xs.append(demos[i].states[a:b])
+            us.append(demos[i].actions[a:b])
+        out.append(MemberStats.fit(task, skill, np.concatenate(xs), np.concatenate(us), relative))
+    return out
+
+
+def _windows(demos, bounds, splits, members, horizon, pad, part):
+    return stack_members([member_windows(demos, bounds, splits[s][part] or splits[s]["train"], k, horizon, pad)
+                          for s, k in members])
+
+
+def save_checkpoint(path: Path, kind: str, model: torch.nn.Module, meta: dict[str, Any]) -> None:
+    with atomic_path(path) as tmp:
+        torch.save({"kind": kind, "state_dict": model.state_dict(), **meta}, tmp)
+
+
+def load_checkpoint(path: Path, kind: str) -> dict[str, Any]:
+    if not Path(path).exists():
+        raise CheckpointError(f"checkpoint {path} is missing: run the stage that writes it (dvc repro)")
+    try:
+        ck = torch.load(path, weights_only=False)
+    except Exception as e:
+        raise CheckpointError(f"checkpoint {path} is unreadable ({type(e).__name__}: {e}); delete it and rerun its stage") from e
+    if not isinstance(ck, dict) or ck.get("kind") != kind:
+        raise CheckpointError(f"checkpoint {path} holds {ck.get('kind') if isinstance(ck, dict) else type(ck)!r}, expected {kind!r}")
+    return ck
+
+
+def _restore(model: torch.nn.Module, ck: dict, path: Path) -> None:
+    try:
+        model.load_state_dict(ck["state_dict"])
+    except RuntimeError as e:
+        raise CheckpointError(f"checkpoint {path} does not match its model config ({e.__class__.__name__}: "
+                              f"{str(e).splitlines()[0]}); rerun the stage that wrote it") from e
+
+
+def build_dynamics(task: Task, n_members: int, cfg: DynamicsConfig) -> DynamicNODE:
+    return DynamicNODE(n_members, task.state_dim, ACTION_DIM, cfg.hidden, cfg.layers, cfg.augment_dim, cfg.solver)
+
+
+def build_control(task: Task, n_members: int, cfg: ControlConfig) -> ControlNODE:
+    return ControlNODE(n_members, task.state_dim, task.goal_dim, ACTION_DIM, cfg.horizon, cfg.hidden, cfg.layers,
+                       cfg.augment_dim, cfg.solver)
+
+
+# --------------------------------------------------------------------------------------------- dynamics
+def fit_dynamics(task: Task, demos: list[Demo], bounds, splits, cfg: DynamicsConfig, relative: bool, seed: int,
+                 out: Path, resume_ckpt: Path | None = None) -> tuple[History, dict[str, float]]:
+    torch.manual_seed(seed)
+    members = members_of(len(splits), len(task.skills))
+    stats = _member_stats(task, demos, bounds, splits, members, relative)
+    feat = EnsembleFeatures(task, stats, relative)
+    model = build_dynamics(task, len(members), cfg)
+    train = _windows(demos, bounds, splits, members, cfg.rollout_horizon, "mask", "train")
+    val = _windows(demos, bounds, splits, members, cfg.rollout_horizon, "mask", "val")
+    val_batch = val.subset(256, torch.Generator().manual_seed(seed + 1))
+
+    def loss_on(x, u, m):
+        xf, uf = feat.state(x), feat.action(u)
+        pred = model.rollout(xf[:, :, 0], uf)
+        err = (pred - xf[:, :, 1:]).pow(2).mean(-1) * m
+        return err.sum((1, 2)) / m.sum((1, 2)).clamp_min(1)
+
+    t0 = time.perf_counter()
+    hist = fit("dynamics", model, lambda g: loss_on(*train.sample(cfg.optim.batch_size, g)),
+               lambda: loss_on(*val_batch), cfg.optim, seed, resume_ckpt, fingerprint=repr(cfg))
+    train_s = time.perf_counter() - t0
+    metrics = dynamics_errors(model, feat, val_batch, task)
+    metrics["train_seconds"] = train_s
+    save_checkpoint(out, "dynamic_node", model, {
+        "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in stats],
+        "relative": relative, "task": task.name, "state_dim": task.state_dim})
+    return hist, metrics
+
+
+@torch.no_grad()
+def dynamics_errors(model: DynamicNODE, feat: EnsembleFeatures, batch, task: Task) -> dict[str, float]:
+    """Held-out one-step and H-step open-loop errors: feature MSE and TCP position error (mm)."""
+    x, u, m = batch
+    xf, uf = feat.state(x), feat.action(u)
+    pred = model.rollout(xf[:, :, 0], uf)
+    raw = feat.state_inv(pred)
+    tcp = task.part_slice("tcp_pose")
+    tcp_err = (raw[..., tcp][..., :3] - x[:, :, 1:][..., tcp][..., :3]).norm(dim=-1) * 1000 * m
+    mse = (pred - xf[:, :, 1:]).pow(2).mean(-1) * m
+    H = pred.shape[2]
+    return {
+        "val_one_step_mse": float(mse[:, :, 0].sum() / m[:, :, 0].sum()),
+        "val_multi_step_mse": float(mse.sum() / m.sum()),
+        "val_one_step_tcp_mm": float(tcp_err[:, :, 0].sum() / m[:, :, 0].sum()),
+        f"val_{H}_step_tcp_mm": float(tcp_err[:, :, -1].sum() / m[:, :, -1].sum().clamp_min(1)),
+    }
+
+
+def load_dynamics(path: Path, task: Task) -> tuple[DynamicNODE, EnsembleFeatures, dict]:
+    ck = load_checkpoint(path, "dynamic_node")
+    if ck.get("task") != task.name or ck.get("state_dim") != task.state_dim:
+        raise CheckpointError(f"checkpoint {path} is for task {ck.get('task')!r} with state_dim "
+                              f"{ck.get('state_dim')}, not {task.name!r} ({task.state_dim})")
+    cfg = ck["config"]
+    solver = SolverConfig(**cfg["solver"])
+    model = DynamicNODE(len(ck["members"]), task.state_dim, ACTION_DIM, cfg["hidden"], cfg["layers"], cfg["augment_dim"], solver)
+    _restore(model, ck, path)
+    stats = [MemberStats.from_dict(d) for d in ck["stats"]]
+    return model, EnsembleFeatures(task, stats, ck["relative"]), ck
+
+
+# --------------------------------------------------------------------------------------------- control
+def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfig, dynamics_path: Path | None,
+                seed: int, out: Path, resume_ckpt: Path | None = None) -> tuple[History, dict[str, float]]:
+    """Train Control-NODEs through the frozen Dynamic-NODE ensemble (or, with dynamics_path=None,
+    the "w/o Dynamic-NODE" ablation: supervised on the demonstrated action sequences)."""
+    torch.manual_seed(seed)
+    relative = cfg.action_frame == "relative"
+    members = members_of(len(splits), len(task.skills))
+    if dynamics_path is not None:
+        dyn, feat, dck = load_dynamics(dynamics_path, task)
+        if [tuple(m) for m in dck["members"]] != members or dck["relative"] != relative:
+            raise CheckpointError(f"{dynamics_path}: its members/action frame do not match this control config; "
+                                  f"rerun the dynamics stage")
+        for p in dyn.parameters():
+            p.requires_grad_(False)
+    else:
+        dyn = None
+        feat = EnsembleFeatures(task, _member_stats(task, demos, bounds, splits, members, relative), relative)
+    model = build_control(task, len(members), cfg)
+    N = cfg.horizon
+    train = _windows(demos, bounds, splits, members, N, "hold", "train")
+    val = _windows(demos, bounds, splits, members, N, "hold", "val")
+    val_batch = val.subset(128, torch.Generator().manual_seed(seed + 1))
+    skills = torch.tensor([k for _, k in members])
+
+    def goals(x0: torch.Tensor) -> torch.Tensor:
+        return torch.stack([task.goal(x0[e], int(skills[e])) for e in range(x0.shape[0])])
+
+    def loss_on(x, u, m):
+        x0 = x[:, :, 0]
+        cf = model(feat.state(x0), feat.goal(goals(x0), x0))
+        if dyn is None:  # w/o Dynamic-NODE: match the demonstrated actions directly
+            target = feat.action_to_control(u, x0)
+            err = (cf - target).pow(2).mean(-1)
+        else:
+            pred = dyn.rollout(feat.state(x0), feat.action(feat.control_to_action(cf, x0)))
+            err = (pred - feat.state(x[:, :, 1:])).pow(2).mean(-1)
+        loss = cfg.alpha * err.mean(2) + cfg.beta * err[:, :, -1] + cfg.first_state_weight * err[:, :, 0]
+        return loss.mean(1)
+
+    t0 = time.perf_counter()
+    hist = fit("control" if dyn is not None else "control_wo_dyn", model,
+               lambda g: loss_on(*train.sample(cfg.optim.batch_size, g)), lambda: loss_on(*val_batch),
+               cfg.optim, seed, resume_ckpt, fingerprint=repr(cfg) + str(dynamics_path))
+    metrics = {"train_seconds": time.perf_counter() - t0, "val_loss_best": float(hist.val_loss and min(hist.val_loss) or 0)}
+    with torch.no_grad():  # action error of the plan's first step on held-out windows (raw units)
+        x, u, _ = val_batch
+        x0 = x[:, :, 0]
+        uhat = feat.control_to_action(model(feat.state(x0), feat.goal(goals(x0), x0), steps=1), x0)[:, :, 0]
+        pos = task.workspace_high - task.workspace_low
+        metrics["val_first_action_pos_mm"] = float(((uhat[..., :3] - u[:, :, 0, :3]) * torch.tensor(pos / 2)).norm(dim=-1).mean() * 1000)
+    save_checkpoint(out, "control_node", model, {
+        "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in _stats_of(feat)],
+        "relative": relative, "task": task.name, "state_dim": task.state_dim, "with_dynamics": dyn is not None})
+    return hist, metrics
+
+
+def _stats_of(feat: EnsembleFeatures) -> list[MemberStats]:
+    names = [f.name for f in dataclasses.fields(MemberStats)]
+    E = feat.mean_x.shape[0]
+    return [MemberStats(**{n: getattr(feat, n)[e, 0].double().numpy() for n in names}) for e in range(E)]
+
+
+class NodeILPolicy:
+    """MPC with Control-NODE: at every step plan from the observed state, apply only u_0.
+
+    Solves the control ODE only up to the first action (steps=1): identical u_0 to solving the
+    full horizon for fixed-step solvers, at 1/N of the cost.
+    """
+
+    def __init__(self, task: Task, control_path: Path, split: int):
+        ck = load_checkpoint(control_path, "control_node")
+        cfg = ck["config"]
+        members = [tuple(m) for m in ck["members"]]
+        self.task = task
+        self.index = {k: members.index((split, k)) for k in range(len(task.skills))}
+        solver = SolverConfig(**cfg["solver"])
+        ccfg = ControlConfig(**{**cfg, "solver": solver, "optim": ControlConfig().optim})
+        self.model = build_control(task, len(members), ccfg)
+        _restore(self.model, ck, control_path)
+        self.model.eval()
+        self.feat = EnsembleFeatures(task, [MemberStats.from_dict(d) for d in ck["stats"]], ck["relative"])
+        self.with_dynamics = ck["with_dynamics"]
+        self._single = {}
+
+    def _member(self, skill: int):
+        """A one-member view (weights sliced) so batch-1 MPC does not pay for the whole ensemble."""
+        if skill not in self._single:
+            e, E = self.index[skill], self.model.encode.weight.shape[0]
+            m = self.model
+            single = ControlNODE(1, self.task.state_dim, self.task.goal_dim, ACTION_DIM, m.horizon,
+                                 m.field.mlp.out.weight.shape[1], len(m.field.mlp.hidden), m.zdim - ACTION_DIM, m.solver)
+            single.load_state_dict({k: v[e:e + 1] for k, v in m.state_dict().items()})
+            single.eval()
+            feat = EnsembleFeatures(self.task, [_stats_of(self.feat)[e]], self.feat.relative)
+            assert E == len(_stats_of(self.feat))
+            self._single[skill] = (single, feat)
+        return self._single[skill]
+
+    @torch.no_grad()
+    def act(self, x: np.ndarray, skill: int, noise_std: np.ndarray | None = None) -> np.ndarray:
+        """x (D,) observed state -> u_0 (8,) raw TCP-pose action for skill ``skill``."""
+        model, feat = self._member(skill)
+        xt = torch.tensor(x, dtype=torch.float32).reshape(1, 1, -1)
+        g = self.task.goal(xt, skill)
+        cf = model(feat.state(xt), feat.goal(g, xt), steps=1)
+        return feat.control_to_action(cf, xt)[0, 0, 0].double().numpy()
+
+    def state_std(self, skill: int) -> np.ndarray:
+        return self.feat.std_x[self.index[skill], 0].double().numpy()

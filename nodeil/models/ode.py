@@ -1,0 +1,86 @@
+"""Ensemble time-dependent MLP vector fields and the ODE solve behind both NODEs.
+
+Every model here is an *ensemble*: parameters carry a leading member axis E and inputs are
+(E, batch, features). One ensemble holds the models of every (split, skill) pair, so the CPU
+multiplies (E, batch, 640) blocks with one batched GEMM instead of E small ones.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torchdiffeq import odeint, odeint_adjoint
+
+from nodeil.config import SolverConfig
+
+ADAPTIVE = {"dopri5", "bosh3", "dopri8", "adaptive_heun"}
+
+
+class EnsembleLinear(nn.Module):
+    """y = x @ W_e + b_e for each member e; x (E, B, in) -> (E, B, out)."""
+
+    def __init__(self, members: int, d_in: int, d_out: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(d_in)
+        self.weight = nn.Parameter(torch.empty(members, d_in, d_out).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(members, 1, d_out).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class TimeMLP(nn.Module):
+    """Time-dependent MLP f(z, c, t): ``layers`` hidden layers of ``hidden`` units.
+
+    Activations follow Table I's "ReLU & Tanh": ReLU on the hidden layers, Tanh on the last one
+    (keeps the vector field bounded, which keeps adaptive solvers from stalling).
+    """
+
+    def __init__(self, members: int, d_in: int, d_out: int, hidden: int, layers: int, smooth: bool = False):
+        super().__init__()
+        self.smooth = smooth  # smooth=True: Tanh everywhere (a C-infinity field, for numerical oracles)
+        dims = [d_in + 1] + [hidden] * layers
+        self.hidden = nn.ModuleList(EnsembleLinear(members, a, b) for a, b in zip(dims[:-1], dims[1:]))
+        self.out = EnsembleLinear(members, hidden, d_out)
+        with torch.no_grad():  # start near a zero vector field: x_{t+1} ~ x_t, u_k ~ u_0
+            self.out.weight.mul_(0.1)
+            self.out.bias.zero_()
+
+    def forward(self, t: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        tt = t.reshape(1, 1, 1).expand(h.shape[0], h.shape[1], 1).to(h.dtype)
+        h = torch.cat([h, tt], dim=-1)
+        for i, layer in enumerate(self.hidden):
+            h = layer(h)
+            h = torch.tanh(h) if self.smooth or i == len(self.hidden) - 1 else torch.relu(h)
+        return self.out(h)
+
+
+class NFECounter:
+    def __init__(self) -> None:
+        self.count = 0
+
+
+def solve(func: nn.Module, z0: torch.Tensor, times: torch.Tensor, cfg: SolverConfig) -> torch.Tensor:
+    """Integrate dz/dt = func(t, z) from times[0]; returns z at every time, (len(times), *z0.shape)."""
+    options: dict = {}
+    kwargs: dict = {"method": cfg.method}
+    if cfg.method in ADAPTIVE:
+        kwargs.update(rtol=cfg.rtol, atol=cfg.atol)
+        options["max_num_steps"] = cfg.max_num_steps
+    else:
+        options["step_size"] = float((times[1] - times[0]) / cfg.steps_per_interval) if len(times) > 1 else 1.0
+    kwargs["options"] = options
+    try:
+        if cfg.adjoint:
+            params = tuple(p for p in func.parameters() if p.requires_grad)
+            return odeint_adjoint(func, z0, times, adjoint_params=params, adjoint_options=dict(options), **kwargs)
+        return odeint(func, z0, times, **kwargs)
+    except AssertionError as e:  # torchdiffeq signals an exhausted step budget with an assert
+        if "max_num_steps" in str(e):
+            raise FloatingPointError(
+                f"ODE solve ({cfg.method}, rtol={cfg.rtol}, atol={cfg.atol}) exceeded its step budget "
+                f"max_num_steps={cfg.max_num_steps}: the vector field is stiff or diverging"
+            ) from e
+        raise

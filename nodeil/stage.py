@@ -1,0 +1,114 @@
+"""What every stage script shares: argument parsing, params loading, determinism, paths."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from nodeil.config import Params, ParamsError, flatten, load_params, params_hash, to_dict
+
+
+@dataclass
+class StageContext:
+    name: str
+    task_name: str
+    params: Params
+    flat: dict
+    hash: str
+    t0: float
+
+    def art(self, stage: str) -> Path:
+        return Path("artifacts") / self.task_name / stage
+
+    def metrics_path(self, stage: str) -> Path:
+        return Path("metrics") / self.task_name / f"{stage}.json"
+
+    def done(self, wrote: list[str | Path]) -> None:
+        """Record the stage's wall time in its metrics file and print one line saying what it wrote."""
+        import json
+
+        from nodeil.io import write_json
+
+        mp = self.metrics_path(self.name)
+        if mp.exists():
+            write_json(mp, {**json.loads(mp.read_text()), "wall_seconds": time.time() - self.t0})
+        print(f"[{self.name}:{self.task_name}] wrote {', '.join(map(str, wrote))} in {time.time() - self.t0:.1f}s")
+
+
+def begin(stage: str, sections: list[str], argv: list[str] | None = None) -> StageContext:
+    """Parse --task, load + validate params.yaml (failing before any work), seed everything.
+
+    ``sections`` are the params sections the stage reads (what dvc.yaml declares): they are
+    logged to MLflow and hashed into the run's ``params_hash`` tag.
+    """
+    ap = argparse.ArgumentParser(prog=f"stages/{stage}.py")
+    ap.add_argument("--task", required=stage != "report")
+    ap.add_argument("--params", default="params.yaml")
+    args = ap.parse_args(argv)
+    try:
+        p = load_params(args.params)
+    except ParamsError as e:
+        print(f"params error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    if args.task is not None and args.task not in p.base.tasks:
+        print(f"params error: --task {args.task!r} is not in base.tasks {p.base.tasks}", file=sys.stderr)
+        raise SystemExit(2)
+    import torch
+
+    torch.set_num_threads(p.base.torch_threads)
+    torch.set_flush_denormal(True)  # ReLU + RMSProp produce denormals: 7x slower iterations without this
+    random.seed(p.base.seed)
+    np.random.seed(p.base.seed)
+    torch.manual_seed(p.base.seed)
+    os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+    chosen = {s: getattr(p, s) for s in sections}
+    flat = flatten({s: to_dict(v) for s, v in chosen.items()})
+    return StageContext(stage, args.task or "all", p, flat, params_hash(chosen), time.time())
+
+
+def training_data(ctx: StageContext, task):
+    """(demos, skill bounds, splits) as the demos and segment stages wrote them."""
+    from nodeil.data.demos import load_demos
+    from nodeil.io import read_json
+
+    demos = load_demos(ctx.art("demos"), task)
+    seg = read_json(ctx.art("segment") / "segments.json", "segments")
+    splits = read_json(ctx.art("segment") / "splits.json", "splits")
+    if len(seg["bounds"]) != len(demos):
+        raise SystemExit(f"{ctx.art('segment')}/segments.json covers {len(seg['bounds'])} demos, the demo file "
+                         f"{len(demos)}: rerun the segment stage (dvc repro)")
+    return demos, [[tuple(b) for b in bb] for bb in seg["bounds"]], splits
+
+
+def log_history(run, prefix: str, hist) -> None:
+    run.log_curve(f"{prefix}_train_loss", hist.iteration, hist.train_loss)
+    run.log_curve(f"{prefix}_val_loss", hist.iteration, hist.val_loss)
+    run.log_curve(f"{prefix}_lr", hist.iteration, hist.lr)
+
+
+def plot_history(path: Path, title: str, hist) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from nodeil.io import atomic_path
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.semilogy(hist.iteration, hist.train_loss, label="train (batch)")
+    ax.semilogy(hist.iteration, hist.val_loss, label="validation")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("loss (mean over members)")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

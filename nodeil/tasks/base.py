@@ -1,0 +1,157 @@
+"""The task interface every task adapter implements, and the registry the stages use.
+
+A task adapter owns everything task-specific: building the ManiSkill3 env, the state vector x
+(named parts in a fixed order), the goal g of each skill, the action u = (p, q, psi) and its
+conversion to the env's controller, the success / error metrics, and the privileged expert.
+Stages never contain task-specific code; they look a task up here by name.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from nodeil.tasks.geometry import align_quat_sign, quat_to_euler_xyz
+
+#: Action layout shared by every task: TCP target position (3, normalised to [-1, 1] by the task's
+#: workspace box), TCP target orientation as a wxyz quaternion (4, sign-aligned), gripper flag psi
+#: (+1 open, -1 closed). The controller receives Euler "XYZ" angles, converted only at env.step.
+ACTION_DIM = 8
+
+
+@dataclass(frozen=True)
+class StatePart:
+    name: str
+    dim: int
+    kind: str  # "pos", "quat", "scalar"
+
+
+class Task(ABC):
+    name: str
+    env_id: str
+    #: skills in execution order; segmentation yields exactly these
+    skills: tuple[str, ...]
+    #: "gripper" (tasks with grasping) or "distance" (tasks without): the paper's two rules
+    segmentation_rule: str
+    high_precision: bool
+    state_parts: tuple[StatePart, ...]
+    #: reference quaternions for sign alignment, by state part name (and "action")
+    quat_refs: dict[str, np.ndarray]
+    #: workspace box (world frame) that maps TCP positions onto [-1, 1]
+    workspace_low: np.ndarray
+    workspace_high: np.ndarray
+
+    # ---- layout --------------------------------------------------------------------------------
+    @property
+    def state_dim(self) -> int:
+        return sum(p.dim for p in self.state_parts)
+
+    def part_slice(self, name: str) -> slice:
+        start = 0
+        for p in self.state_parts:
+            if p.name == name:
+                return slice(start, start + p.dim)
+            start += p.dim
+        raise KeyError(f"task {self.name!r} has no state part {name!r}; parts: {[p.name for p in self.state_parts]}")
+
+    def state_layout(self) -> list[list[Any]]:
+        return [[p.name, p.dim, p.kind] for p in self.state_parts]
+
+    # ---- env -----------------------------------------------------------------------------------
+    @abstractmethod
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments (besides control mode) that define the task instance; stored in demos."""
+
+    def make_env(self, control_mode: str, max_episode_steps: int, render: bool = False) -> gym.Env:
+        import mani_skill.envs  # noqa: F401  (registers ManiSkill's envs)
+
+        import nodeil.tasks  # noqa: F401  (registers ours)
+
+        return gym.make(
+            self.env_id,
+            obs_mode="state_dict",
+            control_mode=control_mode,
+            sim_backend="cpu",
+            render_backend="cpu" if render else "none",
+            render_mode="rgb_array" if render else None,
+            max_episode_steps=max_episode_steps,
+            **self.env_kwargs(),
+        )
+
+    @abstractmethod
+    def state(self, env: gym.Env) -> np.ndarray:
+        """The state vector x (state_dim,) read from the simulator, in state_parts order."""
+
+    @abstractmethod
+    def goal(self, x: np.ndarray, skill: int) -> np.ndarray:
+        """The goal condition g of ``skill`` given the state(s) x (..., state_dim) -> (..., goal_dim)."""
+
+    @property
+    def goal_dim(self) -> int:
+        return int(self.goal(np.zeros(self.state_dim), 0).shape[-1])
+
+    @abstractmethod
+    def metrics(self, env: gym.Env) -> dict[str, float]:
+        """success (0/1), translation_error_m, rotation_error_deg of the current simulator state."""
+
+    @abstractmethod
+    def run_planner(self, env: gym.Env, seed: int) -> bool:
+        """Run the privileged expert on ``env`` (pd_joint_pos) from ``seed``; True if it reports success."""
+
+    # ---- actions -------------------------------------------------------------------------------
+    def tcp_action_from_state(self, x_next: np.ndarray, gripper: float) -> np.ndarray:
+        """Hindsight label: the TCP pose reached at t+1 (from x_{t+1}) plus the gripper command at t."""
+        tcp = x_next[self.part_slice("tcp_pose")]
+        return np.concatenate([self.normalize_pos(tcp[:3]), tcp[3:7], [gripper]])
+
+    def normalize_pos(self, p: np.ndarray) -> np.ndarray:
+        c = (self.workspace_high + self.workspace_low) / 2
+        h = (self.workspace_high - self.workspace_low) / 2
+        return (p - c) / h
+
+    def denormalize_pos(self, p: np.ndarray) -> np.ndarray:
+        c = (self.workspace_high + self.workspace_low) / 2
+        h = (self.workspace_high - self.workspace_low) / 2
+        return p * h + c
+
+    def env_action(self, env: gym.Env, u: np.ndarray) -> np.ndarray:
+        """u (8,) -> pd_ee_pose action (7,): position in the robot-root frame, Euler XYZ, gripper."""
+        import sapien
+
+        base = env.unwrapped
+        p_world = self.denormalize_pos(np.clip(u[:3], -1.0, 1.0))
+        q = u[3:7] / max(np.linalg.norm(u[3:7]), 1e-9)
+        root = base.agent.robot.pose.sp  # sapien.Pose of the robot root in the world
+        target_root = root.inv() * sapien.Pose(p=p_world, q=q)
+        euler = quat_to_euler_xyz(np.asarray(target_root.q))
+        grip = 1.0 if u[7] >= 0 else -1.0
+        return np.concatenate([np.asarray(target_root.p), euler, [grip]]).astype(np.float32)
+
+    def _aligned(self, name: str, q: np.ndarray) -> np.ndarray:
+        return align_quat_sign(q, self.quat_refs[name])
+
+
+_REGISTRY: dict[str, type[Task]] = {}
+
+
+def register_task(cls: type[Task]) -> type[Task]:
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def task_names() -> list[str]:
+    import nodeil.tasks  # noqa: F401
+
+    return sorted(_REGISTRY)
+
+
+def get_task(name: str, **kwargs: Any) -> Task:
+    import nodeil.tasks  # noqa: F401
+
+    if name not in _REGISTRY:
+        raise KeyError(f"unknown task {name!r}; known tasks: {sorted(_REGISTRY)}")
+    return _REGISTRY[name](**kwargs)

@@ -1,0 +1,158 @@
+"""Peg Insertion on ManiSkill3's PegInsertionSide-v1, with the peg/hole geometry as a parameter.
+
+ManiSkill3 randomises the peg half-width in 15-25 mm with 3 mm of clearance; the paper uses a
+25 x 25 mm peg face in a 34 x 34 mm hole (9 mm of play, i.e. 4.5 mm clearance per side). Our
+registered env ``NodeilPegInsertionSide-v1`` takes ``peg_half_width`` / ``clearance`` (defaults:
+the paper's) and keeps everything else (randomised poses, success rule, dense reward) from
+ManiSkill's task. ``peg_half_width=None`` reproduces ManiSkill's randomised width.
+
+State x (22,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), gripper_opening (1, m),
+peg_pose (7), hole_pose (7). Goal g: peg pose for reach/grasp, hole (goal) pose for insertion.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import sapien
+import torch
+from mani_skill.envs.tasks.tabletop.peg_insertion_side import PegInsertionSideEnv, _build_box_with_hole
+from mani_skill.utils import common, sapien_utils
+from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs import Actor, Pose
+
+from nodeil.tasks.base import StatePart, Task, register_task
+from nodeil.tasks.geometry import quat_angle_deg
+
+PAPER_PEG_HALF_WIDTH = 0.0125  # 25 mm face
+PAPER_CLEARANCE = 0.0045  # 34 mm hole
+
+
+@register_env("NodeilPegInsertionSide-v1", max_episode_steps=400)
+class GeometryPegInsertionSideEnv(PegInsertionSideEnv):
+    """PegInsertionSide-v1 whose peg half-width and hole clearance are constructor arguments."""
+
+    def __init__(self, *args, peg_half_width: float | None = PAPER_PEG_HALF_WIDTH,
+                 clearance: float = PAPER_CLEARANCE, **kwargs):
+        self._peg_half_width = peg_half_width
+        self._clearance = clearance
+        super().__init__(*args, **kwargs)
+
+    def _load_scene(self, options: dict):
+        with torch.device(self.device):
+            from mani_skill.utils.scene_builder.table import TableSceneBuilder
+
+            self.table_scene = TableSceneBuilder(self)
+            self.table_scene.build()
+            rng = self._batched_episode_rng
+            lengths = rng.uniform(0.085, 0.125)
+            if self._peg_half_width is None:
+                widths = rng.uniform(0.015, 0.025)
+            else:
+                rng.uniform(0.015, 0.025)  # keep the RNG stream aligned with ManiSkill's task
+                widths = np.full_like(lengths, self._peg_half_width)
+            # hole centre offset inside the box face, as ManiSkill randomises it
+            centers = 0.5 * (lengths - widths)[:, None] * rng.uniform(-1, 1, size=(2,))
+            self.peg_half_sizes = common.to_tensor(np.vstack([lengths, widths, widths])).T
+            head = torch.zeros((self.num_envs, 3))
+            head[:, 0] = self.peg_half_sizes[:, 0]
+            self.peg_head_offsets = Pose.create_from_pq(p=head)
+            hole = torch.zeros((self.num_envs, 3))
+            hole[:, 1:] = common.to_tensor(centers)
+            self.box_hole_offsets = Pose.create_from_pq(p=hole)
+            self.box_hole_radii = common.to_tensor(widths + self._clearance)
+            pegs, boxes = [], []
+            for i in range(self.num_envs):
+                pegs.append(self._build_peg(i, lengths[i], widths[i]))
+                builder = _build_box_with_hole(self.scene, widths[i] + self._clearance, lengths[i],
+                                               lengths[i], center=centers[i])
+                builder.initial_pose = sapien.Pose(p=[0, 1, 0.1])
+                builder.set_scene_idxs([i])
+                box = builder.build_kinematic(f"box_with_hole_{i}")
+                self.remove_from_state_dict_registry(box)
+                boxes.append(box)
+            self.peg = Actor.merge(pegs, "peg")
+            self.box = Actor.merge(boxes, "box_with_hole")
+            self.add_to_state_dict_registry(self.peg)
+            self.add_to_state_dict_registry(self.box)
+
+    def _build_peg(self, i: int, length: float, width: float):
+        builder = self.scene.create_actor_builder()
+        builder.add_box_collision(half_size=[length, width, width])
+        for sign, color in ((1, "#EC7357"), (-1, "#EDF6F9")):  # orange head, white tail
+            mat = sapien.render.RenderMaterial(base_color=sapien_utils.hex2rgba(color), roughness=0.5, specular=0.5)
+            builder.add_box_visual(sapien.Pose([sign * length / 2, 0, 0]), half_size=[length / 2, width, width], material=mat)
+        builder.initial_pose = sapien.Pose(p=[0, 0, 0.1])
+        builder.set_scene_idxs([i])
+        peg = builder.build(f"peg_{i}")
+        self.remove_from_state_dict_registry(peg)
+        return peg
+
+
+def _np(t: Any) -> np.ndarray:
+    return t.detach().cpu().numpy()[0] if isinstance(t, torch.Tensor) else np.asarray(t)
+
+
+@register_task
+class PegInsertion(Task):
+    name = "peg_insertion"
+    env_id = "NodeilPegInsertionSide-v1"
+    skills = ("reach", "grasp", "reach_target")
+    segmentation_rule = "gripper"
+    high_precision = True
+    state_parts = (
+        StatePart("tcp_pose", 7, "pose"),
+        StatePart("gripper_opening", 1, "scalar"),
+        StatePart("peg_pose", 7, "pose"),
+        StatePart("hole_pose", 7, "pose"),
+    )
+    quat_refs = {
+        "tcp_pose": np.array([0.0, 1.0, 0.0, 0.0]),  # gripper pointing down
+        "peg_pose": np.array([np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)]),  # yaw pi/2, the mean of its range
+        "hole_pose": np.array([np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)]),
+    }
+    workspace_low = np.array([-0.4, -0.6, 0.0])
+    workspace_high = np.array([0.4, 0.6, 0.5])
+
+    def __init__(self, peg_half_width: float | None = PAPER_PEG_HALF_WIDTH, clearance: float = PAPER_CLEARANCE):
+        self.peg_half_width = peg_half_width
+        self.clearance = clearance
+
+    def env_kwargs(self) -> dict[str, Any]:
+        return {"peg_half_width": self.peg_half_width, "clearance": self.clearance}
+
+    def state(self, env) -> np.ndarray:
+        base = env.unwrapped
+        tcp = _np(base.agent.tcp.pose.raw_pose)
+        peg = _np(base.peg.pose.raw_pose)
+        hole = _np(base.box_hole_pose.raw_pose)
+        qpos = _np(base.agent.robot.get_qpos())
+        opening = np.array([qpos[-2] + qpos[-1]])
+        return np.concatenate([
+            tcp[:3], self._aligned("tcp_pose", tcp[3:]), opening,
+            peg[:3], self._aligned("peg_pose", peg[3:]),
+            hole[:3], self._aligned("hole_pose", hole[3:]),
+        ]).astype(np.float64)
+
+    def goal(self, x: np.ndarray, skill: int) -> np.ndarray:
+        part = "hole_pose" if skill >= 2 else "peg_pose"
+        return x[..., self.part_slice(part)]
+
+    def metrics(self, env) -> dict[str, float]:
+        """success as ManiSkill implements it (head within 15 mm past the hole centre, inside the
+        hole's cross-section); translation error = distance (m) of the peg head from that success
+        region's axis segment (lateral offset, plus any shortfall in depth); rotation error = the
+        axis-angle (deg) between the peg and the goal pose."""
+        base = env.unwrapped
+        success, head_at_hole = base.has_peg_inserted()
+        h = _np(head_at_hole)
+        shortfall = max(0.0, -0.015 - float(h[0]))
+        trans = float(np.sqrt(shortfall**2 + h[1] ** 2 + h[2] ** 2))
+        rot = float(quat_angle_deg(_np(base.peg.pose.q), _np(base.goal_pose.q)))
+        return {"success": float(bool(_np(success))), "translation_error_m": trans, "rotation_error_deg": rot}
+
+    def run_planner(self, env, seed: int) -> bool:
+        from nodeil.experts.peg_planner import solve_peg_insertion
+
+        return solve_peg_insertion(env, seed)

@@ -1,0 +1,133 @@
+"""MLflow tracking: one store for every stage, deterministic run names, tags, batched logging.
+
+Default store: SQLite at an *absolute* path inside the repo (``<repo>/mlflow.db``) so that
+``dvc exp run --queue`` runs, which execute in temporary copies of the repo, land in the same
+store as workspace runs. ``MLFLOW_TRACKING_URI`` overrides it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")
+
+
+def repo_root() -> Path:
+    """The *user's* repo root, also from inside a DVC temp/queue copy (DVC_ROOT is the copy)."""
+    env = os.environ.get("NODEIL_REPO_ROOT")
+    if env:
+        return Path(env)
+    here = Path.cwd()
+    try:
+        top = subprocess.run(["git", "rev-parse", "--git-common-dir"], capture_output=True, text=True, check=True,
+                             cwd=here).stdout.strip()
+        common = (here / top).resolve()
+        if common.name == ".git":
+            return common.parent
+    except (subprocess.CalledProcessError, FileNotFoundError):
+        pass
+    return here
+
+
+def tracking_uri() -> str:
+    return os.environ.get("MLFLOW_TRACKING_URI") or f"sqlite:///{repo_root() / 'mlflow.db'}"
+
+
+def _git() -> tuple[str, bool]:
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                                    text=True, check=True).stdout.strip())
+        return sha, dirty
+    except (subprocess.CalledProcessError, FileNotFoundError):
+        return "unknown", False
+
+
+class TrackingError(RuntimeError):
+    pass
+
+
+class Run:
+    """Thin wrapper over an active MLflow run with batched metric logging."""
+
+    def __init__(self, client: Any, run_id: str):
+        self.client, self.run_id = client, run_id
+
+    def log_params(self, flat: dict[str, Any]) -> None:
+        from mlflow.entities import Param
+
+        params = [Param(k, str(v)[:6000]) for k, v in flat.items()]
+        for i in range(0, len(params), 100):
+            self.client.log_batch(self.run_id, params=params[i:i + 100])
+
+    def log_metrics(self, metrics: dict[str, float], step: int = 0) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        ms = [Metric(k, float(v), now, step) for k, v in metrics.items()]
+        for i in range(0, len(ms), 500):
+            self.client.log_batch(self.run_id, metrics=ms[i:i + 500])
+
+    def log_curve(self, name: str, steps: list[int], values: list[float]) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        ms = [Metric(name, float(v), now, int(s)) for s, v in zip(steps, values)]
+        for i in range(0, len(ms), 500):
+            self.client.log_batch(self.run_id, metrics=ms[i:i + 500])
+
+    def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
+        self.client.log_artifact(self.run_id, str(path), artifact_path)
+
+
+@contextlib.contextmanager
+def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, method: str | None = None,
+              split: int | None = None, extra_tags: dict[str, str] | None = None) -> Iterator[Run]:
+    """Open a run named ``{task}__{stage}[__{method}__split{k}]`` with the standard tags."""
+    import mlflow
+    from mlflow.tracking import MlflowClient
+
+    uri = tracking_uri()
+    if uri.startswith("sqlite:///"):
+        db = Path(uri[len("sqlite:///"):])
+        if not os.access(db.parent, os.W_OK) or (db.exists() and not os.access(db, os.W_OK)):
+            raise TrackingError(f"MLflow store {db} is not writable; fix its permissions or set MLFLOW_TRACKING_URI")
+    mlflow.set_tracking_uri(uri)
+    client = MlflowClient(uri)
+    name = f"{task}__{stage}" + (f"__{method}__split{split}" if method is not None else "")
+    sha, dirty = _git()
+    tags = {"dvc_stage": os.environ.get("DVC_STAGE", stage), "task": task, "stage": stage,
+            "git_commit": sha, "git_dirty": str(dirty), "params_hash": params_hash,
+            "dvc_exp_name": os.environ.get("DVC_EXP_NAME", ""), "profile": str(params.get("base.profile", ""))}
+    if method is not None:
+        tags.update(method=method, split=str(split))
+    tags.update(extra_tags or {})
+    exp_name = "nodeil"
+    for attempt in range(8):  # SQLite under concurrent queue workers: retry on "database is locked"
+        try:
+            exp = client.get_experiment_by_name(exp_name)
+            exp_id = exp.experiment_id if exp else client.create_experiment(exp_name)
+            run = client.create_run(exp_id, tags=tags, run_name=name)
+            break
+        except Exception as e:  # noqa: BLE001
+            if "locked" in str(e) and attempt < 7:
+                time.sleep(0.5 * 2**attempt)
+                continue
+            if "already exists" in str(e):
+                continue
+            raise
+    r = Run(client, run.info.run_id)
+    r.log_params(params)
+    status = "FAILED"
+    try:
+        yield r
+        status = "FINISHED"
+    finally:
+        client.set_terminated(r.run_id, status=status)

@@ -1,0 +1,93 @@
+"""The params schema: defaults load; every kind of bad input names the dotted key and what is allowed."""
+
+import copy
+
+import pytest
+import yaml
+
+from nodeil.config import ParamsError, load_params, params_from_dict
+
+
+@pytest.fixture
+def base():
+    return yaml.safe_load(open("params.yaml"))
+
+
+@pytest.mark.parametrize("profile", ["params.yaml", "profiles/default.yaml", "profiles/paper.yaml"])
+def test_profiles_load(profile):
+    p = load_params(profile)
+    assert p.base.tasks
+
+
+def test_paper_profile_is_the_papers_protocol():
+    p = load_params("profiles/paper.yaml")
+    assert (p.demos.n_demos, p.base.n_splits, p.base.train_fraction) == (100, 5, 0.7)
+    for model in (p.dynamics, p.control):
+        assert (model.solver.method, model.solver.adjoint, model.solver.rtol, model.solver.atol) == ("dopri5", True, 1e-3, 1e-3)
+        assert (model.optim.optimizer, model.optim.lr, model.optim.weight_decay) == ("rmsprop", 1e-3, 1e-4)
+        assert (model.optim.batch_size, model.optim.iterations, model.layers) == (16, 10000, 3)
+    assert (p.dynamics.hidden, p.control.hidden, p.control.alpha, p.control.beta) == (320, 640, 500, 100)
+    assert p.ablate.noise_sigmas == [0.1, 0.2, 0.3, 0.4, 0.5]
+
+
+def _mutate(d, path, value):
+    d = copy.deepcopy(d)
+    cur = d
+    keys = path.split(".")
+    for k in keys[:-1]:
+        cur = cur[k]
+    if value is KeyError:
+        del cur[keys[-1]]
+    else:
+        cur[keys[-1]] = value
+    return d
+
+
+@pytest.mark.parametrize("path,value,message", [
+    ("control.optim.iterationz", 5, "unknown key control.optim.'iterationz'; allowed keys in control.optim: optimizer"),
+    ("dynamics.hiden", 5, "unknown key dynamics.'hiden'"),
+    ("control.optim.iterations", -3, "control.optim.iterations: -3 is out of range; allowed: [1, inf]"),
+    ("control.optim.iterations", "many", "control.optim.iterations: expected an integer, got 'many'"),
+    ("control.optim.lr", True, "control.optim.lr: expected a number"),
+    ("base.train_fraction", 1.0, "base.train_fraction: 1.0 is out of range; allowed: (0, 1)"),
+    ("base.train_fraction", 0, "base.train_fraction: 0.0 is out of range"),
+    ("control.solver.method", "rk45", "control.solver.method: 'rk45' is not allowed; allowed values: 'dopri5', 'rk4'"),
+    ("expert.source", "human", "expert.source: 'human' is not allowed; allowed values: 'planner', 'rl'"),
+    ("base.tasks", [], "base.tasks: the task list is empty; allowed tasks: peg_insertion"),
+    ("base.tasks", ["peg_insertion", "juggling"], "base.tasks[1]: unknown task 'juggling'; allowed tasks: peg_insertion"),
+    ("evaluate.methods", ["node_il", "dagger"], "evaluate.methods[1]: unknown method 'dagger'; allowed: "),
+    ("ablate.noise_sigmas", [0.1, -0.2], "ablate.noise_sigmas[1]: -0.2 is out of range; allowed: [0, inf)"),
+    ("control.alpha", -1.0, "control.alpha: -1.0 is out of range"),
+    ("dynamics", 3, "dynamics: expected a mapping"),
+    ("ablate.splits", 99, "ablate.splits: 99 exceeds base.n_splits"),
+])
+def test_bad_params_name_the_key_and_the_allowed_values(base, path, value, message):
+    with pytest.raises(ParamsError) as e:
+        params_from_dict(_mutate(base, path, value))
+    assert message in str(e.value)
+
+
+def test_missing_keys_take_documented_defaults(base):
+    p = params_from_dict(_mutate(base, "control.first_state_weight", KeyError))
+    assert p.control.first_state_weight == 0.0
+
+
+def test_missing_or_invalid_params_file(tmp_path):
+    with pytest.raises(ParamsError, match="params file not found"):
+        load_params(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("base: [unclosed\n")
+    with pytest.raises(ParamsError, match="not valid YAML"):
+        load_params(bad)
+
+
+def test_stage_exits_before_any_work_on_bad_params(tmp_path, base):
+    import subprocess
+    import sys
+
+    bad = tmp_path / "params.yaml"
+    bad.write_text(yaml.safe_dump(_mutate(base, "control.optim.iterations", -1)))
+    r = subprocess.run([sys.executable, "stages/control.py", "--task", "peg_insertion", "--params", str(bad)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "control.optim.iterations: -1 is out of range" in r.stderr

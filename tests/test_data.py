@@ -1,0 +1,100 @@
+"""Demo files: save/load round trip, and clear errors for every kind of bad demo file."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from nodeil.data.demos import DemoFileError, load_demos, save_demos
+from nodeil.data.features import EnsembleFeatures, MemberStats
+from nodeil.experts.recording import Episode
+from nodeil.io import atomic_path
+
+
+def _episodes(peg, n=3, T=6):
+    rng = np.random.default_rng(0)
+    return [Episode(seed=100 + i, states=rng.normal(size=(T + 1, peg.state_dim)), actions=rng.normal(size=(T, 8)),
+                    success=True, metrics={"success": 1.0}) for i in range(n)]
+
+
+def test_round_trip(tmp_path, peg):
+    eps = _episodes(peg)
+    save_demos(tmp_path / "d", peg, eps, peg.env_id, 100, "planner")
+    demos = load_demos(tmp_path / "d", peg)
+    assert [d.seed for d in demos] == [100, 101, 102]
+    for d, e in zip(demos, eps):
+        np.testing.assert_allclose(d.states, e.states, rtol=1e-6, atol=1e-6)  # stored as float32
+        np.testing.assert_allclose(d.actions, e.actions, rtol=1e-6, atol=1e-6)
+    meta = json.loads((tmp_path / "d" / "trajectory.json").read_text())
+    assert meta["env_info"]["env_kwargs"]["control_mode"] == "pd_ee_pose"
+    assert meta["episodes"][1]["reset_kwargs"] == {"seed": 101}
+
+
+def test_missing_demo_file_names_it(tmp_path, peg):
+    with pytest.raises(DemoFileError, match="trajectory.json is missing"):
+        load_demos(tmp_path / "nowhere", peg)
+    save_demos(tmp_path / "d", peg, _episodes(peg), peg.env_id, 100, "planner")
+    (tmp_path / "d" / "trajectory.h5").unlink()
+    with pytest.raises(DemoFileError, match="trajectory.h5 is missing"):
+        load_demos(tmp_path / "d", peg)
+
+
+def test_truncated_or_corrupt_h5_names_the_file(tmp_path, peg):
+    save_demos(tmp_path / "d", peg, _episodes(peg), peg.env_id, 100, "planner")
+    h5 = tmp_path / "d" / "trajectory.h5"
+    h5.write_bytes(h5.read_bytes()[:300])
+    with pytest.raises(DemoFileError, match=r"trajectory.h5 is unreadable \(truncated or corrupt"):
+        load_demos(tmp_path / "d", peg)
+
+
+def test_other_control_mode_or_layout_is_refused(tmp_path, peg):
+    save_demos(tmp_path / "d", peg, _episodes(peg), peg.env_id, 100, "planner")
+    jp = tmp_path / "d" / "trajectory.json"
+    meta = json.loads(jp.read_text())
+    meta["env_info"]["env_kwargs"]["control_mode"] = "pd_joint_pos"
+    jp.write_text(json.dumps(meta))
+    with pytest.raises(DemoFileError, match="recorded with control mode 'pd_joint_pos'"):
+        load_demos(tmp_path / "d", peg)
+    meta["env_info"]["env_kwargs"]["control_mode"] = "pd_ee_pose"
+    meta["nodeil"]["state_layout"] = meta["nodeil"]["state_layout"][:-1]
+    jp.write_text(json.dumps(meta))
+    with pytest.raises(DemoFileError, match="state layout"):
+        load_demos(tmp_path / "d", peg)
+
+
+def test_wrong_shapes_and_nans_are_refused(tmp_path, peg):
+    save_demos(tmp_path / "d", peg, _episodes(peg), peg.env_id, 100, "planner")
+    with h5py.File(tmp_path / "d" / "trajectory.h5", "a") as f:
+        f["traj_1/actions"][0, 0] = np.nan
+    with pytest.raises(DemoFileError, match="traj_1: contains NaN"):
+        load_demos(tmp_path / "d", peg)
+
+
+def test_atomic_path_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "out.txt"
+    target.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half-writ")
+            raise RuntimeError("killed")
+    assert target.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
+
+
+def test_feature_maps_invert(peg):
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(50, peg.state_dim)) * 0.1
+    u = rng.normal(size=(50, 8)) * 0.1
+    feat = EnsembleFeatures(peg, [MemberStats.fit(peg, 0, x, u, True), MemberStats.fit(peg, 2, x, u, True)], True)
+    xt = torch.tensor(x[:8], dtype=torch.float32).reshape(2, 4, -1)
+    ut = torch.tensor(u[:8], dtype=torch.float32).reshape(2, 4, 1, 8)
+    assert torch.allclose(feat.state_inv(feat.state(xt)), xt, atol=1e-6)
+    assert torch.allclose(feat.control_to_action(feat.action_to_control(ut, xt), xt), ut, atol=1e-6)
+    # relative frame: an action at the current TCP has zero position offset before standardisation
+    at_tcp = torch.zeros(2, 4, 1, 8)
+    at_tcp[..., :3] = torch.tensor(peg.normalize_pos(x[:8, :3]), dtype=torch.float32).reshape(2, 4, 1, 3)
+    cf = feat.action_to_control(at_tcp, xt)
+    expect = -feat.mean_d[..., :3].unsqueeze(2) / feat.std_d[..., :3].unsqueeze(2)
+    assert torch.allclose(cf[..., :3], expect.expand_as(cf[..., :3]), atol=1e-5)

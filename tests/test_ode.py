@@ -1,0 +1,114 @@
+"""The ODE core against oracles: a linear ODE's matrix exponential, gradcheck, adjoint == direct."""
+
+import pytest
+import torch
+from torch import nn
+
+from nodeil.config import SolverConfig
+from nodeil.models.nodes import ControlNODE, DynamicNODE
+from nodeil.models.ode import EnsembleLinear, TimeMLP, solve
+
+
+class Linear(nn.Module):
+    def __init__(self, A):
+        super().__init__()
+        self.A = nn.Parameter(A)
+
+    def forward(self, t, z):
+        return z @ self.A.T
+
+
+def _linear_error(method, steps):
+    A = torch.tensor([[0.0, 1.0], [-2.0, -0.3]], dtype=torch.float64)
+    z0 = torch.randn(5, 2, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    times = torch.linspace(0, 2, 3, dtype=torch.float64)
+    cfg = SolverConfig(method=method, steps_per_interval=steps, rtol=1e-10, atol=1e-10)
+    with torch.no_grad():
+        zs = solve(Linear(A), z0, times, cfg)
+    exact = torch.stack([z0 @ torch.linalg.matrix_exp(A * t).T for t in times])
+    return float((zs - exact).abs().max())
+
+
+def test_dopri5_matches_matrix_exponential():
+    assert _linear_error("dopri5", 1) < 1e-8
+
+
+@pytest.mark.parametrize("method,order", [("euler", 1), ("midpoint", 2), ("rk4", 4)])
+def test_fixed_step_solvers_converge_at_their_order(method, order):
+    """Halving the step must cut the error by ~2**order against the analytic solution."""
+    e1, e2 = _linear_error(method, 8), _linear_error(method, 16)
+    assert e2 < e1
+    assert abs(torch.log2(torch.tensor(e1 / e2)).item() - order) < 0.3
+
+
+def test_adjoint_gradients_match_direct_backprop():
+    # smooth field: the continuous adjoint and discretise-then-differentiate agree to tolerance
+    torch.manual_seed(1)
+    grads = _grads(smooth=True, tol=1e-10)
+    assert (grads[0] - grads[1]).norm() / grads[1].norm() < 1e-6
+    # the paper's ReLU field is only piecewise smooth: agreement to ~0.3 % (DESIGN.md measured 0.2 %)
+    grads = _grads(smooth=False, tol=1e-7)
+    assert (grads[0] - grads[1]).norm() / grads[1].norm() < 1e-2
+
+
+def _grads(smooth, tol):
+    torch.manual_seed(1)
+    model = DynamicNODE(2, 4, 3, hidden=16, layers=2, augment=2).double()
+    model.field.mlp.smooth = smooth
+    x, u = torch.randn(2, 5, 4, dtype=torch.float64), torch.randn(2, 5, 3, dtype=torch.float64, requires_grad=True)
+    out = []
+    for adjoint in (False, True):
+        model.solver = SolverConfig(method="dopri5", rtol=tol, atol=tol, adjoint=adjoint, max_num_steps=100000)
+        model.zero_grad()
+        u.grad = None
+        model.step(x, u).pow(2).sum().backward()
+        out.append(torch.cat([p.grad.flatten() for p in model.parameters()] + [u.grad.flatten()]))
+    return out
+
+
+def test_gradcheck_dynamic_and_control_node():
+    torch.manual_seed(2)
+    dyn = DynamicNODE(1, 3, 2, hidden=8, layers=2, augment=1, solver=SolverConfig(method="rk4")).double()
+    x = torch.randn(1, 2, 3, dtype=torch.float64, requires_grad=True)
+    u = torch.randn(1, 2, 2, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda a, b: dyn.step(a, b), (x, u))
+    ctl = ControlNODE(1, 3, 2, 2, horizon=3, hidden=8, layers=2, augment=1, solver=SolverConfig(method="rk4")).double()
+    g = torch.randn(1, 2, 2, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda a, b: ctl(a, b), (x, g))
+
+
+def test_shapes_and_augmentation():
+    dyn = DynamicNODE(3, 22, 8, hidden=32, layers=3, augment=5)
+    x, u = torch.randn(3, 7, 22), torch.randn(3, 7, 8)
+    assert dyn.step(x, u).shape == (3, 7, 22)
+    assert dyn.rollout(x, torch.randn(3, 7, 4, 8)).shape == (3, 7, 4, 22)
+    # the MLP integrates [x, a] (22 + 5) conditioned on u (8), plus time
+    assert dyn.field.mlp.hidden[0].weight.shape == (3, 22 + 5 + 8 + 1, 32)
+    ctl = ControlNODE(3, 22, 7, 8, horizon=6, hidden=32, layers=3, augment=4)
+    out = ctl(x, torch.randn(3, 7, 7))
+    assert out.shape == (3, 7, 6, 8)
+    assert ctl.zdim == 8 + 4
+    # MPC's "solve only to the first action" gives the same u_0 as the full plan (fixed-step solver)
+    assert torch.allclose(ctl(x, torch.zeros(3, 7, 7), steps=1)[:, :, 0], ctl(x, torch.zeros(3, 7, 7))[:, :, 0], atol=1e-6)
+
+
+def test_ensemble_members_are_independent_models():
+    torch.manual_seed(3)
+    lin = EnsembleLinear(4, 5, 6)
+    x = torch.randn(4, 3, 5)
+    y = lin(x)
+    for e in range(4):
+        assert torch.allclose(y[e], x[e] @ lin.weight[e] + lin.bias[e], atol=1e-6)
+    mlp = TimeMLP(4, 5, 2, 8, 2)
+    mlp(torch.tensor(0.5), x)[1].sum().backward()
+    assert mlp.hidden[0].weight.grad[[0, 2, 3]].abs().sum() == 0  # only member 1 got a gradient
+
+
+def test_step_budget_exhaustion_is_a_clear_error():
+    class Stiff(nn.Module):
+        def forward(self, t, z):
+            return -1e6 * z
+
+    with pytest.raises(FloatingPointError, match="max_num_steps"):
+        solve(Stiff(), torch.ones(1, 2), torch.tensor([0.0, 1.0]),
+              SolverConfig(method="dopri5", rtol=1e-9, atol=1e-9, max_num_steps=5))

@@ -1,0 +1,54 @@
+"""Segmentation rules on constructed trajectories, and the seeded splits."""
+
+import numpy as np
+import pytest
+
+from nodeil.data.segment import SkillTracker, make_splits, segment_demo
+
+
+def _trajectory(peg, opening, psi):
+    T = len(psi)
+    states = np.zeros((T + 1, peg.state_dim))
+    states[:, peg.part_slice("gripper_opening")] = np.asarray(opening)[:, None]
+    actions = np.zeros((T, 8))
+    actions[:, -1] = psi
+    return states, actions
+
+
+def test_gripper_rule_on_a_constructed_trajectory(peg):
+    # 5 open steps, then the command closes; the fingers close over 3 steps, then rest for 4 steps
+    psi = [1] * 5 + [-1] * 7
+    opening = [0.08] * 6 + [0.06, 0.04, 0.0251, 0.025, 0.025, 0.025, 0.025]
+    states, actions = _trajectory(peg, opening, psi)
+    bounds = segment_demo(peg, states, actions, settle_tol=2e-4, threshold=0.02)
+    assert bounds == [(0, 5), (5, 9), (9, 12)]
+
+
+def test_missing_skill_is_an_error(peg):
+    states, actions = _trajectory(peg, [0.08] * 7, [1] * 6)  # never closes: no grasp, no reach-target
+    with pytest.raises(ValueError, match="skill 1 \\(grasp\\) has 0 steps"):
+        segment_demo(peg, states, actions, 2e-4, 0.02)
+
+
+def test_online_tracker_matches_offline_labels(peg):
+    psi = [1] * 4 + [-1] * 6
+    opening = [0.08] * 5 + [0.05, 0.03, 0.03, 0.03, 0.03, 0.03]
+    states, actions = _trajectory(peg, opening, psi)
+    tracker = SkillTracker(peg, 2e-4, 0.02)
+    online = [tracker.update(states[t], psi[t]) for t in range(len(psi))]
+    bounds = segment_demo(peg, states, actions, 2e-4, 0.02)
+    offline = [k for k, (a, b) in enumerate(bounds) for _ in range(a, b)]
+    assert online == offline
+
+
+def test_splits_are_deterministic_disjoint_and_sized():
+    a = make_splits(30, 5, 0.7, 0.15, seed=7)
+    b = make_splits(30, 5, 0.7, 0.15, seed=7)
+    assert a == b
+    assert make_splits(30, 5, 0.7, 0.15, seed=8) != a
+    for s in a:
+        tr, va, te = set(s["train"]), set(s["val"]), set(s["test"])
+        assert not (tr & va or tr & te or va & te)
+        assert tr | va | te == set(range(30))
+        assert len(tr) + len(va) == 21 and len(te) == 9 and len(va) == 3
+    assert len({tuple(s["test"]) for s in a}) == 5  # five different splits
