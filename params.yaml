@@ -38,6 +38,7 @@ control:
   alpha: 500.0           # paper
   beta: 100.0            # paper
   first_state_weight: 100.0   # paper: 0
+  gripper_weight: 50.0        # paper: 0 (states only)
   action_frame: relative      # paper: absolute
   solver: {method: rk4, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
   optim: {optimizer: rmsprop, lr: 0.0003, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,

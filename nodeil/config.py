@@ -120,6 +120,7 @@ class ControlConfig:
     alpha: float = _f(500.0, "weight of the state-sequence MSE (paper: 500)", lo=0)
     beta: float = _f(100.0, "weight of the terminal-state MSE (paper: 100)", lo=0)
     first_state_weight: float = _f(0.0, "extra weight on x_1 (the state the MPC's applied action reaches); 0 = paper", lo=0)
+    gripper_weight: float = _f(0.0, "weight of an MSE on the predicted gripper command psi against the demos' (0 = paper: states only)", lo=0)
     action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning state's TCP, goal relative to the TCP")
     solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
     optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
@@ -163,7 +164,7 @@ def _type_name(tp: Any) -> str:
 
 def _coerce(value: Any, tp: Any, path: str) -> Any:
     origin = get_origin(tp)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ParamsError(f"{path}: expected a mapping (section), got {value!r}")
         return _build(tp, value, path)
@@ -276,7 +277,7 @@ def load_params(path: str | Path = "params.yaml") -> Params:
 
 
 def to_dict(obj: Any) -> Any:
-    return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+    return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) and not isinstance(obj, type) else obj
 
 
 def flatten(d: dict, prefix: str = "") -> dict[str, Any]:

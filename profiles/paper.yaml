@@ -37,6 +37,7 @@ control:
   alpha: 500.0           # paper
   beta: 100.0            # paper
   first_state_weight: 0.0
+  gripper_weight: 0.0
   action_frame: absolute
   solver: {method: dopri5, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: true, max_num_steps: 2000}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: step, lr_decay_every: 2500, lr_decay_factor: 0.1,

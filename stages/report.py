@@ -6,7 +6,15 @@ import pandas as pd
 
 from nodeil.io import atomic_path
 from nodeil.report.figures import fig4_errors, fig6_noise
-from nodeil.report.tables import PM, ablation_rows, load_metrics, paper_tables, table_rows, timing_rows, _write
+from nodeil.report.tables import (
+    PM,
+    _write,
+    ablation_rows,
+    load_metrics,
+    paper_tables,
+    table_rows,
+    timing_rows,
+)
 from nodeil.stage import begin
 from nodeil.tracking import start_run
 

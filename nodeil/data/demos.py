@@ -46,7 +46,7 @@ def save_demos(out_dir: Path, task: Task, episodes: list[Episode], env_id: str, 
                 g.create_dataset("obs", data=ep.states.astype(np.float32))
                 g.create_dataset("actions", data=ep.actions.astype(np.float32))
                 if ep.env_states:
-                    g.create_dataset("env_states", data=np.stack(ep.env_states).astype(np.float32))
+                    g.create_dataset("env_states", data=np.stack([np.asarray(s) for s in ep.env_states]).astype(np.float32))
                 succ = np.zeros(T, dtype=bool)
                 succ[-1] = ep.success
                 g.create_dataset("success", data=succ)

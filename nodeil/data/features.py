@@ -9,7 +9,7 @@ g (G,) skill goal from ``task.goal``. Learned models only ever see standardised 
   with off(x_0) = the planning state's normalised TCP position in "relative" frame, 0 otherwise
 * goal features     (g - [tcp(x_0), 0] - mean_g) / std_g        (relative) or (g - mean_g) / std_g
 
-Statistics come from the member's *train* demos only. Std is floored (STD_FLOOR) so that
+Statistics come from the member's *train* demos only; the gripper flag psi is left unscaled. Std is floored (STD_FLOOR) so that
 near-constant dimensions (e.g. a fixed hole height) do not amplify noise.
 """
 
@@ -65,6 +65,9 @@ class MemberStats:
         mu, su = _stats(actions)
         md, sd = _stats(actions - action_offset(task, states, relative))
         mg, sg = _stats(g - goal_offset(task, states, g.shape[-1], relative))
+        # psi is already a +-1 flag and is constant within most skills: standardising it by a
+        # floored std would turn a switch into a +-200 target; keep it as is
+        mu[-1], su[-1], md[-1], sd[-1] = 0.0, 1.0, 0.0, 1.0
         return MemberStats(mx, sx, mu, su, md, sd, mg, sg)
 
     def to_dict(self) -> dict[str, list[float]]:
@@ -77,6 +80,17 @@ class MemberStats:
 
 class EnsembleFeatures(torch.nn.Module):
     """Torch-side feature maps for E members; every buffer is (E, 1, dim) to broadcast over batch."""
+
+    ws_c: torch.Tensor
+    ws_h: torch.Tensor
+    mean_x: torch.Tensor
+    std_x: torch.Tensor
+    mean_u: torch.Tensor
+    std_u: torch.Tensor
+    mean_d: torch.Tensor
+    std_d: torch.Tensor
+    mean_g: torch.Tensor
+    std_g: torch.Tensor
 
     def __init__(self, task: Task, stats: list[MemberStats], relative: bool):
         super().__init__()

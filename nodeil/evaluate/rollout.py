@@ -39,7 +39,8 @@ def rollout(task: Task, env, policy, seed: int, max_steps: int, settle_tol: floa
     rng = np.random.default_rng(noise_seed)
     tracker = SkillTracker(task, settle_tol, threshold)
     plan_s, m, steps = 0.0, task.metrics(env), 0
-    for steps in range(1, max_steps + 1):
+    for step in range(1, max_steps + 1):
+        steps = step
         x = task.state(env)
         skill = tracker.skill
         obs = x + (rng.normal(0.0, noise_sigma, x.shape) * policy.state_std(skill) if noise_sigma > 0 else 0.0)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
+
 from nodeil.config import Params
 from nodeil.experts.collect import expert_episode
 from nodeil.experts.recording import TcpRecorder
@@ -36,7 +38,7 @@ def prepare_expert(task: Task, p: Params, out: Path) -> tuple[dict, dict | None]
         try:
             ok, acts = expert_episode(task, p.expert.source, env, CHECK_SEED_BASE + i, model, max_steps)
         except Exception:  # noqa: BLE001  (a planner failure is a failed episode)
-            ok, acts = False, []
+            ok, acts = False, np.zeros((0, 8))
         wins += int(ok)
         steps += len(acts)
     env.close()

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 import sapien
-from mani_skill.examples.motionplanning.base_motionplanner.utils import compute_grasp_info_by_obb, get_actor_obb
+from mani_skill.examples.motionplanning.base_motionplanner.utils import (
+    compute_grasp_info_by_obb,
+    get_actor_obb,
+)
 from mani_skill.examples.motionplanning.panda.motionplanner import PandaArmMotionPlanningSolver
 
 FINGER_DEPTH = 0.025

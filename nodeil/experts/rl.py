@@ -9,6 +9,7 @@ planner; this path is exercised end to end by the tests with a tiny budget.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -37,7 +38,8 @@ def train_rl(task: Task, cfg: RLConfig, seed: int, out: Path) -> dict[str, list]
     from nodeil.io import atomic_path
 
     torch.set_num_threads(1)  # 2 threads made SAC 6-7x slower on this 2-core machine
-    env = Monitor(make_rl_env(task, cfg.control_mode, cfg.max_episode_steps))
+    env: Any = Monitor(make_rl_env(task, cfg.control_mode, cfg.max_episode_steps))
+    model: Any
     if cfg.algo == "sac":
         model = SAC("MlpPolicy", env, seed=seed, learning_starts=min(cfg.learning_starts, cfg.total_timesteps),
                     batch_size=256, gamma=0.95, verbose=0, device="cpu")

@@ -177,13 +177,17 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     def loss_on(x, u, m):
         x0 = x[:, :, 0]
         cf = model(feat.state(x0), feat.goal(goals(x0), x0))
+        target = feat.action_to_control(u, x0)
         if dyn is None:  # w/o Dynamic-NODE: match the demonstrated actions directly
-            target = feat.action_to_control(u, x0)
             err = (cf - target).pow(2).mean(-1)
         else:
             pred = dyn.rollout(feat.state(x0), feat.action(feat.control_to_action(cf, x0)))
             err = (pred - feat.state(x[:, :, 1:])).pow(2).mean(-1)
         loss = cfg.alpha * err.mean(2) + cfg.beta * err[:, :, -1] + cfg.first_state_weight * err[:, :, 0]
+        if cfg.gripper_weight:
+            # psi is a discrete command whose effect on the state (finger opening) shows up late and
+            # weakly: states alone never taught the reach skill to close the gripper (measured)
+            loss = loss + cfg.gripper_weight * (cf[..., -1] - target[..., -1]).pow(2).mean(2)
         return loss.mean(1)
 
     t0 = time.perf_counter()
@@ -229,7 +233,7 @@ class NodeILPolicy:
         self.model.eval()
         self.feat = EnsembleFeatures(task, [MemberStats.from_dict(d) for d in ck["stats"]], ck["relative"])
         self.with_dynamics = ck["with_dynamics"]
-        self._single = {}
+        self._single: dict[int, tuple[ControlNODE, EnsembleFeatures]] = {}
 
     def _member(self, skill: int):
         """A one-member view (weights sliced) so batch-1 MPC does not pay for the whole ensemble."""

@@ -35,6 +35,8 @@ class _DynamicsField(nn.Module):
 class DynamicNODE(nn.Module):
     """x_{t+1} = ODESolve(f_dyn, [x_t, 0_A], u_t held constant, [0, 1])[:D]."""
 
+    _t01: torch.Tensor
+
     def __init__(self, members: int, state_dim: int, action_dim: int, hidden: int = 320, layers: int = 3,
                  augment: int = 8, solver: SolverConfig | None = None):
         super().__init__()

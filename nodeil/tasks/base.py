@@ -87,8 +87,10 @@ class Task(ABC):
         """The state vector x (state_dim,) read from the simulator, in state_parts order."""
 
     @abstractmethod
-    def goal(self, x: np.ndarray, skill: int) -> np.ndarray:
-        """The goal condition g of ``skill`` given the state(s) x (..., state_dim) -> (..., goal_dim)."""
+    def goal(self, x: Any, skill: int) -> Any:
+        """The goal condition g of ``skill`` given the state(s) x (..., state_dim) -> (..., goal_dim).
+
+        Must be pure slicing/arithmetic so that it works on numpy arrays and torch tensors alike."""
 
     @property
     def goal_dim(self) -> int:
@@ -122,7 +124,7 @@ class Task(ABC):
         """u (8,) -> pd_ee_pose action (7,): position in the robot-root frame, Euler XYZ, gripper."""
         import sapien
 
-        base = env.unwrapped
+        base: Any = env.unwrapped
         p_world = self.denormalize_pos(np.clip(u[:3], -1.0, 1.0))
         q = u[3:7] / max(np.linalg.norm(u[3:7]), 1e-9)
         root = base.agent.robot.pose.sp  # sapien.Pose of the robot root in the world

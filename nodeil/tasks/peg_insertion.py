@@ -135,7 +135,7 @@ class PegInsertion(Task):
             hole[:3], self._aligned("hole_pose", hole[3:]),
         ]).astype(np.float64)
 
-    def goal(self, x: np.ndarray, skill: int) -> np.ndarray:
+    def goal(self, x: Any, skill: int) -> Any:
         part = "hole_pose" if skill >= 2 else "peg_pose"
         return x[..., self.part_slice(part)]
 

@@ -1,0 +1,33 @@
+# Smoke profile: the whole DAG with tiny budgets, for CI and tests (a couple of minutes). Its
+# numbers mean nothing; it proves every stage runs, writes what it declares, and logs to MLflow.
+base: {profile: smoke, seed: 0, tasks: [peg_insertion], n_splits: 2, train_fraction: 0.5, val_fraction: 0.0, torch_threads: 1}
+expert:
+  source: planner
+  check_episodes: 1
+  min_success_rate: 0.3
+  rl: {algo: sac, total_timesteps: 200, control_mode: pd_ee_delta_pose, max_episode_steps: 20, learning_starts: 50}
+demos: {n_demos: 4, max_attempts: 12, max_episode_steps: 600}
+segment: {gripper_settle_tol: 0.0002, distance_threshold: 0.02, min_segment_steps: 2}
+dynamics:
+  hidden: 16
+  layers: 3
+  augment_dim: 2
+  rollout_horizon: 3
+  solver: {method: rk4, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
+  optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
+          weight_decay: 0.0001, batch_size: 4, iterations: 6, grad_clip: 1.0, val_every: 3}
+control:
+  hidden: 16
+  layers: 3
+  augment_dim: 2
+  horizon: 3
+  alpha: 500.0
+  beta: 100.0
+  first_state_weight: 100.0
+  gripper_weight: 50.0
+  action_frame: relative
+  solver: {method: rk4, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
+  optim: {optimizer: rmsprop, lr: 0.0003, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
+          weight_decay: 0.0001, batch_size: 4, iterations: 6, grad_clip: 1.0, val_every: 3}
+evaluate: {methods: [node_il], max_steps_factor: 1.0, video_episodes: 1, workers: 2}
+ablate: {noise_sigmas: [0.2], splits: 2, without_dynamics: true}

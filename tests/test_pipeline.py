@@ -1,0 +1,104 @@
+"""The whole DAG on the smoke profile in a scratch copy of the repo: every stage runs and writes
+what it declares, MLflow holds the runs, reruns are no-ops and deterministic, and editing a
+control param invalidates exactly control and what follows it."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+IGNORE = shutil.ignore_patterns(".venv", "artifacts", "metrics", "mlflow.db", ".git", "cache", "tmp", "reports",
+                                "__pycache__", "*.egg-info", ".pytest_cache", ".mypy_cache", ".ruff_cache", "dvc.lock")
+
+
+def _run(cmd, cwd, env):
+    r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, shell=True)
+    assert r.returncode == 0, f"{cmd} failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+    return r.stdout + r.stderr
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pipeline") / "repo"
+    shutil.copytree(REPO, root, ignore=IGNORE)
+    shutil.copyfile(root / "profiles" / "smoke.yaml", root / "params.yaml")
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}",
+           "MLFLOW_TRACKING_URI": f"sqlite:///{root / 'mlflow.db'}", "MLFLOW_DISABLE_TELEMETRY": "true"}
+    _run("git init -q && git add -A && git -c user.email=t@t -c user.name=t commit -qm init", root, env)
+    out = _run("dvc repro", root, env)
+    return root, env, out
+
+
+def test_every_stage_wrote_its_outputs(repo):
+    root, _, out = repo
+    for stage in ("expert", "demos", "segment", "dynamics", "control", "evaluate", "ablate"):
+        assert f"[{stage}:peg_insertion] wrote" in out
+        assert (root / "metrics" / "peg_insertion" / f"{stage}.json").exists()
+    assert (root / "artifacts/peg_insertion/demos/trajectory.h5").exists()
+    assert (root / "artifacts/peg_insertion/control/control_node.pt").exists()
+    assert list((root / "artifacts/peg_insertion/evaluate").glob("rollout_split0_seed*.mp4"))
+    ev = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())["node_il"]
+    assert ev["n_splits"] == 2 and ev["episodes_per_split"] == 2 and 0 <= ev["success_rate_mean"] <= 1
+    ab = json.loads((root / "metrics/peg_insertion/ablate.json").read_text())
+    assert set(ab) == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
+    t2 = (root / "reports/table2_success.md").read_text()
+    assert "NODE-IL (ours)" in t2 and "0.88 ± 0.02" in t2
+    for f in ("README.md", "table3_translation_error.csv", "table5_ablation.csv", "fig4_errors.png", "fig6_noise.png",
+              "stage_times.md"):
+        assert (root / "reports" / f).exists(), f
+    assert "profile `smoke`" in (root / "reports/README.md").read_text()
+    # no temporary leftovers from the atomic writes
+    assert not [p for p in root.rglob(".*.tmp")]
+
+
+def test_mlflow_has_a_run_per_stage_and_finds_evaluate_runs_by_tag(repo):
+    import mlflow
+
+    root, env, _ = repo
+    client = mlflow.tracking.MlflowClient(env["MLFLOW_TRACKING_URI"])
+    exp = client.get_experiment_by_name("nodeil")
+    runs = client.search_runs([exp.experiment_id], max_results=1000)
+    names = {r.info.run_name for r in runs}
+    for stage in ("expert", "demos", "segment", "dynamics", "control"):
+        assert f"peg_insertion__{stage}" in names
+    assert {"peg_insertion__evaluate__node_il__split0", "peg_insertion__evaluate__node_il__split1", "all__report"} <= names
+    split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0'")
+    assert [r.info.run_name for r in split0] == ["peg_insertion__evaluate__node_il__split0"]
+    r = split0[0]
+    assert {"git_commit", "git_dirty", "params_hash", "dvc_stage"} <= set(r.data.tags)
+    assert "success_rate" in r.data.metrics and "evaluate.workers" in r.data.params
+    dyn = next(x for x in runs if x.info.run_name == "peg_insertion__dynamics")
+    assert len(client.get_metric_history(dyn.info.run_id, "dynamics_val_loss")) >= 2  # a curve, not a point
+    assert "loss.png" in [a.path for a in client.list_artifacts(dyn.info.run_id)]
+
+
+def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo):
+    root, env, _ = repo
+    out = _run("dvc repro", root, env)
+    assert "Running stage" not in out
+    params = (root / "params.yaml").read_text()
+    (root / "params.yaml").write_text(params.replace("first_state_weight: 100.0", "first_state_weight: 50.0"))
+    try:
+        status = _run("dvc status", root, env)
+        assert "control@peg_insertion:" in status and "dynamics@peg_insertion:" not in status, status
+        out = _run("dvc repro", root, env)
+        ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
+        assert ran == {"control@peg_insertion", "evaluate@peg_insertion", "ablate@peg_insertion", "report"}, out
+    finally:
+        (root / "params.yaml").write_text(params)
+        _run("dvc repro", root, env)  # back to the original params (restored from DVC's run cache)
+
+
+def test_rerun_of_evaluate_gives_identical_metrics(repo):
+    root, env, _ = repo
+    path = root / "metrics/peg_insertion/evaluate.json"
+    before = json.loads(path.read_text())
+    _run("dvc repro -f -s evaluate@peg_insertion", root, env)
+    after = json.loads(path.read_text())
+    for k in ("success_rate_mean", "translation_error_m_mean", "rotation_error_deg_mean"):
+        assert after["node_il"][k] == before["node_il"][k]
