@@ -24,7 +24,11 @@ def repo_root() -> Path:
     env = os.environ.get("NODEIL_REPO_ROOT")
     if env:
         return Path(env)
-    here = Path.cwd()
+    here = Path.cwd().resolve()
+    # `dvc exp run --temp/--queue` runs stages in <repo>/.dvc/tmp/exps/<tmpdir>
+    marker = f"{os.sep}.dvc{os.sep}tmp{os.sep}exps{os.sep}"
+    if marker in str(here):
+        return Path(str(here).split(marker)[0])
     try:
         top = subprocess.run(["git", "rev-parse", "--git-common-dir"], capture_output=True, text=True, check=True,
                              cwd=here).stdout.strip()

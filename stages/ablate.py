@@ -13,28 +13,34 @@ from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
-ctx = begin("ablate", ["base", "segment", "control", "evaluate", "ablate"])
-p, task = ctx.params, get_task(ctx.task_name)
-demos, bounds, splits = training_data(ctx, task)
-out = ctx.art("ablate")
-max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
-test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits[: p.ablate.splits]}
-full = {"control": ctx.art("control") / "control_node.pt"}
-variants = [(f"noise_sigma={s:g}", full, s) for s in p.ablate.noise_sigmas]
-if p.ablate.without_dynamics:
-    wo = out / "control_wo_dynamics.pt"
-    fit_control(task, demos, bounds, splits, p.control, None, p.base.seed, wo)
-    variants.insert(0, ("w/o Dynamic-NODE", {"control": wo}, 0.0))
-summary, rows = {}, []
-for name, artifacts, sigma in variants:
-    per_split = evaluate_splits(task.name, "node_il", artifacts, test_seeds, max_steps, p.segment.gripper_settle_tol,
-                                p.segment.distance_threshold, p.evaluate.workers, sigma=sigma, seed=p.base.seed + 1)
-    summary[name] = {**summarize(per_split), "noise_sigma": sigma}
-    rows += [{"variant": name, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]
-    with start_run(task.name, "ablate", ctx.flat, ctx.hash, extra_tags={"variant": name}) as run:
-        run.log_metrics(summary[name])
-episodes_csv = ctx.metrics_path("ablate").with_name("ablate_episodes.csv")
-with atomic_path(episodes_csv) as tmp:
-    pd.DataFrame(rows).to_csv(tmp, index=False)
-write_json(ctx.metrics_path("ablate"), summary)
-ctx.done([episodes_csv, ctx.metrics_path("ablate")])
+
+def main() -> None:
+    ctx = begin("ablate", ["base", "segment", "control", "evaluate", "ablate"])
+    p, task = ctx.params, get_task(ctx.task_name)
+    demos, bounds, splits = training_data(ctx, task)
+    out = ctx.art("ablate")
+    max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
+    test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits[: p.ablate.splits]}
+    full = {"control": ctx.art("control") / "control_node.pt"}
+    variants = [(f"noise_sigma={s:g}", full, s) for s in p.ablate.noise_sigmas]
+    if p.ablate.without_dynamics:
+        wo = out / "control_wo_dynamics.pt"
+        fit_control(task, demos, bounds, splits, p.control, None, p.base.seed, wo)
+        variants.insert(0, ("w/o Dynamic-NODE", {"control": wo}, 0.0))
+    summary, rows = {}, []
+    for name, artifacts, sigma in variants:
+        per_split = evaluate_splits(task.name, "node_il", artifacts, test_seeds, max_steps, p.segment.gripper_settle_tol,
+                                    p.segment.distance_threshold, p.evaluate.workers, sigma=sigma, seed=p.base.seed + 1)
+        summary[name] = {**summarize(per_split), "noise_sigma": sigma}
+        rows += [{"variant": name, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]
+        with start_run(task.name, "ablate", ctx.flat, ctx.hash, extra_tags={"variant": name}) as run:
+            run.log_metrics(summary[name])
+    episodes_csv = ctx.metrics_path("ablate").with_name("ablate_episodes.csv")
+    with atomic_path(episodes_csv) as tmp:
+        pd.DataFrame(rows).to_csv(tmp, index=False)
+    write_json(ctx.metrics_path("ablate"), summary)
+    ctx.done([episodes_csv, ctx.metrics_path("ablate")])
+
+
+if __name__ == "__main__":  # spawned evaluation workers re-import this module
+    main()

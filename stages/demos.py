@@ -7,18 +7,24 @@ from nodeil.stage import begin
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
-ctx = begin("demos", ["base", "expert", "demos"])
-p, task = ctx.params, get_task(ctx.task_name)
-expert = read_json(ctx.art("expert") / "expert.json", "expert summary")
-out = ctx.art("demos")
-with start_run(ctx.task_name, "demos", ctx.flat, ctx.hash) as run:
-    episodes, stats = collect(task, p.expert.source, p.demos.n_demos, p.demos.max_attempts, p.demos.max_episode_steps,
-                              seed_base=1000 + 100_000 * p.base.seed, rl_model_path=ctx.art("expert") / "rl_model.zip",
-                              rl_control_mode=p.expert.rl.control_mode, min_success_rate=p.expert.min_success_rate)
-    save_demos(out, task, episodes, task.env_id, p.demos.max_episode_steps, p.expert.source)
-    stats["mean_length"] = sum(len(e.actions) for e in episodes) / len(episodes)
-    stats["expert_check_success_rate"] = expert["success_rate"]
-    run.log_metrics(stats)
-    write_json(ctx.metrics_path("demos"), stats)
-    run.log_artifact(out / "trajectory.json")
-ctx.done([out, ctx.metrics_path("demos")])
+
+def main() -> None:
+    ctx = begin("demos", ["base", "expert", "demos"])
+    p, task = ctx.params, get_task(ctx.task_name)
+    expert = read_json(ctx.art("expert") / "expert.json", "expert summary")
+    out = ctx.art("demos")
+    with start_run(ctx.task_name, "demos", ctx.flat, ctx.hash) as run:
+        episodes, stats = collect(task, p.expert.source, p.demos.n_demos, p.demos.max_attempts, p.demos.max_episode_steps,
+                                  seed_base=1000 + 100_000 * p.base.seed, rl_model_path=ctx.art("expert") / "rl_model.zip",
+                                  rl_control_mode=p.expert.rl.control_mode, min_success_rate=p.expert.min_success_rate)
+        save_demos(out, task, episodes, task.env_id, p.demos.max_episode_steps, p.expert.source)
+        stats["mean_length"] = sum(len(e.actions) for e in episodes) / len(episodes)
+        stats["expert_check_success_rate"] = expert["success_rate"]
+        run.log_metrics(stats)
+        write_json(ctx.metrics_path("demos"), stats)
+        run.log_artifact(out / "trajectory.json")
+    ctx.done([out, ctx.metrics_path("demos")])
+
+
+if __name__ == "__main__":  # spawned evaluation workers re-import this module
+    main()

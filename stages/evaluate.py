@@ -10,33 +10,39 @@ from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
-ctx = begin("evaluate", ["base", "segment", "evaluate"])
-p, task = ctx.params, get_task(ctx.task_name)
-demos, bounds, splits = training_data(ctx, task)
-out = ctx.art("evaluate")
-artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt"}
-max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
-test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits}
-rows, summary = [], {}
-for method in p.evaluate.methods:
-    per_split = evaluate_splits(task.name, method, artifacts, test_seeds, max_steps, p.segment.gripper_settle_tol,
-                                p.segment.distance_threshold, p.evaluate.workers, seed=p.base.seed)
-    for k, recs in per_split.items():
-        with start_run(task.name, "evaluate", ctx.flat, ctx.hash, method=method, split=k) as run:
-            run.log_metrics(aggregate(recs))
-        rows += [{"method": method, "split": k, **r.to_dict()} for r in recs]
-    summary[method] = summarize(per_split)
-episodes_csv = ctx.metrics_path("evaluate").with_name("evaluate_episodes.csv")
-with atomic_path(episodes_csv) as tmp:
-    pd.DataFrame(rows).to_csv(tmp, index=False)
-videos = []
-if p.evaluate.video_episodes:
-    videos = render_rollout_video(task, p.evaluate.methods[0], artifacts, test_seeds[0][: p.evaluate.video_episodes],
-                                  max_steps, p.segment.gripper_settle_tol, p.segment.distance_threshold, out)
-write_json(ctx.metrics_path("evaluate"), summary)
-with start_run(task.name, "evaluate", ctx.flat, ctx.hash) as run:
-    run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})
-    run.log_artifact(episodes_csv)
-    for v in videos:
-        run.log_artifact(v)
-ctx.done([episodes_csv, ctx.metrics_path("evaluate"), *videos])
+
+def main() -> None:
+    ctx = begin("evaluate", ["base", "segment", "evaluate"])
+    p, task = ctx.params, get_task(ctx.task_name)
+    demos, bounds, splits = training_data(ctx, task)
+    out = ctx.art("evaluate")
+    artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt"}
+    max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
+    test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits}
+    rows, summary = [], {}
+    for method in p.evaluate.methods:
+        per_split = evaluate_splits(task.name, method, artifacts, test_seeds, max_steps, p.segment.gripper_settle_tol,
+                                    p.segment.distance_threshold, p.evaluate.workers, seed=p.base.seed)
+        for k, recs in per_split.items():
+            with start_run(task.name, "evaluate", ctx.flat, ctx.hash, method=method, split=k) as run:
+                run.log_metrics(aggregate(recs))
+            rows += [{"method": method, "split": k, **r.to_dict()} for r in recs]
+        summary[method] = summarize(per_split)
+    episodes_csv = ctx.metrics_path("evaluate").with_name("evaluate_episodes.csv")
+    with atomic_path(episodes_csv) as tmp:
+        pd.DataFrame(rows).to_csv(tmp, index=False)
+    videos = []
+    if p.evaluate.video_episodes:
+        videos = render_rollout_video(task, p.evaluate.methods[0], artifacts, test_seeds[0][: p.evaluate.video_episodes],
+                                      max_steps, p.segment.gripper_settle_tol, p.segment.distance_threshold, out)
+    write_json(ctx.metrics_path("evaluate"), summary)
+    with start_run(task.name, "evaluate", ctx.flat, ctx.hash) as run:
+        run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})
+        run.log_artifact(episodes_csv)
+        for v in videos:
+            run.log_artifact(v)
+    ctx.done([episodes_csv, ctx.metrics_path("evaluate"), *videos])
+
+
+if __name__ == "__main__":  # spawned evaluation workers re-import this module
+    main()

@@ -102,3 +102,30 @@ def test_rerun_of_evaluate_gives_identical_metrics(repo):
     after = json.loads(path.read_text())
     for k in ("success_rate_mean", "translation_error_m_mean", "rotation_error_deg_mean"):
         assert after["node_il"][k] == before["node_il"][k]
+
+
+def test_queued_experiments_land_in_the_repo_store_tagged(repo):
+    """Three `dvc exp run --queue` experiments, two workers: every run lands in <repo>/mlflow.db
+    (the default store, found from inside DVC's temp copies), tagged with its experiment name."""
+    import time
+
+    import mlflow
+
+    root, env, _ = repo
+    env = {k: v for k, v in env.items() if k != "MLFLOW_TRACKING_URI"}  # exercise the default store path
+    _run("git add -A && git -c user.email=t@t -c user.name=t commit -qm lock", root, env)
+    for sigma in (0.05, 0.1, 0.3):
+        _run(f"dvc exp run --queue -n sigma{sigma} -S 'ablate.noise_sigmas=[{sigma}]'", root, env)
+    _run("dvc queue start -j 2", root, env)
+    deadline = time.time() + 900
+    while time.time() < deadline:
+        status = _run("dvc queue status", root, env)
+        if "Queued" not in status and "Running" not in status:
+            break
+        time.sleep(5)
+    assert status.count("Success") == 3, status
+    client = mlflow.tracking.MlflowClient(f"sqlite:///{root / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("nodeil")
+    runs = client.search_runs([exp.experiment_id], "tags.stage = 'ablate'", max_results=1000)
+    tagged = {r.data.tags.get("dvc_exp_name") for r in runs} - {""}
+    assert tagged == {"sigma0.05", "sigma0.1", "sigma0.3"}, tagged

@@ -65,12 +65,12 @@ def rollout(task: Task, env, policy, seed: int, max_steps: int, settle_tol: floa
 
 def evaluate_policy(task: Task, policy, seeds: list[int], max_steps: int, settle_tol: float, threshold: float,
                     noise_sigma: float = 0.0, noise_seed: int = 0, desc: str = "") -> list[EpisodeRecord]:
-    from tqdm import tqdm
+    from nodeil.progress import bar
 
     env = task.make_env(POLICY_CONTROL_MODE, max_steps + 10)
     try:
         return [rollout(task, env, policy, s, max_steps, settle_tol, threshold, noise_sigma, noise_seed + i)
-                for i, s in enumerate(tqdm(seeds, desc=desc, mininterval=2.0, leave=False))]
+                for i, s in enumerate(bar(seeds, desc=desc))]
     finally:
         env.close()
 

@@ -10,9 +10,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from nodeil.experts.recording import POLICY_CONTROL_MODE, Episode, TcpRecorder, replay_tcp_actions
+from nodeil.progress import bar
 from nodeil.tasks.base import Task
 
 
@@ -46,7 +46,7 @@ def collect(task: Task, source: str, n_demos: int, max_attempts: int, max_episod
     kept: list[Episode] = []
     attempts = expert_ok = 0
     t0 = time.perf_counter()
-    bar = tqdm(total=n_demos, desc=f"demos {task.name} ({source})", mininterval=2.0)
+    pbar = bar(total=n_demos, desc=f"demos {task.name} ({source})")
     while len(kept) < n_demos and attempts < max_attempts:
         seed = seed_base + attempts
         attempts += 1
@@ -61,11 +61,11 @@ def collect(task: Task, source: str, n_demos: int, max_attempts: int, max_episod
         ep = replay_tcp_actions(task, replay_env, seed, actions)
         if ep.success:
             kept.append(ep)
-            bar.update(1)
+            pbar.update(1)
         # fail early rather than burn the whole attempt budget on a hopeless expert
         if attempts >= 20 and expert_ok / attempts < min_success_rate:
             break
-    bar.close()
+    pbar.close()
     env.close()
     replay_env.close()
     stats = {"attempts": attempts, "expert_successes": expert_ok, "kept": len(kept),

@@ -10,10 +10,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-from tqdm import tqdm
 
 from nodeil.config import OptimConfig
 from nodeil.io import atomic_path
+from nodeil.progress import bar as progress_bar
 
 
 @dataclass
@@ -77,8 +77,7 @@ def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], 
                     best_state[k] = torch.where(sel, v, best_state[k]).clone()
             best_val = val.clone() if best_val is None else torch.where(improved, val, best_val)
 
-    bar = tqdm(range(start, cfg.iterations), desc=name, initial=start, total=cfg.iterations,
-               mininterval=2.0, leave=False)
+    bar = progress_bar(range(start, cfg.iterations), desc=name, initial=start, total=cfg.iterations)
     for it in bar:
         lr = lr_at(cfg, it)
         for gp in opt.param_groups:
@@ -102,10 +101,10 @@ def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], 
                 raise FloatingPointError(f"[{name}] non-finite validation loss at iteration {it}: {val.tolist()}")
             member_mask_update(val)
             hist.iteration.append(it + 1)
-            hist.train_loss.append(float(losses.mean()))
+            hist.train_loss.append(float(losses.detach().mean()))
             hist.val_loss.append(float(val.mean()))
             hist.lr.append(lr)
-            bar.set_postfix(loss=f"{float(losses.mean()):.4f}", val=f"{float(val.mean()):.4f}")
+            bar.set_postfix(loss=f"{float(losses.detach().mean()):.4f}", val=f"{float(val.mean()):.4f}")
             if ckpt is not None and not last:
                 with atomic_path(ckpt) as tmp:
                     torch.save({"fingerprint": fingerprint, "model": model.state_dict(), "opt": opt.state_dict(),
