@@ -185,6 +185,34 @@ def bench_flops(task, E=3, batch=16, horizon=10):
     return dict(s_per_iter=t, gflops=flops / t / 1e9, matmul_same_shape_gflops=shape_gflops, matmul_2048_gflops=peak)
 
 
+def bench_ensemble(task, E=15, batch=16, horizon=8, hidden=256):
+    """One batched ensemble of E members vs E separate one-member models, same total work."""
+    solver = SETTINGS["rk4 x1, direct (default)"]
+
+    def iteration_time(members, n_models):
+        torch.manual_seed(0)
+        pairs = []
+        for _ in range(n_models):
+            dyn = DynamicNODE(members, task.state_dim, 8, 320, 3, 8, solver)
+            for p in dyn.parameters():
+                p.requires_grad_(False)
+            pairs.append((dyn, ControlNODE(members, task.state_dim, 7, 8, horizon, hidden, 3, 8, solver)))
+        opts = [torch.optim.RMSprop(c.parameters(), lr=1e-4) for _, c in pairs]
+        x0, g = torch.randn(members, batch, task.state_dim), torch.randn(members, batch, 7)
+        ts = []
+        for _ in range(6):
+            t0 = time.perf_counter()
+            for (dyn, ctl), opt in zip(pairs, opts):
+                loss = dyn.rollout(x0, ctl(x0, g)).pow(2).mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+            ts.append(time.perf_counter() - t0)
+        return statistics.median(ts[1:])
+
+    return {"ensemble": iteration_time(E, 1), "separate": iteration_time(1, E)}
+
+
 def bench_mpc(task, data):
     from nodeil.methods.node_il import NodeILPolicy
 
@@ -263,6 +291,14 @@ def main():
     print(f"{f['gflops']:.1f} GFLOP/s achieved; matmul at the same shapes {f['matmul_same_shape_gflops']:.1f} GFLOP/s "
           f"({100 * f['gflops'] / f['matmul_same_shape_gflops']:.0f} %); large 2048^2 matmul {f['matmul_2048_gflops']:.1f} "
           f"GFLOP/s ({100 * f['gflops'] / f['matmul_2048_gflops']:.0f} %)")
+
+    print("\n== 3b. 15 (split, skill) models: one batched ensemble vs 15 separate models (default widths) ==")
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        e = bench_ensemble(task)
+        print(f"{threads} thread(s): ensemble {e['ensemble']:.3f} s/iter, separate {e['separate']:.3f} s/iter "
+              f"-> ensemble is {e['separate'] / e['ensemble']:.2f}x the speed")
+    torch.set_num_threads(1)
 
     print("\n== 4. MPC control-step latency (trained default Control-NODE) ==")
     for k, v in bench_mpc(task, data).items():

@@ -6,8 +6,10 @@ registered env ``NodeilPegInsertionSide-v1`` takes ``peg_half_width`` / ``cleara
 the paper's) and keeps everything else (randomised poses, success rule, dense reward) from
 ManiSkill's task. ``peg_half_width=None`` reproduces ManiSkill's randomised width.
 
-State x (22,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), gripper_opening (1, m),
-peg_pose (7), hole_pose (7). Goal g: peg pose for reach/grasp, hole (goal) pose for insertion.
+State x (28,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_velocity (linear
+3 m/s + angular 3 rad/s, world frame), gripper_opening (1, m), peg_pose (7), hole_pose (7). Goal g:
+peg pose for reach/grasp, hole (goal) pose for insertion. The TCP velocity makes the state Markov:
+without it the expert's next displacement (accelerating or braking) is not a function of x.
 """
 
 from __future__ import annotations
@@ -103,6 +105,7 @@ class PegInsertion(Task):
     high_precision = True
     state_parts = (
         StatePart("tcp_pose", 7, "pose"),
+        StatePart("tcp_velocity", 6, "twist"),
         StatePart("gripper_opening", 1, "scalar"),
         StatePart("peg_pose", 7, "pose"),
         StatePart("hole_pose", 7, "pose"),
@@ -125,12 +128,13 @@ class PegInsertion(Task):
     def state(self, env) -> np.ndarray:
         base = env.unwrapped
         tcp = _np(base.agent.tcp.pose.raw_pose)
+        vel = np.concatenate([_np(base.agent.tcp.linear_velocity), _np(base.agent.tcp.angular_velocity)])
         peg = _np(base.peg.pose.raw_pose)
         hole = _np(base.box_hole_pose.raw_pose)
         qpos = _np(base.agent.robot.get_qpos())
         opening = np.array([qpos[-2] + qpos[-1]])
         return np.concatenate([
-            tcp[:3], self._aligned("tcp_pose", tcp[3:]), opening,
+            tcp[:3], self._aligned("tcp_pose", tcp[3:]), vel, opening,
             peg[:3], self._aligned("peg_pose", peg[3:]),
             hole[:3], self._aligned("hole_pose", hole[3:]),
         ]).astype(np.float64)
