@@ -6,7 +6,7 @@ stages:
   expert:
     foreach: ${base.tasks}
     do:
-      cmd: python stages/expert.py --task ${item}
+      cmd: python -m stages.expert --task ${item}
       deps:
       - stages/expert.py
       - nodeil/experts
@@ -23,7 +23,7 @@ stages:
   demos:
     foreach: ${base.tasks}
     do:
-      cmd: python stages/demos.py --task ${item}
+      cmd: python -m stages.demos --task ${item}
       deps:
       - stages/demos.py
       - nodeil/experts
@@ -42,7 +42,7 @@ stages:
   segment:
     foreach: ${base.tasks}
     do:
-      cmd: python stages/segment.py --task ${item}
+      cmd: python -m stages.segment --task ${item}
       deps:
       - stages/segment.py
       - nodeil/data
@@ -58,7 +58,7 @@ stages:
   dynamics:
     foreach: ${base.tasks}
     do:
-      cmd: python stages/dynamics.py --task ${item}
+      cmd: python -m stages.dynamics --task ${item}
       deps:
       - stages/dynamics.py
       - nodeil/models
@@ -79,7 +79,7 @@ stages:
   control:
     foreach: ${base.tasks}
     do:
-      cmd: python stages/control.py --task ${item}
+      cmd: python -m stages.control --task ${item}
       deps:
       - stages/control.py
       - nodeil/models
@@ -100,7 +100,7 @@ stages:
   evaluate:
     foreach: ${base.tasks}
     do:
-      cmd: python stages/evaluate.py --task ${item}
+      cmd: python -m stages.evaluate --task ${item}
       deps:
       - stages/evaluate.py
       - nodeil/evaluate
@@ -123,7 +123,7 @@ stages:
   ablate:
     foreach: ${base.tasks}
     do:
-      cmd: python stages/ablate.py --task ${item}
+      cmd: python -m stages.ablate --task ${item}
       deps:
       - stages/ablate.py
       - nodeil/evaluate
@@ -145,7 +145,7 @@ stages:
       - metrics/${item}/ablate.json:
           cache: false
   report:
-    cmd: python stages/report.py
+    cmd: python -m stages.report
     deps:
     - stages/report.py
     - nodeil/report

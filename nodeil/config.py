@@ -132,6 +132,7 @@ class EvaluateConfig:
     max_steps_factor: float = _f(1.5, "episode step limit = this x the longest demo", lo=1)
     video_episodes: int = _f(1, "rollout videos rendered per task (split 0's first test episodes)", lo=0)
     workers: int = _f(2, "parallel evaluation processes (one torch thread each)", lo=1)
+    max_tcp_step: float = _f(0.0, "safety clamp: a commanded TCP target at most this far (m) from the current TCP; 0 = off (paper)", lo=0)
 
 
 @dataclass(frozen=True)

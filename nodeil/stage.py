@@ -48,7 +48,7 @@ def begin(stage: str, sections: list[str], argv: list[str] | None = None) -> Sta
     ``sections`` are the params sections the stage reads (what dvc.yaml declares): they are
     logged to MLflow and hashed into the run's ``params_hash`` tag.
     """
-    ap = argparse.ArgumentParser(prog=f"stages/{stage}.py")
+    ap = argparse.ArgumentParser(prog=f"python -m stages.{stage}")
     ap.add_argument("--task", required=stage != "report")
     ap.add_argument("--params", default="params.yaml")
     args = ap.parse_args(argv)

@@ -15,8 +15,8 @@ expert:
   min_success_rate: 0.3
   rl: {algo: sac, total_timesteps: 20000, control_mode: pd_ee_delta_pose, max_episode_steps: 100, learning_starts: 1000}
 demos:
-  n_demos: 30            # paper: 100
-  max_attempts: 90
+  n_demos: 40            # paper: 100
+  max_attempts: 120
   max_episode_steps: 600
 segment:
   gripper_settle_tol: 0.0002
@@ -48,6 +48,7 @@ evaluate:
   max_steps_factor: 1.5
   video_episodes: 1
   workers: 2
+  max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
 ablate:
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5
   splits: 5

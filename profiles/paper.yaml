@@ -47,6 +47,7 @@ evaluate:
   max_steps_factor: 1.5
   video_episodes: 1
   workers: 2
+  max_tcp_step: 0.0
 ablate:
   noise_sigmas: [0.1, 0.2, 0.3, 0.4, 0.5]
   splits: 5

@@ -30,7 +30,8 @@ def main() -> None:
     summary, rows = {}, []
     for name, artifacts, sigma in variants:
         per_split = evaluate_splits(task.name, "node_il", artifacts, test_seeds, max_steps, p.segment.gripper_settle_tol,
-                                    p.segment.distance_threshold, p.evaluate.workers, sigma=sigma, seed=p.base.seed + 1)
+                                    p.segment.distance_threshold, p.evaluate.workers, sigma=sigma, seed=p.base.seed + 1,
+                                    max_tcp_step=p.evaluate.max_tcp_step)
         summary[name] = {**summarize(per_split), "noise_sigma": sigma}
         rows += [{"variant": name, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]
         with start_run(task.name, "ablate", ctx.flat, ctx.hash, extra_tags={"variant": name}) as run:

@@ -22,7 +22,8 @@ def main() -> None:
     rows, summary = [], {}
     for method in p.evaluate.methods:
         per_split = evaluate_splits(task.name, method, artifacts, test_seeds, max_steps, p.segment.gripper_settle_tol,
-                                    p.segment.distance_threshold, p.evaluate.workers, seed=p.base.seed)
+                                    p.segment.distance_threshold, p.evaluate.workers, seed=p.base.seed,
+                                    max_tcp_step=p.evaluate.max_tcp_step)
         for k, recs in per_split.items():
             with start_run(task.name, "evaluate", ctx.flat, ctx.hash, method=method, split=k) as run:
                 run.log_metrics(aggregate(recs))
@@ -34,7 +35,8 @@ def main() -> None:
     videos = []
     if p.evaluate.video_episodes:
         videos = render_rollout_video(task, p.evaluate.methods[0], artifacts, test_seeds[0][: p.evaluate.video_episodes],
-                                      max_steps, p.segment.gripper_settle_tol, p.segment.distance_threshold, out)
+                                      max_steps, p.segment.gripper_settle_tol, p.segment.distance_threshold, out,
+                                      p.evaluate.max_tcp_step)
     write_json(ctx.metrics_path("evaluate"), summary)
     with start_run(task.name, "evaluate", ctx.flat, ctx.hash) as run:
         run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})

@@ -87,7 +87,7 @@ def test_stage_exits_before_any_work_on_bad_params(tmp_path, base):
 
     bad = tmp_path / "params.yaml"
     bad.write_text(yaml.safe_dump(_mutate(base, "control.optim.iterations", -1)))
-    r = subprocess.run([sys.executable, "stages/control.py", "--task", "peg_insertion", "--params", str(bad)],
+    r = subprocess.run([sys.executable, "-m", "stages.control", "--task", "peg_insertion", "--params", str(bad)],
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert "control.optim.iterations: -1 is out of range" in r.stderr

@@ -45,7 +45,7 @@ def test_every_stage_wrote_its_outputs(repo):
     ev = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())["node_il"]
     assert ev["n_splits"] == 2 and ev["episodes_per_split"] == 2 and 0 <= ev["success_rate_mean"] <= 1
     ab = json.loads((root / "metrics/peg_insertion/ablate.json").read_text())
-    assert set(ab) == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
+    assert set(ab) - {"wall_seconds"} == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
     t2 = (root / "reports/table2_success.md").read_text()
     assert "NODE-IL (ours)" in t2 and "0.88 ± 0.02" in t2
     for f in ("README.md", "table3_translation_error.csv", "table5_ablation.csv", "fig4_errors.png", "fig6_noise.png",

@@ -58,12 +58,15 @@ class MemberStats:
     std_g: np.ndarray
 
     @staticmethod
-    def fit(task: Task, skill: int, states: np.ndarray, actions: np.ndarray, relative: bool) -> MemberStats:
-        """states (n, D) at which actions (n, 8) were taken."""
+    def fit(task: Task, skill: int, states: np.ndarray, actions: np.ndarray, relative: bool,
+            plan_offsets: np.ndarray | None = None) -> MemberStats:
+        """states (n, D) at which actions (n, 8) were taken; plan_offsets (m, 8): the control
+        targets u_{t+k} - off(x_t) over a planning horizon (defaults to k = 0 only). Without the
+        horizon, the per-step displacement's tiny std would make a 10-step plan's targets huge."""
         g = task.goal(states, skill)
         mx, sx = _stats(states)
         mu, su = _stats(actions)
-        md, sd = _stats(actions - action_offset(task, states, relative))
+        md, sd = _stats(actions - action_offset(task, states, relative) if plan_offsets is None else plan_offsets)
         mg, sg = _stats(g - goal_offset(task, states, g.shape[-1], relative))
         # psi is already a +-1 flag and is constant within most skills: standardising it by a
         # floored std would turn a switch into a +-200 target; keep it as is

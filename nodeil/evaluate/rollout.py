@@ -33,8 +33,23 @@ class EpisodeRecord:
         return asdict(self)
 
 
+def clamp_tcp_target(task: Task, x: np.ndarray, u: np.ndarray, max_step: float) -> np.ndarray:
+    """Limit the commanded TCP position to ``max_step`` metres from the current TCP (0 = off)."""
+    if max_step <= 0:
+        return u
+    tcp = x[task.part_slice("tcp_pose")][:3]
+    delta = task.denormalize_pos(u[:3]) - tcp
+    n = float(np.linalg.norm(delta))
+    if n <= max_step:
+        return u
+    out = u.copy()
+    out[:3] = task.normalize_pos(tcp + delta * (max_step / n))
+    return out
+
+
 def rollout(task: Task, env, policy, seed: int, max_steps: int, settle_tol: float, threshold: float,
-            noise_sigma: float = 0.0, noise_seed: int = 0, frames: list | None = None) -> EpisodeRecord:
+            noise_sigma: float = 0.0, noise_seed: int = 0, frames: list | None = None,
+            max_tcp_step: float = 0.0) -> EpisodeRecord:
     env.reset(seed=seed)
     rng = np.random.default_rng(noise_seed)
     tracker = SkillTracker(task, settle_tol, threshold)
@@ -50,7 +65,7 @@ def rollout(task: Task, env, policy, seed: int, max_steps: int, settle_tol: floa
         if new_skill != skill:  # hand over within the same step, as the demos' labels do
             u = policy.act(obs, new_skill)
         plan_s += time.perf_counter() - t0
-        env.step(task.env_action(env, u))
+        env.step(task.env_action(env, clamp_tcp_target(task, x, u, max_tcp_step)))
         if frames is not None:
             img = env.render()
             img = img.cpu().numpy() if hasattr(img, "cpu") else np.asarray(img)
@@ -64,12 +79,14 @@ def rollout(task: Task, env, policy, seed: int, max_steps: int, settle_tol: floa
 
 
 def evaluate_policy(task: Task, policy, seeds: list[int], max_steps: int, settle_tol: float, threshold: float,
-                    noise_sigma: float = 0.0, noise_seed: int = 0, desc: str = "") -> list[EpisodeRecord]:
+                    noise_sigma: float = 0.0, noise_seed: int = 0, desc: str = "",
+                    max_tcp_step: float = 0.0) -> list[EpisodeRecord]:
     from nodeil.progress import bar
 
     env = task.make_env(POLICY_CONTROL_MODE, max_steps + 10)
     try:
-        return [rollout(task, env, policy, s, max_steps, settle_tol, threshold, noise_sigma, noise_seed + i)
+        return [rollout(task, env, policy, s, max_steps, settle_tol, threshold, noise_sigma, noise_seed + i,
+                        max_tcp_step=max_tcp_step)
                 for i, s in enumerate(bar(seeds, desc=desc))]
     finally:
         env.close()

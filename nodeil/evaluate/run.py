@@ -12,7 +12,7 @@ from nodeil.evaluate.rollout import EpisodeRecord, evaluate_policy
 
 
 def _one_split(args) -> tuple[int, list[dict]]:
-    task_name, method, artifacts, split, seeds, max_steps, settle_tol, threshold, sigma, noise_seed = args
+    task_name, method, artifacts, split, seeds, max_steps, settle_tol, threshold, sigma, noise_seed, max_step = args
     import torch
 
     torch.set_num_threads(1)
@@ -23,15 +23,15 @@ def _one_split(args) -> tuple[int, list[dict]]:
     task = get_task(task_name)
     policy = load_policy(method, {k: Path(v) for k, v in artifacts.items()}, task, split)
     recs = evaluate_policy(task, policy, seeds, max_steps, settle_tol, threshold, sigma, noise_seed,
-                           desc=f"{method} split{split} σ={sigma}")
+                           desc=f"{method} split{split} σ={sigma}", max_tcp_step=max_step)
     return split, [r.to_dict() for r in recs]
 
 
 def evaluate_splits(task_name: str, method: str, artifacts: dict[str, Path], test_seeds: dict[int, list[int]],
                     max_steps: int, settle_tol: float, threshold: float, workers: int, sigma: float = 0.0,
-                    seed: int = 0) -> dict[int, list[EpisodeRecord]]:
+                    seed: int = 0, max_tcp_step: float = 0.0) -> dict[int, list[EpisodeRecord]]:
     jobs = [(task_name, method, {k: str(v) for k, v in artifacts.items()}, k, seeds, max_steps, settle_tol, threshold,
-             sigma, seed * 1000 + k) for k, seeds in sorted(test_seeds.items())]
+             sigma, seed * 1000 + k, max_tcp_step) for k, seeds in sorted(test_seeds.items())]
     if workers <= 1 or len(jobs) == 1:
         results = [_one_split(j) for j in jobs]
     else:

@@ -12,7 +12,7 @@ from nodeil.io import atomic_path
 
 
 def render_rollout_video(task, method: str, artifacts: dict, seeds: list[int], max_steps: int, settle_tol: float,
-                         threshold: float, out_dir: Path) -> list[Path]:
+                         threshold: float, out_dir: Path, max_tcp_step: float = 0.0) -> list[Path]:
     import imageio.v2 as imageio
 
     from nodeil.methods import load_policy
@@ -23,7 +23,8 @@ def render_rollout_video(task, method: str, artifacts: dict, seeds: list[int], m
     try:
         for seed in seeds:
             frames: list = []
-            rec = rollout(task, env, policy, seed, max_steps, settle_tol, threshold, frames=frames)
+            rec = rollout(task, env, policy, seed, max_steps, settle_tol, threshold, frames=frames,
+                          max_tcp_step=max_tcp_step)
             path = out_dir / f"rollout_split0_seed{seed}.mp4"
             with atomic_path(path) as tmp:
                 imageio.mimwrite(tmp, [np.asarray(f, dtype=np.uint8) for f in frames], fps=20, format="FFMPEG")

@@ -33,15 +33,22 @@ def members_of(n_splits: int, n_skills: int) -> list[tuple[int, int]]:
     return [(s, k) for s in range(n_splits) for k in range(n_skills)]
 
 
-def _member_stats(task: Task, demos: list[Demo], bounds, splits, members, relative: bool) -> list[MemberStats]:
+def _member_stats(task: Task, demos: list[Demo], bounds, splits, members, relative: bool,
+                  horizon: int = 1) -> list[MemberStats]:
+    from nodeil.data.features import action_offset
+
     out = []
     for split, skill in members:
-        xs, us = [], []
+        xs, us, ds = [], [], []
         for i in splits[split]["train"]:
             a, b = bounds[i][skill]
-            xs.append(demos[i].states[a:b])
-            us.append(demos[i].actions[a:b])
-        out.append(MemberStats.fit(task, skill, np.concatenate(xs), np.concatenate(us), relative))
+            d = demos[i]
+            xs.append(d.states[a:b])
+            us.append(d.actions[a:b])
+            T = len(d.actions)
+            for k in range(horizon):  # plan targets u_{t+k} relative to the planning state x_t
+                ds.append(d.actions[np.minimum(np.arange(a, b) + k, T - 1)] - action_offset(task, d.states[a:b], relative))
+        out.append(MemberStats.fit(task, skill, np.concatenate(xs), np.concatenate(us), relative, np.concatenate(ds)))
     return out
 
 
@@ -133,16 +140,28 @@ def dynamics_errors(model: DynamicNODE, feat: EnsembleFeatures, batch, task: Tas
     }
 
 
-def load_dynamics(path: Path, task: Task) -> tuple[DynamicNODE, EnsembleFeatures, dict]:
+def load_dynamics(path: Path, task: Task, members: list[tuple[int, int]] | None = None
+                  ) -> tuple[DynamicNODE, EnsembleFeatures, dict]:
+    """Load the ensemble, or only the given (split, skill) members of it."""
     ck = load_checkpoint(path, "dynamic_node")
     if ck.get("task") != task.name or ck.get("state_dim") != task.state_dim:
         raise CheckpointError(f"checkpoint {path} is for task {ck.get('task')!r} with state_dim "
                               f"{ck.get('state_dim')}, not {task.name!r} ({task.state_dim})")
     cfg = ck["config"]
     solver = SolverConfig(**cfg["solver"])
-    model = DynamicNODE(len(ck["members"]), task.state_dim, ACTION_DIM, cfg["hidden"], cfg["layers"], cfg["augment_dim"], solver)
+    stored = [tuple(m) for m in ck["members"]]
+    model = DynamicNODE(len(stored), task.state_dim, ACTION_DIM, cfg["hidden"], cfg["layers"], cfg["augment_dim"], solver)
     _restore(model, ck, path)
     stats = [MemberStats.from_dict(d) for d in ck["stats"]]
+    if members is not None and list(members) != stored:
+        missing = [m for m in members if m not in stored]
+        if missing:
+            raise CheckpointError(f"{path} has no Dynamic-NODE for (split, skill) {missing}; rerun the dynamics stage")
+        idx = [stored.index(m) for m in members]
+        sub = DynamicNODE(len(idx), task.state_dim, ACTION_DIM, cfg["hidden"], cfg["layers"], cfg["augment_dim"], solver)
+        sub.load_state_dict({k: (v[idx] if k.startswith("field.") else v) for k, v in model.state_dict().items()})
+        model, stats = sub, [stats[i] for i in idx]
+        ck = {**ck, "members": list(members)}
     return model, EnsembleFeatures(task, stats, ck["relative"]), ck
 
 
@@ -154,16 +173,17 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     torch.manual_seed(seed)
     relative = cfg.action_frame == "relative"
     members = members_of(len(splits), len(task.skills))
+    # control-output statistics span the planning horizon; the rest equals what the dynamics saw
+    feat = EnsembleFeatures(task, _member_stats(task, demos, bounds, splits, members, relative, cfg.horizon), relative)
+    dyn = None
     if dynamics_path is not None:
-        dyn, feat, dck = load_dynamics(dynamics_path, task)
-        if [tuple(m) for m in dck["members"]] != members or dck["relative"] != relative:
-            raise CheckpointError(f"{dynamics_path}: its members/action frame do not match this control config; "
-                                  f"rerun the dynamics stage")
+        dyn, dfeat, dck = load_dynamics(dynamics_path, task, members)
+        if dck["relative"] != relative or not (torch.allclose(dfeat.mean_x, feat.mean_x)
+                                               and torch.allclose(dfeat.std_u, feat.std_u)):
+            raise CheckpointError(f"{dynamics_path} was trained on other demos, splits or action frame than this "
+                                  f"control stage; rerun the dynamics stage")
         for p in dyn.parameters():
             p.requires_grad_(False)
-    else:
-        dyn = None
-        feat = EnsembleFeatures(task, _member_stats(task, demos, bounds, splits, members, relative), relative)
     model = build_control(task, len(members), cfg)
     N = cfg.horizon
     train = _windows(demos, bounds, splits, members, N, "hold", "train")

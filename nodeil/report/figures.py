@@ -37,7 +37,7 @@ def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path
     fig, ax = plt.subplots(figsize=(5, 3.6))
     for task, ab in ablate.items():
         pts = sorted((v["noise_sigma"], v["success_rate_mean"], v["success_rate_std"]) for k, v in ab.items()
-                     if k.startswith("noise"))
+                     if k.startswith("noise") and isinstance(v, dict))
         if task in base:
             pts = [(0.0, base[task]["success_rate_mean"], base[task]["success_rate_std"])] + pts
         if pts:

@@ -44,7 +44,8 @@ def _write(df: pd.DataFrame, out_dir: Path, name: str, title: str, note: str) ->
 
 def table_rows(metrics: dict, key: str, paper_key: str, tasks: list[str], digits: int) -> pd.DataFrame:
     paper = paper_tables()[paper_key]
-    methods = sorted({m for t in tasks for m in metrics.get(t, {}).get("evaluate", {})} | {"node_il"},
+    methods = sorted({m for t in tasks for m, v in metrics.get(t, {}).get("evaluate", {}).items() if isinstance(v, dict)}
+                     | {"node_il"},
                      key=lambda m: list(METHOD_LABELS).index(m) if m in METHOD_LABELS else 99)
     rows = []
     for m in methods:
@@ -68,7 +69,7 @@ def ablation_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
         ab = metrics.get(t, {}).get("ablate", {})
         variants = ([("NODE-IL", ev, "NODE-IL")] if ev else []) + [
             (name, v, "w/o Dynamic-NODE" if name.startswith("w/o") else f"noise sigma={v['noise_sigma']:g}")
-            for name, v in ab.items()]
+            for name, v in ab.items() if isinstance(v, dict)]
         for name, v, pkey in variants:
             pv = (paper.get(pkey) or {}).get(t)
             rows.append({"Task": TASK_LABELS.get(t, t), "Method": name,
