@@ -28,7 +28,10 @@ def repo(tmp_path_factory):
     shutil.copytree(REPO, root, ignore=IGNORE)
     shutil.copyfile(root / "profiles" / "smoke.yaml", root / "params.yaml")
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}",
-           "MLFLOW_TRACKING_URI": f"sqlite:///{root / 'mlflow.db'}", "MLFLOW_DISABLE_TELEMETRY": "true"}
+           "MLFLOW_TRACKING_URI": f"sqlite:///{root / 'mlflow.db'}", "MLFLOW_DISABLE_TELEMETRY": "true",
+           # dvc exp commits experiments: give git an identity even on a machine without one
+           "GIT_AUTHOR_NAME": "nodeil-test", "GIT_AUTHOR_EMAIL": "test@localhost",
+           "GIT_COMMITTER_NAME": "nodeil-test", "GIT_COMMITTER_EMAIL": "test@localhost"}
     _run("git init -q && git add -A && git -c user.email=t@t -c user.name=t commit -qm init", root, env)
     out = _run("dvc repro", root, env)
     return root, env, out
