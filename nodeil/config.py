@@ -120,6 +120,9 @@ class ControlConfig:
     alpha: float = _f(500.0, "weight of the state-sequence MSE (paper: 500)", lo=0)
     beta: float = _f(100.0, "weight of the terminal-state MSE (paper: 100)", lo=0)
     first_state_weight: float = _f(0.0, "extra weight on x_1 (the state the MPC's applied action reaches); 0 = paper", lo=0)
+    hidden_state_parts: list[str] = _f([], "state parts the Control-NODE does not see (fed as their training mean); the Dynamic-NODE still rolls out the full state. [] = paper")
+    input_noise: float = _f(0.0, "std of Gaussian noise added to the planning state x_0 during training (standardised units; targets unchanged); 0 = paper", lo=0)
+    action_weight: float = _f(0.0, "weight of an MSE between the plan's pose targets and the demonstrated ones (standardised); 0 = paper", lo=0)
     gripper_weight: float = _f(0.0, "weight of an MSE on the predicted gripper command psi against the demos' (0 = paper: states only)", lo=0)
     action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning state's TCP, goal relative to the TCP")
     solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
@@ -132,6 +135,8 @@ class EvaluateConfig:
     max_steps_factor: float = _f(1.5, "episode step limit = this x the longest demo", lo=1)
     video_episodes: int = _f(1, "rollout videos rendered per task (split 0's first test episodes)", lo=0)
     workers: int = _f(2, "parallel evaluation processes (one torch thread each)", lo=1)
+    switch_signal: Literal["first_action", "plan_majority"] = _f("first_action", "reach hands over to grasp when u_0 closes the gripper (first_action, paper) or when most of the plan's N commands close it (plan_majority: u_0's close is a 1-step event the regression blurs)")
+    switch_patience: int = _f(1, "closed-gripper commands in a row before the policy hands reach over to grasp (1 = paper's rule)", lo=1)
     max_tcp_step: float = _f(0.0, "safety clamp: a commanded TCP target at most this far (m) from the current TCP; 0 = off (paper)", lo=0)
 
 

@@ -38,16 +38,21 @@ control:
   alpha: 500.0           # paper
   beta: 100.0            # paper
   first_state_weight: 100.0   # paper: 0
+  hidden_state_parts: [tcp_velocity]  # paper: [] (the policy sees the whole state)
+  input_noise: 0.3            # paper: 0
+  action_weight: 100.0        # paper: 0 (states only)
   gripper_weight: 50.0        # paper: 0 (states only)
   action_frame: relative      # paper: absolute
   solver: {method: rk4, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
-  optim: {optimizer: rmsprop, lr: 0.0003, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
+  optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 16, iterations: 800, grad_clip: 1.0, val_every: 50}
 evaluate:
   methods: [node_il]
   max_steps_factor: 1.5
   video_episodes: 1
   workers: 2
+  switch_signal: plan_majority   # paper: first_action
+  switch_patience: 1
   max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
 ablate:
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5

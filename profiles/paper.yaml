@@ -37,6 +37,9 @@ control:
   alpha: 500.0           # paper
   beta: 100.0            # paper
   first_state_weight: 0.0
+  hidden_state_parts: []
+  input_noise: 0.0
+  action_weight: 0.0
   gripper_weight: 0.0
   action_frame: absolute
   solver: {method: dopri5, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: true, max_num_steps: 2000}
@@ -47,6 +50,8 @@ evaluate:
   max_steps_factor: 1.5
   video_episodes: 1
   workers: 2
+  switch_signal: first_action
+  switch_patience: 1
   max_tcp_step: 0.0
 ablate:
   noise_sigmas: [0.1, 0.2, 0.3, 0.4, 0.5]

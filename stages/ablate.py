@@ -6,6 +6,7 @@ compares the predicted action sequence with the demonstrated one (no dynamics mo
 
 import pandas as pd
 
+from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.evaluate.run import evaluate_splits, summarize
 from nodeil.io import atomic_path, write_json
 from nodeil.methods.node_il import fit_control
@@ -21,6 +22,7 @@ def main() -> None:
     out = ctx.art("ablate")
     max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits[: p.ablate.splits]}
+    opts = RolloutOptions.from_params(p, max_steps)
     full = {"control": ctx.art("control") / "control_node.pt"}
     variants = [(f"noise_sigma={s:g}", full, s) for s in p.ablate.noise_sigmas]
     if p.ablate.without_dynamics:
@@ -29,9 +31,8 @@ def main() -> None:
         variants.insert(0, ("w/o Dynamic-NODE", {"control": wo}, 0.0))
     summary, rows = {}, []
     for name, artifacts, sigma in variants:
-        per_split = evaluate_splits(task.name, "node_il", artifacts, test_seeds, max_steps, p.segment.gripper_settle_tol,
-                                    p.segment.distance_threshold, p.evaluate.workers, sigma=sigma, seed=p.base.seed + 1,
-                                    max_tcp_step=p.evaluate.max_tcp_step)
+        per_split = evaluate_splits(task.name, "node_il", artifacts, test_seeds, opts, p.evaluate.workers, sigma=sigma,
+                                    seed=p.base.seed + 1)
         summary[name] = {**summarize(per_split), "noise_sigma": sigma}
         rows += [{"variant": name, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]
         with start_run(task.name, "ablate", ctx.flat, ctx.hash, extra_tags={"variant": name}) as run:

@@ -2,7 +2,7 @@
 
 import pandas as pd
 
-from nodeil.evaluate.rollout import aggregate
+from nodeil.evaluate.rollout import RolloutOptions, aggregate
 from nodeil.evaluate.run import evaluate_splits, summarize
 from nodeil.evaluate.video import render_rollout_video
 from nodeil.io import atomic_path, write_json
@@ -19,11 +19,10 @@ def main() -> None:
     artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt"}
     max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits}
+    opts = RolloutOptions.from_params(p, max_steps)
     rows, summary = [], {}
     for method in p.evaluate.methods:
-        per_split = evaluate_splits(task.name, method, artifacts, test_seeds, max_steps, p.segment.gripper_settle_tol,
-                                    p.segment.distance_threshold, p.evaluate.workers, seed=p.base.seed,
-                                    max_tcp_step=p.evaluate.max_tcp_step)
+        per_split = evaluate_splits(task.name, method, artifacts, test_seeds, opts, p.evaluate.workers, seed=p.base.seed)
         for k, recs in per_split.items():
             with start_run(task.name, "evaluate", ctx.flat, ctx.hash, method=method, split=k) as run:
                 run.log_metrics(aggregate(recs))
@@ -35,8 +34,7 @@ def main() -> None:
     videos = []
     if p.evaluate.video_episodes:
         videos = render_rollout_video(task, p.evaluate.methods[0], artifacts, test_seeds[0][: p.evaluate.video_episodes],
-                                      max_steps, p.segment.gripper_settle_tol, p.segment.distance_threshold, out,
-                                      p.evaluate.max_tcp_step)
+                                      opts, out)
     write_json(ctx.metrics_path("evaluate"), summary)
     with start_run(task.name, "evaluate", ctx.flat, ctx.hash) as run:
         run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})

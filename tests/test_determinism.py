@@ -53,7 +53,7 @@ def test_policy_single_member_view_equals_the_ensemble(tmp_path, peg):
         xt = torch.tensor(x, dtype=torch.float32).expand(pol.model.encode.weight.shape[0], 1, -1).contiguous()
         g = torch.stack([peg.goal(xt[i], skill) for i in range(xt.shape[0])])
         with torch.no_grad():
-            cf = pol.model(pol.feat.state(xt), pol.feat.goal(g, xt), steps=1)
+            cf = pol.model(pol.feat.state(xt) * pol.mask, pol.feat.goal(g, xt), steps=1)
             full = pol.feat.control_to_action(cf, xt)[e, 0, 0].double().numpy()
         np.testing.assert_allclose(pol.act(x, skill), full, rtol=1e-5, atol=1e-6)
 
@@ -69,3 +69,23 @@ def test_nan_loss_stops_training_with_a_clear_message(tmp_path, peg):
     with pytest.raises(FloatingPointError, match=r"\[dynamics\] non-finite"):
         fit_dynamics(peg, demos, bounds, splits, cfg, True, 0, tmp_path / "d.pt")
     assert not (tmp_path / "d.pt").exists()
+
+
+def test_hidden_state_parts_do_not_reach_the_policy_and_plan_starts_with_act(tmp_path, peg):
+    demos, bounds, splits = _demos(peg)
+    opt = OptimConfig(iterations=4, val_every=2, batch_size=4)
+    dcfg = DynamicsConfig(hidden=16, augment_dim=2, rollout_horizon=3, optim=opt)
+    ccfg = ControlConfig(hidden=16, augment_dim=2, horizon=3, optim=opt, hidden_state_parts=["tcp_velocity"])
+    fit_dynamics(peg, demos, bounds, splits, dcfg, True, 0, tmp_path / "d.pt")
+    fit_control(peg, demos, bounds, splits, ccfg, tmp_path / "d.pt", 0, tmp_path / "c.pt")
+    pol = NodeILPolicy(peg, tmp_path / "c.pt", split=0)
+    x = demos[0].states[2].copy()
+    x2 = x.copy()
+    x2[peg.part_slice("tcp_velocity")] += 0.5
+    np.testing.assert_array_equal(pol.act(x, 0), pol.act(x2, 0))
+    x3 = x.copy()
+    x3[peg.part_slice("peg_pose")][:3] += 0.05  # a visible part does change the action
+    assert not np.array_equal(pol.act(x, 0), pol.act(x3, 0))
+    plan = pol.plan(x, 1)
+    assert plan.shape == (3, 8)
+    np.testing.assert_allclose(plan[0], pol.act(x, 1), rtol=1e-5, atol=1e-6)

@@ -16,12 +16,13 @@ def _trajectory(peg, opening, psi):
 
 
 def test_gripper_rule_on_a_constructed_trajectory(peg):
-    # 5 open steps, then the command closes; the fingers close over 3 steps, then rest for 4 steps
+    # 5 open steps, then the command closes (step 5, the reach's last); the fingers close over
+    # steps 6-8 and rest from step 9 on
     psi = [1] * 5 + [-1] * 7
     opening = [0.08] * 6 + [0.06, 0.04, 0.0251, 0.025, 0.025, 0.025, 0.025]
     states, actions = _trajectory(peg, opening, psi)
     bounds = segment_demo(peg, states, actions, settle_tol=2e-4, threshold=0.02)
-    assert bounds == [(0, 5), (5, 9), (9, 12)]
+    assert bounds == [(0, 6), (6, 9), (9, 12)]
 
 
 def test_missing_skill_is_an_error(peg):
@@ -35,7 +36,10 @@ def test_online_tracker_matches_offline_labels(peg):
     opening = [0.08] * 5 + [0.05, 0.03, 0.03, 0.03, 0.03, 0.03]
     states, actions = _trajectory(peg, opening, psi)
     tracker = SkillTracker(peg, 2e-4, 0.02)
-    online = [tracker.update(states[t], psi[t]) for t in range(len(psi))]
+    online = []
+    for t in range(len(psi)):
+        online.append(tracker.observe(states[t]))
+        tracker.commanded(psi[t])
     bounds = segment_demo(peg, states, actions, 2e-4, 0.02)
     offline = [k for k, (a, b) in enumerate(bounds) for _ in range(a, b)]
     assert online == offline

@@ -1,8 +1,9 @@
 """Skill decoupling (paper Sec. IV-B): one rule applied offline to demos and online during MPC.
 
-* ``gripper`` rule (tasks with grasping): skill 0 (reach) lasts until the gripper command first
-  switches to closed (psi = -1); skill 1 (grasp) lasts while the fingers are still closing
-  (opening changes by more than ``settle_tol`` per step); the rest is skill 2 (reach target).
+* ``gripper`` rule (tasks with grasping): skill 0 (reach) lasts up to and including the step
+  whose gripper command first switches to closed (psi = -1); skill 1 (grasp) lasts while the
+  fingers are still closing (opening changes by more than ``settle_tol`` per step); the rest is
+  skill 2 (reach target).
 * ``distance`` rule (tasks without grasping): skill k ends once the TCP is within ``threshold``
   of skill k's target position (``task.goal(x, k)[:3]``).
 
@@ -21,20 +22,29 @@ from nodeil.tasks.base import Task
 
 @dataclass
 class SkillTracker:
+    """The segmentation rule as a state machine, stepped identically over demos and rollouts.
+
+    Per step t: ``observe(x_t)`` applies the state-based transitions and returns the skill of
+    step t; the skill's action is chosen; ``commanded(psi_t)`` applies the action-based
+    transition, effective from step t + 1. So the step whose command first closes the gripper is
+    the reach skill's last step: the reach policy itself learns when to close (a label on its
+    own first action), instead of that moment belonging to the grasp skill it cannot see.
+    """
+
     task: Task
     settle_tol: float
     threshold: float
+    #: online: consecutive closed-gripper commands before reach hands over (1 = the demos' rule)
+    patience: int = 1
     skill: int = 0
     _prev_opening: float | None = None
+    _closed_count: int = 0
 
-    def update(self, x: np.ndarray, psi_cmd: float | None) -> int:
-        """Advance on the state x_t (and the gripper command about to be applied); return the skill."""
+    def observe(self, x: np.ndarray) -> int:
         n = len(self.task.skills)
         if self.task.segmentation_rule == "gripper":
             opening = float(x[self.task.part_slice("gripper_opening")][0])
-            if self.skill == 0 and psi_cmd is not None and psi_cmd < 0:
-                self.skill = 1
-            elif self.skill == 1 and self._prev_opening is not None and abs(opening - self._prev_opening) < self.settle_tol:
+            if self.skill == 1 and self._prev_opening is not None and abs(opening - self._prev_opening) < self.settle_tol:
                 self.skill = 2
             self._prev_opening = opening
         else:
@@ -45,18 +55,23 @@ class SkillTracker:
                 self.skill += 1
         return min(self.skill, n - 1)
 
+    def commanded(self, psi: float) -> None:
+        if self.task.segmentation_rule != "gripper":
+            return
+        self._closed_count = self._closed_count + 1 if psi < 0 else 0
+        if self.skill == 0 and self._closed_count >= self.patience:
+            self.skill = 1
+            self._prev_opening = None  # the grasp lasts at least until the fingers are seen moving
+
 
 def segment_demo(task: Task, states: np.ndarray, actions: np.ndarray, settle_tol: float, threshold: float,
                  min_steps: int = 2) -> list[tuple[int, int]]:
-    """Skill boundaries of one demo: [(start, end)] per skill, step indices [start, end) into actions.
-
-    For the gripper rule the skill of step t is decided by the command at t (the step the switch
-    happens belongs to the grasp). The state at ``end`` is the skill's last state.
-    """
+    """Skill boundaries of one demo: [(start, end)] per skill, step indices [start, end) into actions."""
     tracker = SkillTracker(task, settle_tol, threshold)
     labels = []
     for t in range(len(actions)):
-        labels.append(tracker.update(states[t], float(actions[t, -1])))
+        labels.append(tracker.observe(states[t]))
+        tracker.commanded(float(actions[t, -1]))
     labels_arr = np.asarray(labels)
     bounds = []
     for k in range(len(task.skills)):

@@ -47,25 +47,44 @@ def clamp_tcp_target(task: Task, x: np.ndarray, u: np.ndarray, max_step: float) 
     return out
 
 
-def rollout(task: Task, env, policy, seed: int, max_steps: int, settle_tol: float, threshold: float,
-            noise_sigma: float = 0.0, noise_seed: int = 0, frames: list | None = None,
-            max_tcp_step: float = 0.0) -> EpisodeRecord:
+@dataclass(frozen=True)
+class RolloutOptions:
+    """How closed-loop episodes run; built once from params (evaluate + segment sections)."""
+
+    max_steps: int
+    settle_tol: float
+    threshold: float
+    max_tcp_step: float = 0.0
+    switch_patience: int = 1
+    switch_signal: str = "first_action"
+
+    @staticmethod
+    def from_params(p, max_steps: int) -> RolloutOptions:
+        return RolloutOptions(max_steps, p.segment.gripper_settle_tol, p.segment.distance_threshold,
+                              p.evaluate.max_tcp_step, p.evaluate.switch_patience, p.evaluate.switch_signal)
+
+
+def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigma: float = 0.0, noise_seed: int = 0,
+            frames: list | None = None) -> EpisodeRecord:
     env.reset(seed=seed)
     rng = np.random.default_rng(noise_seed)
-    tracker = SkillTracker(task, settle_tol, threshold)
+    tracker = SkillTracker(task, opts.settle_tol, opts.threshold, patience=opts.switch_patience)
     plan_s, m, steps = 0.0, task.metrics(env), 0
-    for step in range(1, max_steps + 1):
+    for step in range(1, opts.max_steps + 1):
         steps = step
         x = task.state(env)
-        skill = tracker.skill
-        obs = x + (rng.normal(0.0, noise_sigma, x.shape) * policy.state_std(skill) if noise_sigma > 0 else 0.0)
+        obs = x + (rng.normal(0.0, noise_sigma, x.shape) * policy.state_std(tracker.skill) if noise_sigma > 0 else 0.0)
         t0 = time.perf_counter()
-        u = policy.act(obs, skill)
-        new_skill = tracker.update(obs, float(u[-1]))
-        if new_skill != skill:  # hand over within the same step, as the demos' labels do
-            u = policy.act(obs, new_skill)
+        skill = tracker.observe(obs)
+        if opts.switch_signal == "plan_majority" and skill == 0 and task.segmentation_rule == "gripper":
+            plan = policy.plan(obs, skill)
+            u, psi = plan[0], float(np.mean(plan[:, -1]))
+        else:
+            u = policy.act(obs, skill)
+            psi = float(u[-1])
+        tracker.commanded(psi)
         plan_s += time.perf_counter() - t0
-        env.step(task.env_action(env, clamp_tcp_target(task, x, u, max_tcp_step)))
+        env.step(task.env_action(env, clamp_tcp_target(task, x, u, opts.max_tcp_step)))
         if frames is not None:
             img = env.render()
             img = img.cpu().numpy() if hasattr(img, "cpu") else np.asarray(img)
@@ -78,16 +97,13 @@ def rollout(task: Task, env, policy, seed: int, max_steps: int, settle_tol: floa
                          plan_ms=1000 * plan_s / max(steps, 1))
 
 
-def evaluate_policy(task: Task, policy, seeds: list[int], max_steps: int, settle_tol: float, threshold: float,
-                    noise_sigma: float = 0.0, noise_seed: int = 0, desc: str = "",
-                    max_tcp_step: float = 0.0) -> list[EpisodeRecord]:
+def evaluate_policy(task: Task, policy, seeds: list[int], opts: RolloutOptions, noise_sigma: float = 0.0,
+                    noise_seed: int = 0, desc: str = "") -> list[EpisodeRecord]:
     from nodeil.progress import bar
 
-    env = task.make_env(POLICY_CONTROL_MODE, max_steps + 10)
+    env = task.make_env(POLICY_CONTROL_MODE, opts.max_steps + 10)
     try:
-        return [rollout(task, env, policy, s, max_steps, settle_tol, threshold, noise_sigma, noise_seed + i,
-                        max_tcp_step=max_tcp_step)
-                for i, s in enumerate(bar(seeds, desc=desc))]
+        return [rollout(task, env, policy, s, opts, noise_sigma, noise_seed + i) for i, s in enumerate(bar(seeds, desc=desc))]
     finally:
         env.close()
 

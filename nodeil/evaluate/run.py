@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from nodeil.evaluate.rollout import EpisodeRecord, evaluate_policy
+from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, evaluate_policy
 
 
 def _one_split(args) -> tuple[int, list[dict]]:
-    task_name, method, artifacts, split, seeds, max_steps, settle_tol, threshold, sigma, noise_seed, max_step = args
+    task_name, method, artifacts, split, seeds, opts, sigma, noise_seed = args
     import torch
 
     torch.set_num_threads(1)
@@ -22,16 +22,14 @@ def _one_split(args) -> tuple[int, list[dict]]:
 
     task = get_task(task_name)
     policy = load_policy(method, {k: Path(v) for k, v in artifacts.items()}, task, split)
-    recs = evaluate_policy(task, policy, seeds, max_steps, settle_tol, threshold, sigma, noise_seed,
-                           desc=f"{method} split{split} σ={sigma}", max_tcp_step=max_step)
+    recs = evaluate_policy(task, policy, seeds, opts, sigma, noise_seed, desc=f"{method} split{split} σ={sigma}")
     return split, [r.to_dict() for r in recs]
 
 
 def evaluate_splits(task_name: str, method: str, artifacts: dict[str, Path], test_seeds: dict[int, list[int]],
-                    max_steps: int, settle_tol: float, threshold: float, workers: int, sigma: float = 0.0,
-                    seed: int = 0, max_tcp_step: float = 0.0) -> dict[int, list[EpisodeRecord]]:
-    jobs = [(task_name, method, {k: str(v) for k, v in artifacts.items()}, k, seeds, max_steps, settle_tol, threshold,
-             sigma, seed * 1000 + k, max_tcp_step) for k, seeds in sorted(test_seeds.items())]
+                    opts: RolloutOptions, workers: int, sigma: float = 0.0, seed: int = 0) -> dict[int, list[EpisodeRecord]]:
+    jobs = [(task_name, method, {k: str(v) for k, v in artifacts.items()}, k, seeds, opts, sigma, seed * 1000 + k)
+            for k, seeds in sorted(test_seeds.items())]
     if workers <= 1 or len(jobs) == 1:
         results = [_one_split(j) for j in jobs]
     else:
@@ -50,6 +48,10 @@ def summarize(per_split: dict[int, list[EpisodeRecord]]) -> dict[str, float]:
         vals = np.array([a[key] for a in aggs])
         out[f"{key}_mean"] = float(vals.mean())
         out[f"{key}_std"] = float(vals.std())
+    # how far episodes got through the skill chain: the first diagnostic when success is low
+    finals = np.array([r.final_skill for _, recs in sorted(per_split.items()) for r in recs])
+    for k in range(int(finals.max()) + 1 if len(finals) else 0):
+        out[f"reached_skill{k}_rate"] = float((finals >= k).mean())
     out["n_splits"] = len(aggs)
     out["episodes_per_split"] = int(np.mean([a["n_episodes"] for a in aggs]))
     return out

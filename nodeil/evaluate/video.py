@@ -6,25 +6,24 @@ from pathlib import Path
 
 import numpy as np
 
-from nodeil.evaluate.rollout import rollout
+from nodeil.evaluate.rollout import RolloutOptions, rollout
 from nodeil.experts.recording import POLICY_CONTROL_MODE
 from nodeil.io import atomic_path
 
 
-def render_rollout_video(task, method: str, artifacts: dict, seeds: list[int], max_steps: int, settle_tol: float,
-                         threshold: float, out_dir: Path, max_tcp_step: float = 0.0) -> list[Path]:
+def render_rollout_video(task, method: str, artifacts: dict, seeds: list[int], opts: RolloutOptions,
+                         out_dir: Path) -> list[Path]:
     import imageio.v2 as imageio
 
     from nodeil.methods import load_policy
 
     policy = load_policy(method, artifacts, task, 0)
-    env = task.make_env(POLICY_CONTROL_MODE, max_steps + 10, render=True)
+    env = task.make_env(POLICY_CONTROL_MODE, opts.max_steps + 10, render=True)
     paths = []
     try:
         for seed in seeds:
             frames: list = []
-            rec = rollout(task, env, policy, seed, max_steps, settle_tol, threshold, frames=frames,
-                          max_tcp_step=max_tcp_step)
+            rec = rollout(task, env, policy, seed, opts, frames=frames)
             path = out_dir / f"rollout_split0_seed{seed}.mp4"
             with atomic_path(path) as tmp:
                 imageio.mimwrite(tmp, [np.asarray(f, dtype=np.uint8) for f in frames], fps=20, format="FFMPEG")

@@ -173,6 +173,7 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     torch.manual_seed(seed)
     relative = cfg.action_frame == "relative"
     members = members_of(len(splits), len(task.skills))
+    mask = input_mask(task, cfg.hidden_state_parts)
     # control-output statistics span the planning horizon; the rest equals what the dynamics saw
     feat = EnsembleFeatures(task, _member_stats(task, demos, bounds, splits, members, relative, cfg.horizon), relative)
     dyn = None
@@ -194,16 +195,25 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     def goals(x0: torch.Tensor) -> torch.Tensor:
         return torch.stack([task.goal(x0[e], int(skills[e])) for e in range(x0.shape[0])])
 
-    def loss_on(x, u, m):
+    def loss_on(x, u, m, gen=None):
         x0 = x[:, :, 0]
-        cf = model(feat.state(x0), feat.goal(goals(x0), x0))
+        xf0 = feat.state(x0)
+        if gen is not None and cfg.input_noise > 0:
+            # perturbed planning states, unperturbed targets: the plan must lead back onto the
+            # demonstration, which is what closed loop needs once the rollout drifts off it
+            xf0 = xf0 + cfg.input_noise * torch.randn(xf0.shape, generator=gen)
+        cf = model(xf0 * mask, feat.goal(goals(x0), x0))
         target = feat.action_to_control(u, x0)
         if dyn is None:  # w/o Dynamic-NODE: match the demonstrated actions directly
             err = (cf - target).pow(2).mean(-1)
         else:
-            pred = dyn.rollout(feat.state(x0), feat.action(feat.control_to_action(cf, x0)))
+            pred = dyn.rollout(xf0, feat.action(feat.control_to_action(cf, x0)))
             err = (pred - feat.state(x[:, :, 1:])).pow(2).mean(-1)
         loss = cfg.alpha * err.mean(2) + cfg.beta * err[:, :, -1] + cfg.first_state_weight * err[:, :, 0]
+        if cfg.action_weight and dyn is not None:
+            # anchors the plan to the demonstrated targets where the learned dynamics is
+            # insensitive to the action (the TCP velocity alone predicts the next pose well)
+            loss = loss + cfg.action_weight * (cf[..., :-1] - target[..., :-1]).pow(2).mean((2, 3))
         if cfg.gripper_weight:
             # psi is a discrete command whose effect on the state (finger opening) shows up late and
             # weakly: states alone never taught the reach skill to close the gripper (measured)
@@ -211,20 +221,37 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
         return loss.mean(1)
 
     t0 = time.perf_counter()
-    hist = fit("control" if dyn is not None else "control_wo_dyn", model,
-               lambda g: loss_on(*train.sample(cfg.optim.batch_size, g)), lambda: loss_on(*val_batch),
+    def train_loss(g: torch.Generator) -> torch.Tensor:
+        x, u, m = train.sample(cfg.optim.batch_size, g)
+        return loss_on(x, u, m, g)
+
+    hist = fit("control" if dyn is not None else "control_wo_dyn", model, train_loss, lambda: loss_on(*val_batch),
                cfg.optim, seed, resume_ckpt, fingerprint=repr(cfg) + str(dynamics_path))
     metrics = {"train_seconds": time.perf_counter() - t0, "val_loss_best": float(hist.val_loss and min(hist.val_loss) or 0)}
     with torch.no_grad():  # action error of the plan's first step on held-out windows (raw units)
         x, u, _ = val_batch
         x0 = x[:, :, 0]
-        uhat = feat.control_to_action(model(feat.state(x0), feat.goal(goals(x0), x0), steps=1), x0)[:, :, 0]
+        uhat = feat.control_to_action(model(feat.state(x0) * mask, feat.goal(goals(x0), x0), steps=1), x0)[:, :, 0]
         pos = task.workspace_high - task.workspace_low
         metrics["val_first_action_pos_mm"] = float(((uhat[..., :3] - u[:, :, 0, :3]) * torch.tensor(pos / 2)).norm(dim=-1).mean() * 1000)
     save_checkpoint(out, "control_node", model, {
         "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in _stats_of(feat)],
-        "relative": relative, "task": task.name, "state_dim": task.state_dim, "with_dynamics": dyn is not None})
+        "relative": relative, "task": task.name, "state_dim": task.state_dim, "with_dynamics": dyn is not None,
+        "input_mask": mask.tolist()})
     return hist, metrics
+
+
+def input_mask(task: Task, hidden_parts: list[str]) -> torch.Tensor:
+    """(D,) 1/0 mask over the standardised state: 0 = the Control-NODE sees the part's training mean.
+
+    Why hide anything: with the TCP velocity in its input, a policy fitted to smooth expert motion
+    learns "keep moving the way you move" (target ~ pose + velocity) and ignores the goal; in
+    closed loop that feeds back on itself and drifts away (measured: causal confusion).
+    """
+    m = torch.ones(task.state_dim)
+    for name in hidden_parts:
+        m[task.part_slice(name)] = 0.0
+    return m
 
 
 def _stats_of(feat: EnsembleFeatures) -> list[MemberStats]:
@@ -253,6 +280,7 @@ class NodeILPolicy:
         self.model.eval()
         self.feat = EnsembleFeatures(task, [MemberStats.from_dict(d) for d in ck["stats"]], ck["relative"])
         self.with_dynamics = ck["with_dynamics"]
+        self.mask = torch.tensor(ck.get("input_mask", [1.0] * task.state_dim), dtype=torch.float32)
         self._single: dict[int, tuple[ControlNODE, EnsembleFeatures]] = {}
 
     def _member(self, skill: int):
@@ -270,13 +298,17 @@ class NodeILPolicy:
         return self._single[skill]
 
     @torch.no_grad()
-    def act(self, x: np.ndarray, skill: int, noise_std: np.ndarray | None = None) -> np.ndarray:
-        """x (D,) observed state -> u_0 (8,) raw TCP-pose action for skill ``skill``."""
+    def plan(self, x: np.ndarray, skill: int, steps: int | None = None) -> np.ndarray:
+        """x (D,) observed state -> the plan u_0..u_{steps-1} (steps, 8) of raw TCP-pose actions."""
         model, feat = self._member(skill)
         xt = torch.tensor(x, dtype=torch.float32).reshape(1, 1, -1)
         g = self.task.goal(xt, skill)
-        cf = model(feat.state(xt), feat.goal(g, xt), steps=1)
-        return feat.control_to_action(cf, xt)[0, 0, 0].double().numpy()
+        cf = model(feat.state(xt) * self.mask, feat.goal(g, xt), steps=steps)
+        return feat.control_to_action(cf, xt)[0, 0].double().numpy()
+
+    def act(self, x: np.ndarray, skill: int) -> np.ndarray:
+        """x (D,) observed state -> u_0 (8,); solves the control ODE only up to the first action."""
+        return self.plan(x, skill, steps=1)[0]
 
     def state_std(self, skill: int) -> np.ndarray:
         return self.feat.std_x[self.index[skill], 0].double().numpy()
