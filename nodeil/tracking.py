@@ -101,8 +101,9 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
     uri = tracking_uri()
     if uri.startswith("sqlite:///"):
         db = Path(uri[len("sqlite:///"):])
-        if not os.access(db.parent, os.W_OK) or (db.exists() and not os.access(db, os.W_OK)):
-            raise TrackingError(f"MLflow store {db} is not writable; fix its permissions or set MLFLOW_TRACKING_URI")
+        if not db.parent.is_dir() or not os.access(db.parent, os.W_OK) or (db.exists() and not os.access(db, os.W_OK)):
+            raise TrackingError(f"MLflow store {db} is not writable (its folder is missing or read-only); "
+                                f"fix its permissions or set MLFLOW_TRACKING_URI")
     mlflow.set_tracking_uri(uri)
     client = MlflowClient(uri)
     name = f"{task}__{stage}" + (f"__{method}__split{split}" if method is not None else "")

@@ -132,3 +132,37 @@ def test_queued_experiments_land_in_the_repo_store_tagged(repo):
     runs = client.search_runs([exp.experiment_id], "tags.stage = 'ablate'", max_results=1000)
     tagged = {r.data.tags.get("dvc_exp_name") for r in runs} - {""}
     assert tagged == {"sigma0.05", "sigma0.1", "sigma0.3"}, tagged
+
+
+def test_sigkill_mid_stage_then_repro_completes_with_identical_results(repo):
+    """SIGKILL the control stage mid-training: nothing half-written is left in place, and the
+    next `dvc repro` reruns it (and only what follows) to the same numbers."""
+    import signal
+    import time
+
+    root, env, _ = repo
+    path = root / "metrics/peg_insertion/control.json"
+    before = json.loads(path.read_text())
+    params = (root / "params.yaml").read_text()
+    slow = params.replace("iterations: 6, grad_clip: 1.0, val_every: 3}\nevaluate", "iterations: 400, grad_clip: 1.0, val_every: 3}\nevaluate")
+    assert slow != params
+    (root / "params.yaml").write_text(slow)
+    try:
+        proc = subprocess.Popen("exec dvc repro control@peg_insertion", cwd=root, env=env, shell=True,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        ckpt = root / "artifacts/peg_insertion/.control.resume.pt"
+        deadline = time.time() + 120
+        while not ckpt.exists() and time.time() < deadline:  # wait until training is under way
+            time.sleep(0.2)
+        assert ckpt.exists()
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        assert not (root / "artifacts/peg_insertion/control/control_node.pt").exists() or \
+            json.loads(path.read_text()) == before  # DVC removed the stale output, or it is untouched
+    finally:
+        (root / "params.yaml").write_text(params)
+    out = _run("dvc repro", root, env)
+    assert "Running stage 'control@peg_insertion'" in out or "is cached" in out
+    after = json.loads(path.read_text())
+    for k in ("val_loss_best", "val_first_action_pos_mm"):
+        assert after[k] == before[k]

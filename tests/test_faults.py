@@ -1,0 +1,60 @@
+"""Faults with a clear message: a checkpoint that does not match its model, an unwritable MLflow store."""
+
+import numpy as np
+import pytest
+import torch
+
+from nodeil.config import ControlConfig, DynamicsConfig, OptimConfig
+from nodeil.data.demos import Demo
+from nodeil.data.segment import make_splits
+from nodeil.methods.node_il import CheckpointError, NodeILPolicy, fit_dynamics, load_dynamics
+
+
+def _tiny(peg, tmp_path):
+    rng = np.random.default_rng(0)
+    demos = [Demo(i, np.cumsum(rng.normal(scale=0.01, size=(13, peg.state_dim)), 0), rng.normal(size=(12, 8)))
+             for i in range(6)]
+    bounds = [[(0, 4), (4, 6), (6, 12)] for _ in demos]
+    splits = make_splits(6, 2, 0.67, 0.25, 0)
+    cfg = DynamicsConfig(hidden=16, augment_dim=2, rollout_horizon=2, optim=OptimConfig(iterations=2, val_every=1, batch_size=4))
+    fit_dynamics(peg, demos, bounds, splits, cfg, True, 0, tmp_path / "d.pt")
+    return tmp_path / "d.pt"
+
+
+def test_checkpoint_of_another_kind_or_shape_is_refused(tmp_path, peg):
+    path = _tiny(peg, tmp_path)
+    with pytest.raises(CheckpointError, match="holds 'dynamic_node', expected 'control_node'"):
+        NodeILPolicy(peg, path, 0)
+    ck = torch.load(path, weights_only=False)
+    ck["config"]["hidden"] = 32  # config says 32 units, weights have 16
+    torch.save(ck, tmp_path / "bad.pt")
+    with pytest.raises(CheckpointError, match="does not match its model config"):
+        load_dynamics(tmp_path / "bad.pt", peg)
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="junk.pt is unreadable"):
+        load_dynamics(tmp_path / "junk.pt", peg)
+    with pytest.raises(CheckpointError, match="missing"):
+        load_dynamics(tmp_path / "absent.pt", peg)
+
+
+def test_control_refuses_dynamics_trained_on_other_data(tmp_path, peg):
+    from nodeil.methods.node_il import fit_control
+
+    path = _tiny(peg, tmp_path)
+    rng = np.random.default_rng(5)
+    other = [Demo(i, rng.normal(size=(13, peg.state_dim)), rng.normal(size=(12, 8))) for i in range(6)]
+    bounds = [[(0, 4), (4, 6), (6, 12)] for _ in other]
+    with pytest.raises(CheckpointError, match="trained on other demos"):
+        fit_control(peg, other, bounds, make_splits(6, 2, 0.67, 0.25, 0),
+                    ControlConfig(hidden=8, horizon=2, optim=OptimConfig(iterations=1)), path, 0, tmp_path / "c.pt")
+
+
+def test_unwritable_mlflow_store_is_a_clear_error(tmp_path, monkeypatch):
+    from nodeil.tracking import TrackingError, start_run
+
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("")  # even root cannot create a database inside a regular file
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{blocker / 'mlflow.db'}")
+    with pytest.raises(TrackingError, match="not writable"):
+        with start_run("t", "s", {}, "h"):
+            pass
