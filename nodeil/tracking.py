@@ -47,7 +47,9 @@ def tracking_uri() -> str:
 def _git() -> tuple[str, bool]:
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+        # what `dvc repro` itself rewrites while it runs does not make the code dirty
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
+                                     ":!dvc.lock", ":!metrics", ":!reports"], capture_output=True,
                                     text=True, check=True).stdout.strip())
         return sha, dirty
     except (subprocess.CalledProcessError, FileNotFoundError):
