@@ -53,6 +53,7 @@ evaluate:
   workers: 2
   switch_signal: plan_majority   # paper: first_action
   switch_patience: 1
+  stall_steps: 40        # end stalled (at-rest) failing episodes early; paper: run to the limit
   max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
 ablate:
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5

@@ -137,6 +137,7 @@ class EvaluateConfig:
     workers: int = _f(2, "parallel evaluation processes (one torch thread each)", lo=1)
     switch_signal: Literal["first_action", "plan_majority"] = _f("first_action", "reach hands over to grasp when u_0 closes the gripper (first_action, paper) or when most of the plan's N commands close it (plan_majority: u_0's close is a 1-step event the regression blurs)")
     switch_patience: int = _f(1, "closed-gripper commands in a row before the policy hands reach over to grasp (1 = paper's rule)", lo=1)
+    stall_steps: int = _f(0, "end an episode as failed once the TCP and fingers have moved < 1 mm for this many steps (a deterministic rollout at rest stays at rest); 0 = run to the step limit", lo=0)
     max_tcp_step: float = _f(0.0, "safety clamp: a commanded TCP target at most this far (m) from the current TCP; 0 = off (paper)", lo=0)
 
 

@@ -52,6 +52,7 @@ evaluate:
   workers: 2
   switch_signal: first_action
   switch_patience: 1
+  stall_steps: 0
   max_tcp_step: 0.0
 ablate:
   noise_sigmas: [0.1, 0.2, 0.3, 0.4, 0.5]

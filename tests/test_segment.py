@@ -56,3 +56,14 @@ def test_splits_are_deterministic_disjoint_and_sized():
         assert tr | va | te == set(range(30))
         assert len(tr) + len(va) == 21 and len(te) == 9 and len(va) == 3
     assert len({tuple(s["test"]) for s in a}) == 5  # five different splits
+
+
+def test_stall_detector_needs_a_full_window_at_rest(peg):
+    from nodeil.evaluate.rollout import _stalled
+
+    x = np.zeros(peg.state_dim)
+    history: list = []
+    moving = [x + 0.01 * i for i in range(5)]
+    assert not any(_stalled(peg, history, m, 3) for m in moving)
+    results = [_stalled(peg, history, x + 0.0002 * (i % 2), 3) for i in range(5)]
+    assert results == [False, False, True, True, True]  # the last 3 samples within 1 mm: stalled

@@ -57,11 +57,26 @@ class RolloutOptions:
     max_tcp_step: float = 0.0
     switch_patience: int = 1
     switch_signal: str = "first_action"
+    stall_steps: int = 0
 
     @staticmethod
     def from_params(p, max_steps: int) -> RolloutOptions:
         return RolloutOptions(max_steps, p.segment.gripper_settle_tol, p.segment.distance_threshold,
-                              p.evaluate.max_tcp_step, p.evaluate.switch_patience, p.evaluate.switch_signal)
+                              p.evaluate.max_tcp_step, p.evaluate.switch_patience, p.evaluate.switch_signal,
+                              p.evaluate.stall_steps)
+
+
+def _stalled(task: Task, history: list[np.ndarray], x: np.ndarray, window: int) -> bool:
+    """True once the TCP position and finger opening have stayed within 1 mm for ``window`` steps."""
+    parts = [x[task.part_slice("tcp_pose")][:3]]
+    if any(p.name == "gripper_opening" for p in task.state_parts):
+        parts.append(x[task.part_slice("gripper_opening")])
+    key = np.concatenate(parts)
+    history.append(key)
+    if len(history) <= window:
+        return False
+    del history[0]
+    return float(np.abs(np.stack(history) - key).max()) < 1e-3
 
 
 def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigma: float = 0.0, noise_seed: int = 0,
@@ -70,6 +85,7 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
     rng = np.random.default_rng(noise_seed)
     tracker = SkillTracker(task, opts.settle_tol, opts.threshold, patience=opts.switch_patience)
     plan_s, m, steps = 0.0, task.metrics(env), 0
+    history: list[np.ndarray] = []
     for step in range(1, opts.max_steps + 1):
         steps = step
         x = task.state(env)
@@ -91,6 +107,8 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
             frames.append(img[0] if img.ndim == 4 else img)
         m = task.metrics(env)
         if m["success"]:
+            break
+        if opts.stall_steps and _stalled(task, history, x, opts.stall_steps):
             break
     return EpisodeRecord(seed=seed, success=m["success"], translation_error_m=m["translation_error_m"],
                          rotation_error_deg=m["rotation_error_deg"], length=steps, final_skill=tracker.skill,
