@@ -12,7 +12,7 @@ from nodeil.data.demos import Demo
 
 @dataclass
 class Windows:
-    """states (E, n_max, H+1, D), actions (E, n_max, H, U), mask (E, n_max, H), goals_src (E, n_max, D), count (E,)."""
+    """states (E, n_max, H+1, D), actions (E, n_max, H, U), mask (E, n_max, H), count (E,) real windows per member."""
 
     states: torch.Tensor
     actions: torch.Tensor

@@ -57,11 +57,6 @@ class TimeMLP(nn.Module):
         return self.out(h)
 
 
-class NFECounter:
-    def __init__(self) -> None:
-        self.count = 0
-
-
 def solve(func: nn.Module, z0: torch.Tensor, times: torch.Tensor, cfg: SolverConfig) -> torch.Tensor:
     """Integrate dz/dt = func(t, z) from times[0]; returns z at every time, (len(times), *z0.shape)."""
     options: dict = {}
