@@ -29,6 +29,7 @@ stages:
       - nodeil/experts
       - nodeil/tasks
       - nodeil/data/demos.py
+      - nodeil/report/snapshots.py
       - artifacts/${item}/expert
       params:
       - base
@@ -36,6 +37,10 @@ stages:
       - demos
       outs:
       - artifacts/${item}/demos
+      - metrics/${item}/snapshot_initial.png:
+          cache: false
+      - metrics/${item}/snapshot_final.png:
+          cache: false
       metrics:
       - metrics/${item}/demos.json:
           cache: false
@@ -97,6 +102,100 @@ stages:
       metrics:
       - metrics/${item}/control.json:
           cache: false
+  # Baselines (python -m stages.baseline --method M): each fits one model per split on the
+  # segment stage's train splits; bco and gail interact with the simulator (nodeil/tasks).
+  bc:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.baseline --task ${item} --method bc
+      deps:
+      - stages/baseline.py
+      - nodeil/methods/bc.py
+      - nodeil/methods/regress.py
+      - nodeil/train
+      - nodeil/data
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      params:
+      - base
+      - bc
+      outs:
+      - artifacts/${item}/bc
+      metrics:
+      - metrics/${item}/bc.json:
+          cache: false
+  bco:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.baseline --task ${item} --method bco
+      deps:
+      - stages/baseline.py
+      - nodeil/methods/bco.py
+      - nodeil/methods/bc.py
+      - nodeil/methods/regress.py
+      - nodeil/methods/policy_env.py
+      - nodeil/train
+      - nodeil/data
+      - nodeil/tasks
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      params:
+      - base
+      - segment
+      - bco
+      outs:
+      - artifacts/${item}/bco
+      metrics:
+      - metrics/${item}/bco.json:
+          cache: false
+  gail:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.baseline --task ${item} --method gail
+      deps:
+      - stages/baseline.py
+      - nodeil/methods/gail.py
+      - nodeil/methods/bc.py
+      - nodeil/methods/regress.py
+      - nodeil/methods/policy_env.py
+      - nodeil/data
+      - nodeil/tasks
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      params:
+      - base
+      - segment
+      - gail
+      outs:
+      - artifacts/${item}/gail
+      metrics:
+      - metrics/${item}/gail.json:
+          cache: false
+  gp_il:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.gp_il --task ${item}
+      deps:
+      - stages/gp_il.py
+      - nodeil/models
+      - nodeil/train
+      - nodeil/methods/node_il.py
+      - nodeil/methods/gp_il.py
+      - nodeil/data
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      - artifacts/${item}/dynamics
+      params:
+      - base
+      - control
+      - gp_il
+      outs:
+      - artifacts/${item}/gp_il
+      metrics:
+      - metrics/${item}/gp_il.json:
+          cache: false
+      - metrics/${item}/table4.json:
+          cache: false
   evaluate:
     foreach: ${base.tasks}
     do:
@@ -109,6 +208,10 @@ stages:
       - artifacts/${item}/segment
       - artifacts/${item}/control
       - artifacts/${item}/dynamics
+      - artifacts/${item}/bc
+      - artifacts/${item}/bco
+      - artifacts/${item}/gail
+      - artifacts/${item}/gp_il
       params:
       - base
       - segment
@@ -121,7 +224,7 @@ stages:
       - metrics/${item}/evaluate.json:
           cache: false
   ablate:
-    foreach: ${base.tasks}
+    foreach: ${ablate.tasks}
     do:
       cmd: python -m stages.ablate --task ${item}
       deps:
@@ -143,6 +246,39 @@ stages:
           cache: false
       metrics:
       - metrics/${item}/ablate.json:
+          cache: false
+  sweep:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.sweep --task ${item}
+      deps:
+      - stages/sweep.py
+      - nodeil/sweep.py
+      - nodeil/evaluate
+      - nodeil/methods
+      - nodeil/models
+      - nodeil/train
+      - nodeil/data
+      - nodeil/tasks
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      params:
+      - base
+      - segment
+      - evaluate
+      - sweep
+      - dynamics
+      - control
+      - bc
+      - bco
+      - gail
+      - gp_il
+      outs:
+      - artifacts/${item}/sweep
+      - metrics/${item}/sweep_episodes.csv:
+          cache: false
+      metrics:
+      - metrics/${item}/sweep.json:
           cache: false
   report:
     cmd: python -m stages.report

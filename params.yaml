@@ -4,8 +4,8 @@
 base:
   profile: default
   seed: 0
-  tasks: [peg_insertion]
-  n_splits: 5            # paper: 5
+  tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]
+  n_splits: 3            # paper: 5 (budget)
   train_fraction: 0.7    # paper: 70 / 30
   val_fraction: 0.15     # of each split's train demos, for checkpoint selection (never the test split)
   torch_threads: 2
@@ -15,7 +15,7 @@ expert:
   min_success_rate: 0.3
   rl: {algo: sac, total_timesteps: 20000, control_mode: pd_ee_delta_pose, max_episode_steps: 100, learning_starts: 1000}
 demos:
-  n_demos: 40            # paper: 100
+  n_demos: 24            # paper: 100 (train 17 = 14 + 3 validation, test 7 per split)
   max_attempts: 120
   max_episode_steps: 600
 segment:
@@ -29,7 +29,7 @@ dynamics:
   rollout_horizon: 8     # paper: 1 (one-step MSE); multi-step rollouts cut open-loop error (DESIGN.md)
   solver: {method: rk4, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
-          weight_decay: 0.0001, batch_size: 16, iterations: 600, grad_clip: 1.0, val_every: 50}
+          weight_decay: 0.0001, batch_size: 16, iterations: 500, grad_clip: 1.0, val_every: 50}  # paper: 10k
 control:
   hidden: 256            # paper: 640 (budget: 1 process, 2 cores)
   layers: 3              # Table I
@@ -45,9 +45,9 @@ control:
   action_frame: relative      # paper: absolute
   solver: {method: rk4, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
-          weight_decay: 0.0001, batch_size: 16, iterations: 800, grad_clip: 1.0, val_every: 50}
+          weight_decay: 0.0001, batch_size: 16, iterations: 600, grad_clip: 1.0, val_every: 50}  # paper: 10k
 evaluate:
-  methods: [node_il]
+  methods: [node_il, bc, gail, bco, gp_il]
   max_steps_factor: 1.5
   video_episodes: 1
   workers: 2
@@ -56,6 +56,66 @@ evaluate:
   stall_steps: 40        # end stalled (at-rest) failing episodes early; paper: run to the limit
   max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
 ablate:
+  tasks: [peg_insertion, kits_assembling]   # paper Table V
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5
-  splits: 5
+  splits: 3
   without_dynamics: true
+sweep:                   # Fig. 5 (paper: 10 ... 70 demos, 5 splits, every test episode)
+  train_demos: [5]
+  methods: [node_il, bc, gail, bco, gp_il]
+  splits: 1
+  episodes_per_split: 4
+bc:                      # paper: ManiSkill's BC baseline (MLP 3 x 256, Adam 3e-4, batch 1024, 1M iterations)
+  hidden: 128            # paper: 256
+  layers: 3
+  action_frame: relative # paper: absolute (raw u)
+  hidden_state_parts: [tcp_velocity]  # paper: [] (as NODE-IL's control.hidden_state_parts)
+  input_noise: 0.1       # paper: 0
+  switch_oversample: 20  # paper: 1 (plain BC never closed the gripper: 0/60 left the reach skill)
+  optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
+          weight_decay: 0.0, batch_size: 64, iterations: 1500, grad_clip: 1.0, val_every: 100}
+bco:                     # Torabi et al. 2018; the NODE-IL paper states no BCO budgets (paper profile: ours)
+  explore_steps: 1000    # pre-demonstration interactions, fresh seeds (paper profile: 20000)
+  explore_episode_steps: 100   # a reset re-builds the scene (~1 s): fewer, longer episodes
+  explore_pos_noise: 0.03
+  explore_rot_noise: 0.1
+  explore_gripper_flip: 0.05
+  alpha: 1               # post-demonstration iterations (paper profile: 5)
+  alpha_steps: 100       # per split per iteration (paper profile: 1000, i.e. Torabi's alpha = 0.05 of explore_steps)
+  alpha_pos_noise: 0.01
+  inverse_hidden: 128
+  inverse_layers: 3
+  inverse_optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
+                  weight_decay: 0.0, batch_size: 64, iterations: 800, grad_clip: 1.0, val_every: 100}
+  policy:
+    hidden: 128
+    layers: 3
+    action_frame: relative
+    hidden_state_parts: [tcp_velocity]
+    input_noise: 0.1
+    switch_oversample: 20
+    optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
+            weight_decay: 0.0, batch_size: 64, iterations: 800, grad_clip: 1.0, val_every: 100}
+gail:                    # imitation's GAIL; paper: ManiSkill2's GAIL with SAC, budget not stated
+  algo: ppo              # paper: sac
+  total_timesteps: 768   # per split (paper profile: 1000000, ours)
+  gen_train_timesteps: 256
+  batch_size: 64
+  learning_rate: 0.0003
+  demo_batch_size: 256
+  n_disc_updates_per_round: 4
+  max_episode_steps: 128
+  action_frame: relative
+  pos_scale: 0.07
+  rot_scale: 0.07
+  hidden: 64             # paper profile: 256
+  layers: 2
+gp_il:                   # GP-IL: Control-NODE through a GP dynamics model (paper gives no GP details)
+  n_points: 200          # transitions per (split, skill) GP (exact GP, O(n^3)); ours
+  iterations: 60         # Adam steps on the marginal likelihood; ours
+  lr: 0.1
+  noise_floor: 0.0001
+  control_iterations: 300  # Control-NODE iterations (paper: 10k, as NODE-IL); budget: GP-IL <= ~90 s per task
+  table4_horizon: 8      # open-loop window of Table IV's E_T / E_R (= control.horizon)
+  table4_windows: 256    # held-out windows per (split, skill)
+  timing_iterations: 10  # Dynamic-NODE iterations timed beside the GP fit

@@ -143,9 +143,79 @@ class EvaluateConfig:
 
 @dataclass(frozen=True)
 class AblateConfig:
+    tasks: list[str] = _f(["peg_insertion", "kits_assembling"], "tasks ablated (a subset of base.tasks; paper Table V: Peg Insertion, Kits Assembling)")
     noise_sigmas: list[float] = _f([0.1, 0.2, 0.3, 0.4, 0.5], "std of Gaussian noise on the standardised observed state (paper: 0.1..0.5)")
     splits: int = _f(5, "ablate on the first this-many splits", lo=1)
     without_dynamics: bool = _f(True, "also train/evaluate NODE-IL without Dynamic-NODE")
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """Data efficiency (paper Fig. 5): retrain every method on nested subsets of each split's train demos."""
+
+    train_demos: list[int] = _f([10, 20, 30, 50, 70], "numbers of training demos per point (capped at the split's train set; the full set is the evaluate stage's point)")
+    methods: list[str] = _f(["node_il"], "methods swept (registry names)")
+    splits: int = _f(5, "sweep on the first this-many splits", lo=1)
+    episodes_per_split: int = _f(0, "test episodes per split per point (0 = the whole test split)", lo=0)
+
+
+@dataclass(frozen=True)
+class GPILConfig:
+    """GP-IL: NODE-IL's Control-NODE trained through a Gaussian-process dynamics model (the paper
+    states no GP details: kernel, subsample and budgets here are ours)."""
+
+    n_points: int = _f(200, "transitions per (split, skill) GP, subsampled from its train demos (exact GP: O(n^3) time, O(n^2) memory per output)", lo=2)
+    iterations: int = _f(60, "Adam steps on the exact marginal likelihood (kernel hyperparameters)", lo=0)
+    lr: float = _f(0.1, "Adam learning rate of the hyperparameter fit", lo=0, lo_open=True)
+    noise_floor: float = _f(1e-4, "lower bound of the GP noise variance (standardised targets): keeps the kernel matrix well conditioned", lo=0, lo_open=True)
+    control_iterations: int = _f(300, "Control-NODE iterations through the GP; 0 = control.optim.iterations (the rest of the Control-NODE config is control.*)", lo=0)
+    table4_horizon: int = _f(8, "Table IV: open-loop steps of each held-out window the dynamics models roll out", lo=1)
+    table4_windows: int = _f(256, "Table IV: held-out windows per (split, skill), seeded subsample (0 = all)", lo=0)
+    timing_iterations: int = _f(10, "Table IV: Dynamic-NODE training iterations timed beside the GP fit (its training time = per-iteration time x its iterations)", lo=1)
+
+
+@dataclass(frozen=True)
+class BCConfig:
+    hidden: int = _f(256, "hidden width of the MLP (ManiSkill's BC baseline: 256)", lo=1)
+    layers: int = _f(3, "hidden layers (ManiSkill's BC baseline: 3)", lo=1)
+    action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP position targets as offsets from the current TCP (NODE-IL's frame); absolute: raw u")
+    hidden_state_parts: list[str] = _f([], "state parts the policy does not see (dropped from its input)")
+    input_noise: float = _f(0.0, "std of Gaussian noise on the standardised training inputs (targets unchanged); 0 = plain BC", lo=0)
+    switch_oversample: int = _f(1, "repeat each gripper-switch step this many times in the training set (1 = plain BC)", lo=1)
+    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training (one MLP per split, all splits batched)"})
+
+
+@dataclass(frozen=True)
+class BCOConfig:
+    explore_steps: int = _f(2000, "pre-demonstration exploration: simulator steps of random TCP-pose actions (shared by all splits; fresh seeds)", lo=1)
+    explore_episode_steps: int = _f(50, "exploration episode length before the next reset", lo=1)
+    explore_pos_noise: float = _f(0.03, "exploration: TCP target offset from the current TCP, uniform per axis in +-this (m)", lo=0)
+    explore_rot_noise: float = _f(0.1, "exploration: TCP target rotation, uniform per axis in +-this (rad)", lo=0)
+    explore_gripper_flip: float = _f(0.05, "exploration: per-step probability that the gripper command flips", lo=0, hi=1)
+    alpha: int = _f(1, "BCO(alpha): post-demonstration iterations (policy explores, inverse model refit, demos relabelled, BC refit)", lo=0)
+    alpha_steps: int = _f(300, "simulator steps per split per post-demonstration iteration (train demo seeds)", lo=1)
+    alpha_pos_noise: float = _f(0.01, "post-demonstration exploration: Gaussian noise std on the policy's TCP target (m)", lo=0)
+    inverse_hidden: int = _f(256, "hidden width of the inverse dynamics MLP", lo=1)
+    inverse_layers: int = _f(3, "hidden layers of the inverse dynamics MLP", lo=1)
+    inverse_optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "inverse-model training"})
+    policy: BCConfig = field(default_factory=BCConfig, metadata={"help": "the BC step on the inferred actions"})
+
+
+@dataclass(frozen=True)
+class GAILConfig:
+    algo: Literal["ppo", "sac"] = _f("ppo", "generator optimiser (imitation's main path: PPO; the paper: SAC)")
+    total_timesteps: int = _f(2048, "generator environment steps per split", lo=1)
+    gen_train_timesteps: int = _f(256, "generator steps per adversarial round (PPO: its rollout length n_steps)", lo=1)
+    batch_size: int = _f(64, "generator minibatch size", lo=1)
+    learning_rate: float = _f(3e-4, "generator learning rate", lo=0, lo_open=True)
+    demo_batch_size: int = _f(256, "expert transitions per discriminator update", lo=1)
+    n_disc_updates_per_round: int = _f(4, "discriminator updates per round", lo=1)
+    max_episode_steps: int = _f(100, "online episode length (fixed horizon: no early termination)", lo=1)
+    action_frame: Literal["relative", "absolute"] = _f("relative", "relative: a moves the TCP target from the current TCP; absolute: a = u")
+    pos_scale: float = _f(0.07, "relative frame: metres of TCP offset per unit action (demos' largest step: ~7 cm)", lo=0, lo_open=True)
+    rot_scale: float = _f(0.07, "relative frame: quaternion change per unit action", lo=0, lo_open=True)
+    hidden: int = _f(256, "hidden width of the policy / value / discriminator MLPs", lo=1)
+    layers: int = _f(2, "hidden layers of those MLPs", lo=1)
 
 
 @dataclass(frozen=True)
@@ -158,6 +228,11 @@ class Params:
     control: ControlConfig = field(default_factory=ControlConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     ablate: AblateConfig = field(default_factory=AblateConfig)
+    bc: BCConfig = field(default_factory=BCConfig)
+    bco: BCOConfig = field(default_factory=BCOConfig)
+    gail: GAILConfig = field(default_factory=GAILConfig)
+    gp_il: GPILConfig = field(default_factory=GPILConfig)
+    sweep: SweepConfig = field(default_factory=SweepConfig)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -248,11 +323,15 @@ def _validate_semantics(p: Params) -> None:
     for i, t in enumerate(p.base.tasks):
         if t not in task_names():
             raise ParamsError(f"base.tasks[{i}]: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
-    if not p.evaluate.methods:
-        raise ParamsError("evaluate.methods: the method list is empty; allowed: " + ", ".join(method_names()))
-    for i, m in enumerate(p.evaluate.methods):
-        if m not in method_names():
-            raise ParamsError(f"evaluate.methods[{i}]: unknown method {m!r}; allowed: {', '.join(method_names())}")
+    for key, methods in (("evaluate.methods", p.evaluate.methods), ("sweep.methods", p.sweep.methods)):
+        if not methods:
+            raise ParamsError(f"{key}: the method list is empty; allowed: " + ", ".join(method_names()))
+        for i, m in enumerate(methods):
+            if m not in method_names():
+                raise ParamsError(f"{key}[{i}]: unknown method {m!r}; allowed: {', '.join(method_names())}")
+    for i, n in enumerate(p.sweep.train_demos):
+        if n < 1:
+            raise ParamsError(f"sweep.train_demos[{i}]: {n!r} is out of range; allowed: [1, inf)")
     for i, s in enumerate(p.ablate.noise_sigmas):
         if s < 0:
             raise ParamsError(f"ablate.noise_sigmas[{i}]: {s!r} is out of range; allowed: [0, inf)")
@@ -260,8 +339,12 @@ def _validate_semantics(p: Params) -> None:
     if n_train < 2 or n_train >= p.demos.n_demos:
         raise ParamsError(f"demos.n_demos={p.demos.n_demos} with base.train_fraction={p.base.train_fraction} leaves "
                           f"{n_train} train / {p.demos.n_demos - n_train} test demos; need >= 2 train and >= 1 test")
-    if p.ablate.splits > p.base.n_splits:
-        raise ParamsError(f"ablate.splits: {p.ablate.splits} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")
+    for i, t in enumerate(p.ablate.tasks):
+        if t not in p.base.tasks:
+            raise ParamsError(f"ablate.tasks[{i}]: {t!r} is not in base.tasks; allowed: {', '.join(p.base.tasks)}")
+    for key, n in (("ablate.splits", p.ablate.splits), ("sweep.splits", p.sweep.splits)):
+        if n > p.base.n_splits:
+            raise ParamsError(f"{key}: {n} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")
 
 
 def params_from_dict(data: dict) -> Params:

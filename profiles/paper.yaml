@@ -3,7 +3,7 @@
 base:
   profile: paper
   seed: 0
-  tasks: [peg_insertion]
+  tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]
   n_splits: 5            # paper: 5
   train_fraction: 0.7    # paper: 70 / 30
   val_fraction: 0.15     # of each split's train demos, for checkpoint selection (never the test split)
@@ -46,7 +46,7 @@ control:
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: step, lr_decay_every: 2500, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 16, iterations: 10000, grad_clip: 0.0, val_every: 250}
 evaluate:
-  methods: [node_il]
+  methods: [node_il, bc, gail, bco, gp_il]
   max_steps_factor: 1.5
   video_episodes: 1
   workers: 2
@@ -55,6 +55,65 @@ evaluate:
   stall_steps: 0
   max_tcp_step: 0.0
 ablate:
+  tasks: [peg_insertion, kits_assembling]   # paper Table V
   noise_sigmas: [0.1, 0.2, 0.3, 0.4, 0.5]
   splits: 5
   without_dynamics: true
+sweep:                   # Fig. 5
+  train_demos: [10, 20, 30, 50, 70]
+  methods: [node_il, bc, gail, bco, gp_il]
+  splits: 5
+  episodes_per_split: 0
+bc:                      # ManiSkill's BC baseline (examples/baselines/bc): MLP 3 x 256, Adam 3e-4, batch 1024, 1M iterations
+  hidden: 256
+  layers: 3
+  action_frame: absolute
+  hidden_state_parts: []
+  input_noise: 0.0
+  switch_oversample: 1
+  optim: {optimizer: adam, lr: 0.0003, lr_schedule: constant, lr_decay_every: 1000, lr_decay_factor: 0.1,
+          weight_decay: 0.0, batch_size: 1024, iterations: 1000000, grad_clip: 0.0, val_every: 10000}
+bco:                     # Torabi et al. 2018; the NODE-IL paper states no BCO budgets: these are ours
+  explore_steps: 20000
+  explore_episode_steps: 100
+  explore_pos_noise: 0.03
+  explore_rot_noise: 0.1
+  explore_gripper_flip: 0.05
+  alpha: 5
+  alpha_steps: 1000      # = Torabi's alpha (post/pre-demonstration interactions) of 0.05 per iteration
+  alpha_pos_noise: 0.01
+  inverse_hidden: 256
+  inverse_layers: 3
+  inverse_optim: {optimizer: adam, lr: 0.0003, lr_schedule: constant, lr_decay_every: 1000, lr_decay_factor: 0.1,
+                  weight_decay: 0.0, batch_size: 1024, iterations: 10000, grad_clip: 0.0, val_every: 500}
+  policy:
+    hidden: 256
+    layers: 3
+    action_frame: absolute
+    hidden_state_parts: []
+    input_noise: 0.0
+    optim: {optimizer: adam, lr: 0.0003, lr_schedule: constant, lr_decay_every: 1000, lr_decay_factor: 0.1,
+            weight_decay: 0.0, batch_size: 1024, iterations: 10000, grad_clip: 0.0, val_every: 500}
+gail:                    # paper: ManiSkill2's GAIL with SAC; its budget is not stated (1M steps per split: ours)
+  algo: sac
+  total_timesteps: 1000000
+  gen_train_timesteps: 1000
+  batch_size: 256
+  learning_rate: 0.0003
+  demo_batch_size: 256
+  n_disc_updates_per_round: 4
+  max_episode_steps: 200
+  action_frame: absolute
+  pos_scale: 0.07
+  rot_scale: 0.07
+  hidden: 256
+  layers: 2
+gp_il:                   # GP-IL: Control-NODE through a GP dynamics model (paper gives no GP details)
+  n_points: 500          # transitions per (split, skill) GP (exact GP, O(n^3)); ours
+  iterations: 200        # Adam steps on the marginal likelihood; ours
+  lr: 0.1
+  noise_floor: 0.0001
+  control_iterations: 0  # 0 = control.optim.iterations (10k, Table I): the same budget as NODE-IL
+  table4_horizon: 10     # = control.horizon
+  table4_windows: 0      # all held-out windows
+  timing_iterations: 20

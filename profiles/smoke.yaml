@@ -32,5 +32,38 @@ control:
   solver: {method: rk4, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
   optim: {optimizer: rmsprop, lr: 0.0003, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 4, iterations: 6, grad_clip: 1.0, val_every: 3}
-evaluate: {methods: [node_il], max_steps_factor: 1.0, video_episodes: 1, workers: 2, max_tcp_step: 0.02, switch_signal: plan_majority, stall_steps: 40}
-ablate: {noise_sigmas: [0.2], splits: 2, without_dynamics: true}
+evaluate: {methods: [node_il, bc, gail, bco, gp_il], max_steps_factor: 1.0, video_episodes: 1, workers: 2, max_tcp_step: 0.02, switch_signal: plan_majority, stall_steps: 40}
+ablate: {tasks: [peg_insertion], noise_sigmas: [0.2], splits: 2, without_dynamics: true}
+sweep: {train_demos: [1], methods: [node_il, bc, gail, bco, gp_il], splits: 1, episodes_per_split: 1}
+bc:
+  hidden: 16
+  layers: 2
+  action_frame: relative
+  hidden_state_parts: [tcp_velocity]
+  input_noise: 0.1
+  optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
+          weight_decay: 0.0, batch_size: 16, iterations: 20, grad_clip: 1.0, val_every: 10}
+bco:
+  explore_steps: 40
+  explore_episode_steps: 20
+  explore_pos_noise: 0.03
+  explore_rot_noise: 0.1
+  explore_gripper_flip: 0.05
+  alpha: 1
+  alpha_steps: 10
+  alpha_pos_noise: 0.01
+  inverse_hidden: 16
+  inverse_layers: 2
+  inverse_optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
+                  weight_decay: 0.0, batch_size: 16, iterations: 20, grad_clip: 1.0, val_every: 10}
+  policy:
+    hidden: 16
+    layers: 2
+    action_frame: relative
+    hidden_state_parts: [tcp_velocity]
+    input_noise: 0.1
+    optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
+            weight_decay: 0.0, batch_size: 16, iterations: 20, grad_clip: 1.0, val_every: 10}
+gail: {algo: ppo, total_timesteps: 32, gen_train_timesteps: 16, batch_size: 16, learning_rate: 0.0003, demo_batch_size: 32,
+       n_disc_updates_per_round: 1, max_episode_steps: 16, action_frame: relative, pos_scale: 0.07, rot_scale: 0.07, hidden: 16, layers: 1}
+gp_il: {n_points: 20, iterations: 3, lr: 0.1, noise_floor: 0.0001, control_iterations: 0, table4_horizon: 3, table4_windows: 16, timing_iterations: 2}

@@ -27,7 +27,8 @@ def main() -> None:
     variants = [(f"noise_sigma={s:g}", full, s) for s in p.ablate.noise_sigmas]
     if p.ablate.without_dynamics:
         wo = out / "control_wo_dynamics.pt"
-        fit_control(task, demos, bounds, splits, p.control, None, p.base.seed, wo)
+        # only the ablated splits: members are (split, skill) in order, so the first splits keep their indices
+        fit_control(task, demos, bounds, splits[: p.ablate.splits], p.control, None, p.base.seed, wo)
         variants.insert(0, ("w/o Dynamic-NODE", {"control": wo}, 0.0))
     summary, rows = {}, []
     for name, artifacts, sigma in variants:

@@ -3,6 +3,7 @@
 from nodeil.data.demos import save_demos
 from nodeil.experts.collect import collect
 from nodeil.io import read_json, write_json
+from nodeil.report.snapshots import render_demo_snapshots
 from nodeil.stage import begin
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
@@ -20,10 +21,14 @@ def main() -> None:
         save_demos(out, task, episodes, task.env_id, p.demos.max_episode_steps, p.expert.source)
         stats["mean_length"] = sum(len(e.actions) for e in episodes) / len(episodes)
         stats["expert_check_success_rate"] = expert["success_rate"]
+        snaps = [ctx.metrics_path("demos").with_name(f"snapshot_{w}.png") for w in ("initial", "final")]
+        stats["snapshot_replay_success"] = float(render_demo_snapshots(task, episodes[0].seed, episodes[0].actions, *snaps))
         run.log_metrics(stats)
         write_json(ctx.metrics_path("demos"), stats)
         run.log_artifact(out / "trajectory.json")
-    ctx.done([out, ctx.metrics_path("demos")])
+        for snap in snaps:
+            run.log_artifact(snap)
+    ctx.done([out, ctx.metrics_path("demos"), *snaps])
 
 
 if __name__ == "__main__":  # spawned evaluation workers re-import this module

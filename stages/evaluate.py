@@ -16,7 +16,9 @@ def main() -> None:
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("evaluate")
-    artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt"}
+    # NODE-IL's two checkpoint files, plus every other method's directory artifacts/<task>/<method>/
+    artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt",
+                 **{m: ctx.art(m) for m in p.evaluate.methods if m != "node_il"}}
     max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits}
     opts = RolloutOptions.from_params(p, max_steps)

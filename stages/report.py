@@ -5,13 +5,17 @@ from pathlib import Path
 import pandas as pd
 
 from nodeil.io import atomic_path
-from nodeil.report.figures import fig4_errors, fig6_noise
+from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise
+from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
     PM,
+    TASK_LABELS,
     _write,
     ablation_rows,
     load_metrics,
     paper_tables,
+    ranking_notes,
+    table4_rows,
     table_rows,
     timing_rows,
 )
@@ -30,12 +34,24 @@ def main() -> None:
     md = []
     md.append(_write(table_rows(metrics, "success_rate", "table2_success", tasks, 2), out, "table2_success",
                      "Table II — success rate", PM))
+    notes = ranking_notes(metrics, tasks)
+    md.append("Where our success ranking differs from the paper's:\n\n" + ("\n".join(f"- {n}" for n in notes) or "- nowhere")
+              + "\n")
     md.append(_write(table_rows(metrics, "translation_error_m", "table3_translation_error_m", hp, 3), out,
                      "table3_translation_error", "Table III — translation error (m), high-precision tasks", PM))
+    t4 = table4_rows(metrics, tasks)
+    if len(t4):
+        md.append(_write(t4, out, "table4_dynamics", "Table IV — Dynamic-NODE vs GP dynamics", PM + ". Open-loop: "
+                         "each model rolls the recorded actions of the held-out test demos over 8-step windows; training "
+                         "and per-step inference times measured side by side in one process (the gp_il stage; Dynamic-NODE's "
+                         "training time = its measured per-iteration time x its iterations). Closed-loop: the evaluate stage."))
     md.append(_write(ablation_rows(metrics, hp), out, "table5_ablation", "Table V — ablation", PM))
     timing = timing_rows(metrics, tasks)
     md.append(_write(timing, out, "stage_times", "Per-stage wall time (s) of the last run of each stage", ""))
     episodes = {t: pd.read_csv(Path("metrics") / t / "evaluate_episodes.csv") for t in tasks}
+    fig3_grid({t: (Path("metrics") / t / "snapshot_initial.png", Path("metrics") / t / "snapshot_final.png") for t in tasks},
+              TASK_LABELS, out / "fig3_tasks.png")
+    fig5_data_efficiency(metrics, tasks, TASK_LABELS, out / "fig5_data_efficiency.png")
     fig4_errors(episodes, out / "fig4_errors.png")
     fig6_noise({t: metrics.get(t, {}).get("ablate", {}) for t in hp},
                {t: metrics[t]["evaluate"]["node_il"] for t in hp if "node_il" in metrics.get(t, {}).get("evaluate", {})},
@@ -47,11 +63,13 @@ def main() -> None:
               f"{p.dynamics.optim.iterations} / control {p.control.optim.iterations} iterations, solver "
               f"{p.control.solver.method} (adjoint: {p.control.solver.adjoint}).\n\n"
               f"± is the {PM}. {geometry} Observation noise σ is in units of each state dimension's training std.\n\n"
-              + "\n".join(md) + "\n![Figure 4](fig4_errors.png)\n\n![Figure 6](fig6_noise.png)\n")
+              + "![Figure 3](fig3_tasks.png)\n\n" + "\n".join(md)
+              + "\n![Figure 4](fig4_errors.png)\n\n![Figure 5](fig5_data_efficiency.png)\n\n![Figure 6](fig6_noise.png)\n")
     with atomic_path(out / "README.md") as tmp:
         tmp.write_text(readme)
     with start_run("all", "report", ctx.flat, ctx.hash) as run:
-        for f in ("README.md", "table2_success.csv", "fig4_errors.png", "fig6_noise.png"):
+        for f in ("README.md", "table2_success.csv", "fig3_tasks.png", "fig4_errors.png", "fig5_data_efficiency.png",
+                  "fig6_noise.png"):
             run.log_artifact(out / f)
     ctx.done([out])
 

@@ -53,13 +53,17 @@ def _mutate(d, path, value):
     ("base.train_fraction", 0, "base.train_fraction: 0.0 is out of range"),
     ("control.solver.method", "rk45", "control.solver.method: 'rk45' is not allowed; allowed values: 'dopri5', 'rk4'"),
     ("expert.source", "human", "expert.source: 'human' is not allowed; allowed values: 'planner', 'rl'"),
-    ("base.tasks", [], "base.tasks: the task list is empty; allowed tasks: peg_insertion"),
-    ("base.tasks", ["peg_insertion", "juggling"], "base.tasks[1]: unknown task 'juggling'; allowed tasks: peg_insertion"),
+    ("base.tasks", [], "base.tasks: the task list is empty; allowed tasks: "),
+    ("base.tasks", ["peg_insertion", "juggling"], "base.tasks[1]: unknown task 'juggling'; allowed tasks: "),
     ("evaluate.methods", ["node_il", "dagger"], "evaluate.methods[1]: unknown method 'dagger'; allowed: "),
     ("ablate.noise_sigmas", [0.1, -0.2], "ablate.noise_sigmas[1]: -0.2 is out of range; allowed: [0, inf)"),
     ("control.alpha", -1.0, "control.alpha: -1.0 is out of range"),
     ("dynamics", 3, "dynamics: expected a mapping"),
     ("ablate.splits", 99, "ablate.splits: 99 exceeds base.n_splits"),
+    ("ablate.tasks", ["juggling"], "ablate.tasks[0]: 'juggling' is not in base.tasks; allowed: peg_insertion"),
+    ("sweep.methods", ["node_il", "dagger"], "sweep.methods[1]: unknown method 'dagger'; allowed: "),
+    ("sweep.train_demos", [10, 0], "sweep.train_demos[1]: 0 is out of range; allowed: [1, inf)"),
+    ("sweep.splits", 9, "sweep.splits: 9 exceeds base.n_splits"),
 ])
 def test_bad_params_name_the_key_and_the_allowed_values(base, path, value, message):
     with pytest.raises(ParamsError) as e:

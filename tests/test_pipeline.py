@@ -39,7 +39,7 @@ def repo(tmp_path_factory):
 
 def test_every_stage_wrote_its_outputs(repo):
     root, _, out = repo
-    for stage in ("expert", "demos", "segment", "dynamics", "control", "evaluate", "ablate"):
+    for stage in ("expert", "demos", "segment", "dynamics", "control", "evaluate", "ablate", "sweep"):
         assert f"[{stage}:peg_insertion] wrote" in out
         assert (root / "metrics" / "peg_insertion" / f"{stage}.json").exists()
     assert (root / "artifacts/peg_insertion/demos/trajectory.h5").exists()
@@ -51,8 +51,11 @@ def test_every_stage_wrote_its_outputs(repo):
     assert set(ab) - {"wall_seconds"} == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
     t2 = (root / "reports/table2_success.md").read_text()
     assert "NODE-IL (ours)" in t2 and "0.88 ± 0.02" in t2
-    for f in ("README.md", "table3_translation_error.csv", "table5_ablation.csv", "fig4_errors.png", "fig6_noise.png",
-              "stage_times.md"):
+    sw = json.loads((root / "metrics/peg_insertion/sweep.json").read_text())
+    assert sw["full_train"] == 2 and sw["points"]["node_il"]["1"]["n_train"] == 1
+    assert sw["points"]["node_il"]["1"]["n_splits"] == 1 and sw["points"]["node_il"]["1"]["episodes_per_split"] == 1
+    for f in ("README.md", "table3_translation_error.csv", "table5_ablation.csv", "fig3_tasks.png", "fig4_errors.png",
+              "fig5_data_efficiency.png", "fig6_noise.png", "stage_times.md"):
         assert (root / "reports" / f).exists(), f
     assert "profile `smoke`" in (root / "reports/README.md").read_text()
     # no temporary leftovers from the atomic writes

@@ -9,7 +9,7 @@ moment.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -28,9 +28,22 @@ class EpisodeRecord:
     length: int
     final_skill: int
     plan_ms: float
+    #: the task's extra metrics at episode end (e.g. particles lifted), stored as ``extra_<name>``
+    extra: dict[str, float] = field(default_factory=dict)
+
+    #: the metric keys every task returns; anything else a task's metrics() gives is an extra
+    CORE = ("success", "translation_error_m", "rotation_error_deg")
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        d.update({f"extra_{k}": v for k, v in d.pop("extra").items()})
+        return d
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> EpisodeRecord:
+        d = dict(d)
+        extra = {k[len("extra_"):]: float(d.pop(k)) for k in list(d) if k.startswith("extra_")}
+        return EpisodeRecord(**d, extra=extra)
 
 
 def clamp_tcp_target(task: Task, x: np.ndarray, u: np.ndarray, max_step: float) -> np.ndarray:
@@ -112,7 +125,8 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
             break
     return EpisodeRecord(seed=seed, success=m["success"], translation_error_m=m["translation_error_m"],
                          rotation_error_deg=m["rotation_error_deg"], length=steps, final_skill=tracker.skill,
-                         plan_ms=1000 * plan_s / max(steps, 1))
+                         plan_ms=1000 * plan_s / max(steps, 1),
+                         extra={k: float(v) for k, v in m.items() if k not in EpisodeRecord.CORE})
 
 
 def evaluate_policy(task: Task, policy, seeds: list[int], opts: RolloutOptions, noise_sigma: float = 0.0,
@@ -129,5 +143,7 @@ def evaluate_policy(task: Task, policy, seeds: list[int], opts: RolloutOptions, 
 def aggregate(records: list[EpisodeRecord]) -> dict[str, float]:
     a = {k: float(np.mean([getattr(r, k) for r in records])) for k in
          ("success", "translation_error_m", "rotation_error_deg", "length", "plan_ms")}
+    for k in sorted({k for r in records for k in r.extra}):
+        a[f"extra_{k}"] = float(np.mean([r.extra.get(k, np.nan) for r in records]))
     a["n_episodes"] = len(records)
     return {("success_rate" if k == "success" else k): v for k, v in a.items()}

@@ -35,7 +35,7 @@ def evaluate_splits(task_name: str, method: str, artifacts: dict[str, Path], tes
     else:
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
             results = list(ex.map(_one_split, jobs))
-    return {k: [EpisodeRecord(**r) for r in recs] for k, recs in results}
+    return {k: [EpisodeRecord.from_dict(r) for r in recs] for k, recs in results}
 
 
 def summarize(per_split: dict[int, list[EpisodeRecord]]) -> dict[str, float]:
@@ -44,8 +44,9 @@ def summarize(per_split: dict[int, list[EpisodeRecord]]) -> dict[str, float]:
 
     aggs = [aggregate(r) for _, r in sorted(per_split.items())]
     out = {}
-    for key in ("success_rate", "translation_error_m", "rotation_error_deg", "plan_ms"):
-        vals = np.array([a[key] for a in aggs])
+    extras = sorted({k for a in aggs for k in a if k.startswith("extra_")})
+    for key in ("success_rate", "translation_error_m", "rotation_error_deg", "plan_ms", *extras):
+        vals = np.array([a.get(key, np.nan) for a in aggs])
         out[f"{key}_mean"] = float(vals.mean())
         out[f"{key}_std"] = float(vals.std())
     # how far episodes got through the skill chain: the first diagnostic when success is low

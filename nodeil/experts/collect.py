@@ -36,7 +36,7 @@ def collect(task: Task, source: str, n_demos: int, max_attempts: int, max_episod
             min_success_rate: float = 0.0) -> tuple[list[Episode], dict[str, float]]:
     rl_model = None
     if source == "planner":
-        env = TcpRecorder(task.make_env("pd_joint_pos", max_episode_steps), task)
+        env = TcpRecorder(task.make_env(task.planner_control_mode, max_episode_steps), task)
     else:
         from nodeil.experts.rl import load_rl_model, make_rl_env
 

@@ -29,7 +29,7 @@ def prepare_expert(task: Task, p: Params, out: Path) -> tuple[dict, dict | None]
         env = TcpRecorder(make_rl_env(task, p.expert.rl.control_mode, p.expert.rl.max_episode_steps), task)
         max_steps = p.expert.rl.max_episode_steps
     else:
-        env = TcpRecorder(task.make_env("pd_joint_pos", p.demos.max_episode_steps), task)
+        env = TcpRecorder(task.make_env(task.planner_control_mode, p.demos.max_episode_steps), task)
         max_steps = p.demos.max_episode_steps
     train_s = time.perf_counter() - t0
     t1 = time.perf_counter()

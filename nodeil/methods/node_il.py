@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -166,25 +167,44 @@ def load_dynamics(path: Path, task: Task, members: list[tuple[int, int]] | None 
 
 
 # --------------------------------------------------------------------------------------------- control
+class DynamicsModel(Protocol):
+    """What a Control-NODE trains through (Dynamic-NODE here, the GP in nodeil.methods.gp_il).
+
+    rollout: standardised state features x0 (E, B, D) and action features (E, B, H, U) ->
+    predicted state features x_1..x_H (E, B, H, D), differentiable in the actions.
+    """
+
+    def rollout(self, x0: torch.Tensor, actions: torch.Tensor) -> torch.Tensor: ...
+
+
+#: (checkpoint path, task, members) -> (model, the features it was trained on, checkpoint dict)
+DynamicsLoader = Callable[[Path, Task, list[tuple[int, int]]], tuple[DynamicsModel, EnsembleFeatures, dict]]
+
+
 def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfig, dynamics_path: Path | None,
-                seed: int, out: Path, resume_ckpt: Path | None = None) -> tuple[History, dict[str, float]]:
+                seed: int, out: Path, resume_ckpt: Path | None = None,
+                dynamics_loader: DynamicsLoader | None = None) -> tuple[History, dict[str, float]]:
     """Train Control-NODEs through the frozen Dynamic-NODE ensemble (or, with dynamics_path=None,
-    the "w/o Dynamic-NODE" ablation: supervised on the demonstrated action sequences)."""
+    the "w/o Dynamic-NODE" ablation: supervised on the demonstrated action sequences).
+
+    ``dynamics_loader`` swaps in another dynamics model (default: load_dynamics, Dynamic-NODE).
+    """
     torch.manual_seed(seed)
     relative = cfg.action_frame == "relative"
     members = members_of(len(splits), len(task.skills))
     mask = input_mask(task, cfg.hidden_state_parts)
     # control-output statistics span the planning horizon; the rest equals what the dynamics saw
     feat = EnsembleFeatures(task, _member_stats(task, demos, bounds, splits, members, relative, cfg.horizon), relative)
-    dyn = None
+    dyn: DynamicsModel | None = None
     if dynamics_path is not None:
-        dyn, dfeat, dck = load_dynamics(dynamics_path, task, members)
+        dyn, dfeat, dck = (dynamics_loader or load_dynamics)(dynamics_path, task, members)
         if dck["relative"] != relative or not (torch.allclose(dfeat.mean_x, feat.mean_x)
                                                and torch.allclose(dfeat.std_u, feat.std_u)):
             raise CheckpointError(f"{dynamics_path} was trained on other demos, splits or action frame than this "
                                   f"control stage; rerun the dynamics stage")
-        for p in dyn.parameters():
-            p.requires_grad_(False)
+        if isinstance(dyn, torch.nn.Module):
+            for p in dyn.parameters():
+                p.requires_grad_(False)
     model = build_control(task, len(members), cfg)
     N = cfg.horizon
     train = _windows(demos, bounds, splits, members, N, "hold", "train")

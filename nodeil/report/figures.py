@@ -57,3 +57,34 @@ def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
+
+
+def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dict[str, str], path: Path) -> None:
+    """Success rate vs number of training demos, one panel per task, mean ± std over splits.
+
+    Sweep points come from metrics/<task>/sweep.json; the rightmost point of each method is the
+    evaluate stage's result on the full train set (all its splits and test episodes)."""
+    fig, axes = plt.subplots(1, len(tasks), figsize=(3.4 * len(tasks), 3.2), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        sweep = metrics.get(task, {}).get("sweep", {})
+        full_n = sweep.get("full_train")
+        for method, pts in sorted(sweep.get("points", {}).items()):
+            xs = [int(n) for n in pts]
+            ys = [pts[n]["success_rate_mean"] for n in pts]
+            es = [pts[n]["success_rate_std"] for n in pts]
+            ev = metrics.get(task, {}).get("evaluate", {}).get(method)
+            if ev and full_n:
+                xs, ys, es = xs + [full_n], ys + [ev["success_rate_mean"]], es + [ev["success_rate_std"]]
+            order = sorted(range(len(xs)), key=xs.__getitem__)
+            ax.errorbar([xs[i] for i in order], [ys[i] for i in order], yerr=[es[i] for i in order], marker="o",
+                        capsize=3, label=method)
+        ax.set_title(labels.get(task, task))
+        ax.set_xlabel("training demos per split")
+        ax.set_ylim(-0.05, 1.05)
+    axes[0][0].set_ylabel("success rate")
+    axes[0][-1].legend(fontsize=7)
+    fig.suptitle("Figure 5 — data efficiency (mean ± std over splits)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

@@ -81,14 +81,77 @@ def ablation_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+#: pipeline order for the timing table; stages not listed (new ones) sort after these
+STAGE_ORDER = ("expert", "demos", "segment", "dynamics", "control", "baseline", "bc", "bco", "gail", "gp_il",
+               "evaluate", "ablate", "sweep")
+
+
+def _stage_rank(name: str) -> tuple[int, str]:
+    return (STAGE_ORDER.index(name) if name in STAGE_ORDER else len(STAGE_ORDER), name)
+
+
 def timing_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
     rows = []
     for t in tasks:
-        for stage in ("expert", "demos", "segment", "dynamics", "control", "evaluate", "ablate"):
-            m = metrics.get(t, {}).get(stage, {})
-            if "wall_seconds" in m:
+        for stage, m in sorted(metrics.get(t, {}).items(), key=lambda kv: _stage_rank(kv[0])):
+            if isinstance(m, dict) and "wall_seconds" in m:
                 rows.append({"task": t, "stage": stage, "wall_seconds": round(m["wall_seconds"], 1)})
     df = pd.DataFrame(rows)
     if len(df):
         df = pd.concat([df, pd.DataFrame([{"task": "all", "stage": "total", "wall_seconds": round(df.wall_seconds.sum(), 1)}])])
     return df
+
+
+def _ranked(scores: dict[str, float]) -> list[str]:
+    return sorted(scores, key=lambda m: (-scores[m], m))
+
+
+def _ranking_text(scores: dict[str, float]) -> str:
+    return " > ".join(f"{METHOD_LABELS.get(m, m)} {scores[m]:.2f}" for m in _ranked(scores))
+
+
+def ranking_notes(metrics: dict, tasks: list[str]) -> list[str]:
+    """One sentence per task where our success-rate ranking of the methods differs from the paper's.
+
+    Compared over the methods both report for the task (the paper's "—" entries are left out)."""
+    table = paper_tables()["table2_success"]
+    notes = []
+    for t in tasks:
+        ours_all = {m: float(v["success_rate_mean"]) for m, v in metrics.get(t, {}).get("evaluate", {}).items()
+                    if isinstance(v, dict) and "success_rate_mean" in v}
+        paper = {m: float(v[0]) for m in ours_all if (v := (table.get(METHOD_LABELS.get(m, m)) or {}).get(t))}
+        ours = {m: ours_all[m] for m in paper}
+        if len(paper) >= 2 and _ranked(ours) != _ranked(paper):
+            notes.append(f"{TASK_LABELS.get(t, t)}: ours {_ranking_text(ours)}; paper {_ranking_text(paper)}.")
+    return notes
+
+
+def table4_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+    """Table IV: Dynamic-NODE (NODE-IL) vs the GP dynamics model (GP-IL).
+
+    Open-loop columns: each dynamics model rolls the recorded actions of the test demos over
+    8-step windows (metrics/<task>/table4.json, both models timed in one process). Closed-loop
+    columns: the evaluate stage's end-of-episode errors and success of the method built on it —
+    which is what the paper's Table IV reports (its NODE row equals its closed-loop Table V row)."""
+    paper = paper_tables()["table4_dynamics_models"]
+    rows = []
+    for t in tasks:
+        t4 = metrics.get(t, {}).get("table4")
+        if not t4:
+            continue
+        for key, method, label, plabel in (("dynamic_node", "node_il", "Dynamic-NODE (NODE-IL)", "NODE"),
+                                           ("gp", "gp_il", "GP (GP-IL)", "GP-IL")):
+            ev = metrics.get(t, {}).get("evaluate", {}).get(method)
+            pv = (paper.get(plabel) or {}).get(t)
+            rows.append({
+                "Task": TASK_LABELS.get(t, t), "Dynamics": label,
+                "open-loop E_T (mm)": _fmt(1000 * t4[f"{key}.E_translation_m_mean"], 1000 * t4[f"{key}.E_translation_m_std"], 2),
+                "open-loop E_R (deg)": _fmt(t4[f"{key}.E_rotation_deg_mean"], t4[f"{key}.E_rotation_deg_std"], 2),
+                "closed-loop E_T (m)": _fmt(ev["translation_error_m_mean"], ev["translation_error_m_std"], 3) if ev else "not run",
+                "closed-loop E_R (deg)": _fmt(ev["rotation_error_deg_mean"], ev["rotation_error_deg_std"], 1) if ev else "not run",
+                "R_S": _fmt(ev["success_rate_mean"], ev["success_rate_std"]) if ev else "not run",
+                "train (s)": f"{t4[f'{key}.train_seconds']:.1f}",
+                "step (ms)": f"{t4[f'{key}.step_ms']:.2f}",
+                "paper E_T / E_R / R_S": (f"{pv['E_T'][0]:.3f} / {pv['E_R'][0]:.1f} / {pv['R_S'][0]:.2f}" if pv else "—"),
+            })
+    return pd.DataFrame(rows)

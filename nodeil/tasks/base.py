@@ -44,6 +44,9 @@ class Task(ABC):
     #: workspace box (world frame) that maps TCP positions onto [-1, 1]
     workspace_low: np.ndarray
     workspace_high: np.ndarray
+    #: the control mode the privileged expert (``run_planner``) acts in; its actions are relabelled
+    #: to TCP-pose targets and replayed in pd_ee_pose either way (nodeil.experts.recording)
+    planner_control_mode: str = "pd_joint_pos"
 
     # ---- layout --------------------------------------------------------------------------------
     @property
@@ -102,7 +105,7 @@ class Task(ABC):
 
     @abstractmethod
     def run_planner(self, env: gym.Env, seed: int) -> bool:
-        """Run the privileged expert on ``env`` (pd_joint_pos) from ``seed``; True if it reports success."""
+        """Run the privileged expert on ``env`` (in ``planner_control_mode``) from ``seed``; True on success."""
 
     # ---- actions -------------------------------------------------------------------------------
     def tcp_action_from_state(self, x_next: np.ndarray, gripper: float) -> np.ndarray:

@@ -1,0 +1,205 @@
+"""GAIL: adversarial imitation with the ``imitation`` library's GAIL and an SB3 generator.
+
+Why these choices: ``imitation`` 1.0.0 is maintained and works with the installed SB3 2.9.2 /
+gymnasium 0.29.1, so we do not hand-write the discriminator game. PPO is its main, tested
+generator path and the default here; SAC (the paper's choice: ManiSkill2's GAIL with SAC) is
+available as ``gail.algo: sac`` — imitation wraps any SB3 algorithm's env with the learned
+reward, so SAC stores the discriminator's reward *at collection time* in its replay buffer (the
+rewards of old transitions go stale as the discriminator moves; imitation does not relabel).
+
+The online env is nodeil.methods.policy_env.PolicyEnv (state + skill one-hot, action frame a
+param, reset from the split's train demo seeds, fixed horizon). Expert transitions come from
+the split's train demos, their actions mapped into the same action frame. One generator per
+split; the discriminator (imitation's BasicRewardNet on (obs, action), input-normalised) is
+discarded after training.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from nodeil.config import GAILConfig
+from nodeil.data.demos import Demo
+from nodeil.data.features import STD_FLOOR
+from nodeil.methods.bc import step_skills
+from nodeil.methods.policy_env import ActionFrame, PolicyEnv, skill_onehot
+from nodeil.methods.regress import load_checkpoint, save_checkpoint
+from nodeil.tasks.base import Task
+from nodeil.train.loop import History
+
+CHECKPOINT = "gail.pt"
+
+
+def obs_stats(demos: list[Demo], indices: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    x = np.concatenate([demos[i].states for i in indices])
+    return x.mean(0), np.maximum(x.std(0), STD_FLOOR)
+
+
+def observe(task: Task, x: np.ndarray, skill: int, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+    return np.concatenate([(x - mean) / std, skill_onehot(task, skill)]).astype(np.float32)
+
+
+def expert_arrays(task: Task, demos: list[Demo], bounds, indices: list[int], frame: ActionFrame, mean: np.ndarray,
+                  std: np.ndarray) -> dict[str, np.ndarray]:
+    """obs, acts, next_obs, dones of the demos ``indices`` in the env's observation / action spaces."""
+    obs, acts, nxt, dones = [], [], [], []
+    for i in indices:
+        d = demos[i]
+        T = len(d.actions)
+        skills = step_skills(bounds[i], T)
+        skills_next = np.append(skills[1:], skills[-1])
+        for t in range(T):
+            obs.append(observe(task, d.states[t], int(skills[t]), mean, std))
+            acts.append(frame.to_a(d.states[t], d.actions[t]).astype(np.float32))
+            nxt.append(observe(task, d.states[t + 1], int(skills_next[t]), mean, std))
+            dones.append(t == T - 1)
+    return {"obs": np.stack(obs), "acts": np.stack(acts), "next_obs": np.stack(nxt), "dones": np.array(dones)}
+
+
+def _frame(task: Task, cfg: GAILConfig) -> ActionFrame:
+    return ActionFrame(task, cfg.action_frame, cfg.pos_scale, cfg.rot_scale)
+
+
+def _make_algo(cfg: GAILConfig, venv: Any, seed: int) -> Any:
+    from stable_baselines3 import PPO, SAC
+
+    kwargs: dict[str, Any] = {"policy_kwargs": {"net_arch": [cfg.hidden] * cfg.layers}, "learning_rate": cfg.learning_rate,
+              "batch_size": cfg.batch_size, "seed": seed, "device": "cpu", "verbose": 0}
+    if cfg.algo == "ppo":
+        return PPO("MlpPolicy", venv, n_steps=cfg.gen_train_timesteps, **kwargs)
+    return SAC("MlpPolicy", venv, learning_starts=min(cfg.gen_train_timesteps, cfg.total_timesteps // 2), **kwargs)
+
+
+def _action_mse(policy: Any, val: dict[str, np.ndarray]) -> float:
+    """Validation diagnostic: MSE between the deterministic generator action and the val demos' actions."""
+    with torch.no_grad():
+        a, _ = policy.predict(val["obs"], deterministic=True)
+    return float(np.mean((np.clip(a, -1, 1) - val["acts"]) ** 2))
+
+
+def fit_gail_split(task: Task, demos: list[Demo], bounds, split: dict, cfg: GAILConfig, seed: int,
+                   settle_tol: float, threshold: float) -> tuple[dict[str, Any], History]:
+    """Train one split's generator; returns (checkpoint entry, history)."""
+    from imitation.algorithms.adversarial.gail import GAIL
+    from imitation.data.types import Transitions
+    from imitation.rewards.reward_nets import BasicRewardNet
+    from imitation.util import logger as imit_logger
+    from imitation.util.networks import RunningNorm
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    torch.manual_seed(seed)
+    frame = _frame(task, cfg)
+    mean, std = obs_stats(demos, split["train"])
+    exp = expert_arrays(task, demos, bounds, split["train"], frame, mean, std)
+    val = expert_arrays(task, demos, bounds, split["val"] or split["train"], frame, mean, std)
+    seeds = [demos[i].seed for i in split["train"]]
+    venv = DummyVecEnv([lambda: PolicyEnv(task, seeds, cfg.max_episode_steps, mean, std, frame, settle_tol, threshold, seed)])
+    venv.seed(seed)
+    hist = History()
+    with tempfile.TemporaryDirectory(prefix="gail_log_") as logdir:
+        algo = _make_algo(cfg, venv, seed)
+        reward_net = BasicRewardNet(venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm,
+                                    hid_sizes=(cfg.hidden,) * cfg.layers)
+        trainer = GAIL(demonstrations=Transitions(infos=np.array([{}] * len(exp["obs"])), **exp),
+                       demo_batch_size=min(cfg.demo_batch_size, len(exp["obs"])), venv=venv, gen_algo=algo,
+                       reward_net=reward_net, n_disc_updates_per_round=cfg.n_disc_updates_per_round,
+                       gen_train_timesteps=cfg.gen_train_timesteps, log_dir=logdir,
+                       custom_logger=imit_logger.configure(logdir, format_strs=[]))
+        rounds = max(1, cfg.total_timesteps // cfg.gen_train_timesteps)
+        # the body of imitation's AdversarialTrainer.train, unrolled to record each round's
+        # discriminator loss (train() discards train_disc's stats)
+        for r in range(rounds):
+            trainer.train_gen(cfg.gen_train_timesteps)
+            losses = []
+            for _ in range(cfg.n_disc_updates_per_round):
+                with _training(trainer.reward_train):
+                    losses.append(float(trainer.train_disc()["disc_loss"]))
+            hist.iteration.append((r + 1) * cfg.gen_train_timesteps)
+            hist.train_loss.append(float(np.mean(losses)))
+            hist.val_loss.append(_action_mse(algo.policy, val))
+            hist.lr.append(cfg.learning_rate)
+        state = {k: v.detach().clone() for k, v in algo.policy.state_dict().items()}
+    venv.close()
+    entry = {"split": split["split"], "state_dict": state, "obs_mean": mean.tolist(), "obs_std": std.tolist()}
+    return entry, hist
+
+
+def _training(net: torch.nn.Module) -> Any:
+    from imitation.util import networks
+
+    return networks.training(net)
+
+
+def fit_gail(task: Task, demos: list[Demo], bounds, splits, cfg: GAILConfig, seed: int, out: Path,
+             settle_tol: float, threshold: float) -> tuple[History, dict[str, float]]:
+    """Train a generator per split; write ``out`` (gail.pt) atomically.
+
+    The returned history averages the splits' per-round discriminator loss (train) and
+    validation action MSE (val)."""
+    t0 = time.perf_counter()
+    entries, hists = [], []
+    for s in splits:
+        e, h = fit_gail_split(task, demos, bounds, s, cfg, seed + s["split"], settle_tol, threshold)
+        entries.append(e)
+        hists.append(h)
+    hist = History(iteration=hists[0].iteration, lr=hists[0].lr,
+                   train_loss=np.mean([h.train_loss for h in hists], 0).tolist(),
+                   val_loss=np.mean([h.val_loss for h in hists], 0).tolist())
+    metrics = {"train_seconds": time.perf_counter() - t0, "final_disc_loss": hist.train_loss[-1],
+               "final_val_action_mse": hist.val_loss[-1], "env_steps_per_split": float(hist.iteration[-1])}
+    save_checkpoint(out, "gail_policy", {"config": dataclasses.asdict(cfg), "task": task.name,
+                                         "state_dim": task.state_dim, "n_skills": len(task.skills),
+                                         "splits": [e["split"] for e in entries], "members": entries})
+    return hist, metrics
+
+
+def _policy_class(algo: str) -> Any:
+    if algo == "ppo":
+        from stable_baselines3.ppo.policies import MlpPolicy
+    else:
+        from stable_baselines3.sac.policies import MlpPolicy  # type: ignore[assignment]
+    return MlpPolicy
+
+
+class GAILPolicy:
+    """The trained generator, deterministic (its mean action), as a nodeil Policy."""
+
+    def __init__(self, task: Task, path: Path, split: int):
+        import gymnasium as gym
+
+        ck = load_checkpoint(path, "gail_policy", task.name, task.state_dim)
+        if split not in ck["splits"]:
+            raise ValueError(f"{path} holds splits {ck['splits']}, not split {split}; rerun its stage with base.n_splits")
+        cfg = GAILConfig(**ck["config"])
+        entry = ck["members"][ck["splits"].index(split)]
+        self.task, self.frame = task, _frame(task, cfg)
+        self.mean, self.std = np.asarray(entry["obs_mean"]), np.asarray(entry["obs_std"])
+        n = task.state_dim + len(task.skills)
+        obs_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
+        act_space = gym.spaces.Box(-1.0, 1.0, (8,), np.float32)
+        self.policy = _policy_class(cfg.algo)(obs_space, act_space, lambda _: 0.0, net_arch=[cfg.hidden] * cfg.layers)
+        try:
+            self.policy.load_state_dict(entry["state_dict"])
+        except RuntimeError as e:
+            from nodeil.methods.regress import CheckpointError
+
+            raise CheckpointError(f"checkpoint {path} does not match its stored config ({str(e).splitlines()[0]}); "
+                                  f"rerun its stage") from e
+        self.policy.set_training_mode(False)
+
+    def act(self, x: np.ndarray, skill: int) -> np.ndarray:
+        a, _ = self.policy.predict(observe(self.task, x, skill, self.mean, self.std), deterministic=True)
+        return self.frame.to_u(x, a)
+
+    def plan(self, x: np.ndarray, skill: int) -> np.ndarray:
+        return self.act(x, skill)[None]
+
+    def state_std(self, skill: int) -> np.ndarray:
+        return self.std.copy()

@@ -1,0 +1,25 @@
+"""Data efficiency (paper Fig. 5): success rate against the number of training demonstrations.
+
+Each point retrains a method on a nested subset of every swept split's train demos — the first n
+of a seeded permutation of that split's train list, so the 10-demo set is inside the 20-demo set —
+and evaluates it on the split's *unchanged* test episodes. Validation demos stay as they are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def subsample_train(splits: list[dict], n_train: int, n_splits: int, seed: int) -> list[dict]:
+    """The first ``n_splits`` splits with train lists cut to ``n_train`` demos (nested across n)."""
+    out = []
+    for s in splits[:n_splits]:
+        order = np.random.default_rng([seed, s["split"]]).permutation(len(s["train"]))
+        keep = sorted(s["train"][i] for i in order[: min(n_train, len(s["train"]))])
+        out.append({**s, "train": keep})
+    return out
+
+
+def points(train_demos: list[int], full_train: int) -> list[int]:
+    """The swept sizes below the full train set (the full set is the evaluate stage's own point)."""
+    return sorted({n for n in train_demos if n < full_train})

@@ -1,0 +1,50 @@
+"""sweep: data efficiency (Fig. 5) — retrain each swept method on fewer train demos, evaluate on the same tests."""
+
+import pandas as pd
+
+from nodeil.evaluate.rollout import RolloutOptions
+from nodeil.evaluate.run import evaluate_splits, summarize
+from nodeil.io import atomic_path, write_json
+from nodeil.methods.training import train_method
+from nodeil.stage import begin, training_data
+from nodeil.sweep import points, subsample_train
+from nodeil.tasks import get_task
+from nodeil.tracking import start_run
+
+#: every section a swept method's trainer may read (what dvc.yaml declares for this stage)
+SECTIONS = ["base", "segment", "evaluate", "sweep", "dynamics", "control", "bc", "bco", "gail", "gp_il"]
+
+
+def main() -> None:
+    ctx = begin("sweep", SECTIONS)
+    p, task = ctx.params, get_task(ctx.task_name)
+    demos, bounds, splits = training_data(ctx, task)
+    out = ctx.art("sweep")
+    max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
+    opts = RolloutOptions.from_params(p, max_steps)
+    cap = p.sweep.episodes_per_split or None
+    test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][:cap] for s in splits[: p.sweep.splits]}
+    full_train = min(len(s["train"]) for s in splits)
+    summary: dict[str, dict] = {}
+    rows = []
+    for n in points(p.sweep.train_demos, full_train):
+        sub = subsample_train(splits, n, p.sweep.splits, p.base.seed)
+        for method in p.sweep.methods:
+            artifacts = train_method(method, task, demos, bounds, sub, p, p.base.seed, out / f"{method}_n{n}")
+            per_split = evaluate_splits(task.name, method, artifacts, test_seeds, opts, p.evaluate.workers,
+                                        seed=p.base.seed + 2)
+            s = {**summarize(per_split), "n_train": n}
+            summary.setdefault(method, {})[str(n)] = s
+            rows += [{"method": method, "n_train": n, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]
+            with start_run(task.name, "sweep", ctx.flat, ctx.hash, method=method,
+                           extra_tags={"n_train": str(n)}) as run:
+                run.log_metrics(s)
+    episodes_csv = ctx.metrics_path("sweep").with_name("sweep_episodes.csv")
+    with atomic_path(episodes_csv) as tmp:
+        pd.DataFrame(rows).to_csv(tmp, index=False)
+    write_json(ctx.metrics_path("sweep"), {"full_train": full_train, "points": summary})
+    ctx.done([out, episodes_csv, ctx.metrics_path("sweep")])
+
+
+if __name__ == "__main__":  # spawned evaluation workers re-import this module
+    main()

@@ -1,0 +1,47 @@
+"""Sweep subsets, episode-record extras and the report's ranking comparison, on constructed inputs."""
+
+import numpy as np
+
+from nodeil.data.segment import make_splits
+from nodeil.evaluate.rollout import EpisodeRecord, aggregate
+from nodeil.evaluate.run import summarize
+from nodeil.report.tables import ranking_notes
+from nodeil.sweep import points, subsample_train
+
+
+def test_sweep_subsets_are_nested_seeded_and_keep_val_and_test():
+    splits = make_splits(40, 3, 0.7, 0.15, seed=0)
+    small, large = subsample_train(splits, 5, 2, seed=0), subsample_train(splits, 12, 2, seed=0)
+    assert len(small) == len(large) == 2
+    for few, more, orig in zip(small, large, splits):
+        assert len(few["train"]) == 5 and len(more["train"]) == 12
+        assert set(few["train"]) <= set(more["train"]) <= set(orig["train"])
+        assert few["test"] == orig["test"] and few["val"] == orig["val"]
+    assert subsample_train(splits, 5, 2, seed=0) == small
+    assert subsample_train(splits, 5, 2, seed=1) != small
+    assert points([5, 12, 30, 5], full_train=24) == [5, 12]
+
+
+def _rec(success, extra):
+    return EpisodeRecord(seed=1, success=success, translation_error_m=0.1, rotation_error_deg=2.0, length=10,
+                         final_skill=1, plan_ms=1.0, extra=extra)
+
+
+def test_episode_record_extras_round_trip_and_aggregate():
+    r = _rec(1.0, {"lifted_particles": 7.0})
+    d = r.to_dict()
+    assert d["extra_lifted_particles"] == 7.0 and "extra" not in d
+    assert EpisodeRecord.from_dict(d) == r
+    agg = aggregate([r, _rec(0.0, {"lifted_particles": 3.0})])
+    assert agg["success_rate"] == 0.5 and agg["extra_lifted_particles"] == 5.0
+    s = summarize({0: [r], 1: [_rec(0.0, {"lifted_particles": 3.0})]})
+    assert s["extra_lifted_particles_mean"] == 5.0 and s["extra_lifted_particles_std"] == 2.0
+    assert np.isclose(s["success_rate_std"], 0.5)
+
+
+def test_ranking_notes_name_only_tasks_where_the_order_differs():
+    ev = {"node_il": {"success_rate_mean": 0.1}, "gp_il": {"success_rate_mean": 0.5}}
+    same = {"node_il": {"success_rate_mean": 0.9}, "gp_il": {"success_rate_mean": 0.5}}
+    notes = ranking_notes({"peg_insertion": {"evaluate": ev}, "kits_assembling": {"evaluate": same}},
+                          ["peg_insertion", "kits_assembling"])
+    assert notes == ["Peg Insertion: ours GP-IL 0.50 > NODE-IL 0.10; paper NODE-IL 0.88 > GP-IL 0.47."]
