@@ -45,7 +45,7 @@ def main() -> None:
                          "each model rolls the recorded actions of the held-out test demos over 8-step windows; training "
                          "and per-step inference times measured side by side in one process (the gp_il stage; Dynamic-NODE's "
                          "training time = its measured per-iteration time x its iterations). Closed-loop: the evaluate stage."))
-    md.append(_write(ablation_rows(metrics, hp), out, "table5_ablation", "Table V — ablation", PM))
+    md.append(_write(ablation_rows(metrics, [t for t in hp if "ablate" in metrics.get(t, {})]), out, "table5_ablation", "Table V — ablation", PM))
     timing = timing_rows(metrics, tasks)
     md.append(_write(timing, out, "stage_times", "Per-stage wall time (s) of the last run of each stage", ""))
     episodes = {t: pd.read_csv(Path("metrics") / t / "evaluate_episodes.csv") for t in tasks}

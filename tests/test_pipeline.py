@@ -39,7 +39,8 @@ def repo(tmp_path_factory):
 
 def test_every_stage_wrote_its_outputs(repo):
     root, _, out = repo
-    for stage in ("expert", "demos", "segment", "dynamics", "control", "evaluate", "ablate", "sweep"):
+    for stage in ("expert", "demos", "segment", "dynamics", "control", "bc", "bco", "gail", "gp_il", "evaluate", "ablate",
+                  "sweep"):
         assert f"[{stage}:peg_insertion] wrote" in out
         assert (root / "metrics" / "peg_insertion" / f"{stage}.json").exists()
     assert (root / "artifacts/peg_insertion/demos/trajectory.h5").exists()
@@ -47,15 +48,18 @@ def test_every_stage_wrote_its_outputs(repo):
     assert list((root / "artifacts/peg_insertion/evaluate").glob("rollout_split0_seed*.mp4"))
     ev = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())["node_il"]
     assert ev["n_splits"] == 2 and ev["episodes_per_split"] == 2 and 0 <= ev["success_rate_mean"] <= 1
+    every = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
+    assert {"node_il", "bc", "gail", "bco", "gp_il"} <= set(every)
     ab = json.loads((root / "metrics/peg_insertion/ablate.json").read_text())
     assert set(ab) - {"wall_seconds"} == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
     t2 = (root / "reports/table2_success.md").read_text()
     assert "NODE-IL (ours)" in t2 and "0.88 ± 0.02" in t2
     sw = json.loads((root / "metrics/peg_insertion/sweep.json").read_text())
-    assert sw["full_train"] == 2 and sw["points"]["node_il"]["1"]["n_train"] == 1
+    assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il"}
+    assert sw["points"]["node_il"]["1"]["n_train"] == 1
     assert sw["points"]["node_il"]["1"]["n_splits"] == 1 and sw["points"]["node_il"]["1"]["episodes_per_split"] == 1
     for f in ("README.md", "table3_translation_error.csv", "table5_ablation.csv", "fig3_tasks.png", "fig4_errors.png",
-              "fig5_data_efficiency.png", "fig6_noise.png", "stage_times.md"):
+              "fig5_data_efficiency.png", "fig6_noise.png", "stage_times.md", "table4_dynamics.md"):
         assert (root / "reports" / f).exists(), f
     assert "profile `smoke`" in (root / "reports/README.md").read_text()
     # no temporary leftovers from the atomic writes
@@ -74,6 +78,9 @@ def test_mlflow_has_a_run_per_stage_and_finds_evaluate_runs_by_tag(repo):
         assert f"peg_insertion__{stage}" in names
     assert {"peg_insertion__evaluate__node_il__split0", "peg_insertion__evaluate__node_il__split1", "all__report"} <= names
     split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0'")
+    assert sorted(r.info.run_name for r in split0) == [f"peg_insertion__evaluate__{m}__split0"
+                                                       for m in ("bc", "bco", "gail", "gp_il", "node_il")]
+    split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0' and tags.method = 'node_il'")
     assert [r.info.run_name for r in split0] == ["peg_insertion__evaluate__node_il__split0"]
     r = split0[0]
     assert {"git_commit", "git_dirty", "params_hash", "dvc_stage"} <= set(r.data.tags)
@@ -94,7 +101,10 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
         assert "control@peg_insertion:" in status and "dynamics@peg_insertion:" not in status, status
         out = _run("dvc repro", root, env)
         ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
-        assert ran == {"control@peg_insertion", "evaluate@peg_insertion", "ablate@peg_insertion", "report"}, out
+        # every stage that reads the control section (GP-IL trains its Control-NODE with it, the sweep
+        # retrains NODE-IL) or the control checkpoint, and nothing upstream or beside it (dynamics, bc, ...)
+        assert ran == {"control@peg_insertion", "gp_il@peg_insertion", "evaluate@peg_insertion", "ablate@peg_insertion",
+                       "sweep@peg_insertion", "report"}, out
     finally:
         (root / "params.yaml").write_text(params)
         _run("dvc repro", root, env)  # back to the original params (restored from DVC's run cache)

@@ -79,6 +79,10 @@ class RolloutOptions:
                               p.evaluate.stall_steps)
 
 
+#: a state entry this large (m, m/s, rad/s) means the simulation has blown up
+DIVERGED_STATE = 100.0
+
+
 def _stalled(task: Task, history: list[np.ndarray], x: np.ndarray, window: int) -> bool:
     """True once the TCP position and finger opening have stayed within 1 mm for ``window`` steps."""
     parts = [x[task.part_slice("tcp_pose")][:3]]
@@ -98,10 +102,17 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
     rng = np.random.default_rng(noise_seed)
     tracker = SkillTracker(task, opts.settle_tol, opts.threshold, patience=opts.switch_patience)
     plan_s, m, steps = 0.0, task.metrics(env), 0
+    last_sane, diverged = m, False
     history: list[np.ndarray] = []
     for step in range(1, opts.max_steps + 1):
         steps = step
         x = task.state(env)
+        if not (np.isfinite(x).all() and np.abs(x).max() < DIVERGED_STATE):
+            # the physics diverged (seen once: Hanging, a policy pressing the strip into the rod, state
+            # -> 1e6 m -> NaN): a failed episode with the errors of its last sane state, marked, not a crash
+            diverged = True
+            break
+        last_sane = m  # m is the metrics of the state x just checked
         obs = x + (rng.normal(0.0, noise_sigma, x.shape) * policy.state_std(tracker.skill) if noise_sigma > 0 else 0.0)
         t0 = time.perf_counter()
         skill = tracker.observe(obs)
@@ -123,6 +134,8 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
             break
         if opts.stall_steps and _stalled(task, history, x, opts.stall_steps):
             break
+    if diverged:
+        m = {**last_sane, "success": 0.0, "sim_diverged": 1.0}
     return EpisodeRecord(seed=seed, success=m["success"], translation_error_m=m["translation_error_m"],
                          rotation_error_deg=m["rotation_error_deg"], length=steps, final_skill=tracker.skill,
                          plan_ms=1000 * plan_s / max(steps, 1),
@@ -144,6 +157,7 @@ def aggregate(records: list[EpisodeRecord]) -> dict[str, float]:
     a = {k: float(np.mean([getattr(r, k) for r in records])) for k in
          ("success", "translation_error_m", "rotation_error_deg", "length", "plan_ms")}
     for k in sorted({k for r in records for k in r.extra}):
-        a[f"extra_{k}"] = float(np.mean([r.extra.get(k, np.nan) for r in records]))
+        missing = 0.0 if k == "sim_diverged" else np.nan  # only diverged episodes carry the flag
+        a[f"extra_{k}"] = float(np.mean([r.extra.get(k, missing) for r in records]))
     a["n_episodes"] = len(records)
     return {("success_rate" if k == "success" else k): v for k, v in a.items()}

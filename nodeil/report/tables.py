@@ -102,18 +102,23 @@ def timing_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
     return df
 
 
-def _ranked(scores: dict[str, float]) -> list[str]:
-    return sorted(scores, key=lambda m: (-scores[m], m))
+def _ranked(scores: dict[str, float]) -> list[list[str]]:
+    """Methods grouped by equal score (rounded as printed), best group first."""
+    groups: dict[float, list[str]] = {}
+    for m, v in scores.items():
+        groups.setdefault(round(v, 2), []).append(m)
+    return [sorted(groups[v]) for v in sorted(groups, reverse=True)]
 
 
 def _ranking_text(scores: dict[str, float]) -> str:
-    return " > ".join(f"{METHOD_LABELS.get(m, m)} {scores[m]:.2f}" for m in _ranked(scores))
+    return " > ".join(" = ".join(METHOD_LABELS.get(m, m) for m in g) + f" {scores[g[0]]:.2f}" for g in _ranked(scores))
 
 
 def ranking_notes(metrics: dict, tasks: list[str]) -> list[str]:
     """One sentence per task where our success-rate ranking of the methods differs from the paper's.
 
-    Compared over the methods both report for the task (the paper's "—" entries are left out)."""
+    Compared over the methods both report for the task (the paper's "—" entries are left out);
+    methods with the same printed success rate tie."""
     table = paper_tables()["table2_success"]
     notes = []
     for t in tasks:
