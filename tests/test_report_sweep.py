@@ -45,3 +45,52 @@ def test_ranking_notes_name_only_tasks_where_the_order_differs():
     notes = ranking_notes({"peg_insertion": {"evaluate": ev}, "kits_assembling": {"evaluate": same}},
                           ["peg_insertion", "kits_assembling"])
     assert notes == ["Peg Insertion: ours GP-IL 0.50 > NODE-IL 0.10; paper NODE-IL 0.88 > GP-IL 0.47."]
+
+
+class _HoldPolicy:
+    """Commands the TCP pose the episode started at (a policy that holds still)."""
+
+    def __init__(self, task, u):
+        self.task, self.u = task, u
+
+    def act(self, x, skill):
+        return self.u
+
+    def plan(self, x, skill):
+        return self.u[None]
+
+    def state_std(self, skill):
+        return np.ones(self.task.state_dim)
+
+
+def test_a_diverged_simulation_ends_the_episode_as_a_flagged_failure(peg):
+    """Real Peg Insertion env; from step 5 on the state read-out reports a blown-up simulation
+    (what Hanging once produced: 1e6 m, then NaN). The rollout must stop there, report a failure
+    with the errors of the last sane state, and flag it, instead of sending NaN to the controller."""
+    from nodeil.evaluate.rollout import RolloutOptions, rollout
+
+    env = peg.make_env("pd_ee_pose", 50)
+    try:
+        env.reset(seed=3)
+        policy = _HoldPolicy(peg, peg.tcp_action_from_state(peg.state(env), 1.0))
+        calls = {"n": 0}
+        real_state = peg.state
+
+        def exploding_state(e):
+            calls["n"] += 1
+            x = real_state(e)
+            return x * 1e6 if calls["n"] >= 5 else x
+
+        opts = RolloutOptions(max_steps=20, settle_tol=2e-4, threshold=0.02)
+        sane = rollout(peg, env, policy, 3, opts)
+        assert "sim_diverged" not in sane.extra and sane.length == 20
+        peg.state = exploding_state  # type: ignore[method-assign]
+        try:
+            rec = rollout(peg, env, policy, 3, opts)
+        finally:
+            del peg.state
+        assert rec.success == 0.0 and rec.extra["sim_diverged"] == 1.0 and rec.length == 5
+        assert np.isfinite(rec.translation_error_m) and rec.translation_error_m < 1.0
+        assert aggregate([sane, rec])["extra_sim_diverged"] == 0.5
+    finally:
+        env.close()
