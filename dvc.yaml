@@ -292,6 +292,7 @@ stages:
     - dynamics.optim.iterations
     - control.optim.iterations
     - control.solver
+    - sweep
     outs:
     - reports:
         cache: false

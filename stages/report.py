@@ -64,7 +64,10 @@ def main() -> None:
               f"{p.control.solver.method} (adjoint: {p.control.solver.adjoint}).\n\n"
               f"± is the {PM}. {geometry} Observation noise σ is in units of each state dimension's training std.\n\n"
               + "![Figure 3](fig3_tasks.png)\n\n" + "\n".join(md)
-              + "\n![Figure 4](fig4_errors.png)\n\n![Figure 5](fig5_data_efficiency.png)\n\n![Figure 6](fig6_noise.png)\n")
+              + "\n![Figure 4](fig4_errors.png)\n\n![Figure 5](fig5_data_efficiency.png)\n\n"
+              + f"Figure 5: points below the full train set retrain on {p.sweep.splits} split(s) and evaluate "
+              + f"{p.sweep.episodes_per_split or 'all'} test episode(s) per split; each curve's rightmost point is the "
+              + "evaluate stage (every split, every test episode).\n\n![Figure 6](fig6_noise.png)\n")
     with atomic_path(out / "README.md") as tmp:
         tmp.write_text(readme)
     with start_run("all", "report", ctx.flat, ctx.hash) as run:
