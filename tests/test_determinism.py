@@ -4,22 +4,14 @@ import dataclasses
 
 import numpy as np
 import torch
+from synthetic_demos import random_walk_demos
 
 from nodeil.config import ControlConfig, DynamicsConfig, OptimConfig
-from nodeil.data.demos import Demo
-from nodeil.data.segment import make_splits
 from nodeil.methods.node_il import NodeILPolicy, fit_control, fit_dynamics
 
 
 def _demos(peg, n=6, T=12):
-    rng = np.random.default_rng(0)
-    demos = []
-    for i in range(n):
-        x = np.cumsum(rng.normal(scale=0.01, size=(T + 1, peg.state_dim)), axis=0)
-        u = rng.normal(scale=0.1, size=(T, 8))
-        demos.append(Demo(seed=i, states=x, actions=u))
-    bounds = [[(0, 4), (4, 6), (6, T)] for _ in demos]
-    return demos, bounds, make_splits(n, 2, 0.67, 0.25, 0)
+    return random_walk_demos(peg, n, T, (4, 6))
 
 
 def _fit(peg, tmp_path, seed):

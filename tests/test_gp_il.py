@@ -8,10 +8,10 @@ import gpytorch
 import numpy as np
 import pytest
 import torch
+from synthetic_demos import random_walk_demos
 
 from nodeil.config import ControlConfig, DynamicsConfig, GPILConfig, OptimConfig
 from nodeil.data.demos import Demo
-from nodeil.data.segment import make_splits
 from nodeil.methods import load_policy
 from nodeil.methods.gp_il import CONTROL_FILE, GP_FILE, fit_gp_il, load_gp, open_loop_errors, table4
 from nodeil.methods.node_il import CheckpointError, fit_dynamics
@@ -115,14 +115,7 @@ def test_padding_rows_do_not_change_a_member():
 
 # ------------------------------------------------------------------------------------ GP-IL
 def _demos(peg, n=6, T=14):
-    rng = np.random.default_rng(0)
-    demos = []
-    for i in range(n):
-        x = np.cumsum(rng.normal(scale=0.01, size=(T + 1, peg.state_dim)), axis=0)
-        u = rng.normal(scale=0.1, size=(T, 8))
-        demos.append(Demo(seed=i, states=x, actions=u))
-    bounds = [[(0, 5), (5, 8), (8, T)] for _ in demos]
-    return demos, bounds, make_splits(n, 2, 0.67, 0.25, 0)
+    return random_walk_demos(peg, n, T, (5, 8))
 
 
 OPT = OptimConfig(iterations=6, val_every=3, batch_size=4, lr_schedule="cosine", grad_clip=1.0)

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import sapien
-from mani_skill.examples.motionplanning.panda.motionplanner import PandaArmMotionPlanningSolver
 
+from nodeil.experts.mplib_planner import reset_with_planner
 from nodeil.tasks.kits_assembling import PIECE_HALF_HEIGHT
 
 #: grasp this far below the piece's top face: fingertips stay above the pocket walls once placed
@@ -27,14 +27,7 @@ def _lifted(pose: sapien.Pose, dz: float) -> sapien.Pose:
 
 
 def solve_kits_assembling(env, seed: int) -> bool:
-    env.reset(seed=seed)
-    base = env.unwrapped
-    assert base.control_mode == "pd_joint_pos", base.control_mode
-    planner = PandaArmMotionPlanningSolver(
-        env, debug=False, vis=False, base_pose=base.agent.robot.pose,
-        visualize_target_grasp_pose=False, print_env_info=False,
-        joint_vel_limits=0.9, joint_acc_limits=0.9,
-    )
+    base, planner = reset_with_planner(env, seed, joint_limit=0.9)
     try:
         piece = base.piece.pose.sp
         rot = piece.to_transformation_matrix()[:3, :3]

@@ -13,20 +13,14 @@ from mani_skill.examples.motionplanning.base_motionplanner.utils import (
     compute_grasp_info_by_obb,
     get_actor_obb,
 )
-from mani_skill.examples.motionplanning.panda.motionplanner import PandaArmMotionPlanningSolver
+
+from nodeil.experts.mplib_planner import reset_with_planner
 
 FINGER_DEPTH = 0.025
 
 
 def solve_peg_insertion(env, seed: int) -> bool:
-    env.reset(seed=seed)
-    base = env.unwrapped
-    assert base.control_mode == "pd_joint_pos", base.control_mode
-    planner = PandaArmMotionPlanningSolver(
-        env, debug=False, vis=False, base_pose=base.agent.robot.pose,
-        visualize_target_grasp_pose=False, print_env_info=False,
-        joint_vel_limits=0.75, joint_acc_limits=0.75,
-    )
+    base, planner = reset_with_planner(env, seed, joint_limit=0.75)
     try:
         half_length = float(base.peg_half_sizes[0, 0])
         closing_axis = base.agent.tcp.pose.to_transformation_matrix()[0, :3, 1].cpu().numpy()
