@@ -19,9 +19,8 @@ def main() -> None:
     # NODE-IL's two checkpoint files, plus every other method's directory artifacts/<task>/<method>/
     artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt",
                  **{m: ctx.art(m) for m in p.evaluate.methods if m != "node_il"}}
-    max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits}
-    opts = RolloutOptions.from_params(p, max_steps)
+    opts = RolloutOptions.from_params(p, demos)
     rows, summary = [], {}
     for method in p.evaluate.methods:
         per_split = evaluate_splits(task.name, method, artifacts, test_seeds, opts, p.evaluate.workers, seed=p.base.seed)

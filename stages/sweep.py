@@ -20,8 +20,7 @@ def main() -> None:
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("sweep")
-    max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
-    opts = RolloutOptions.from_params(p, max_steps)
+    opts = RolloutOptions.from_params(p, demos)
     cap = p.sweep.episodes_per_split or None
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][:cap] for s in splits[: p.sweep.splits]}
     full_train = min(len(s["train"]) for s in splits)

@@ -73,7 +73,9 @@ class RolloutOptions:
     stall_steps: int = 0
 
     @staticmethod
-    def from_params(p, max_steps: int) -> RolloutOptions:
+    def from_params(p, demos: list) -> RolloutOptions:
+        """The step limit is ``evaluate.max_steps_factor`` x the task's longest demo."""
+        max_steps = int(p.evaluate.max_steps_factor * max(len(d.actions) for d in demos))
         return RolloutOptions(max_steps, p.segment.gripper_settle_tol, p.segment.distance_threshold,
                               p.evaluate.max_tcp_step, p.evaluate.switch_patience, p.evaluate.switch_signal,
                               p.evaluate.stall_steps)
