@@ -19,7 +19,6 @@ Numbers are machine-dependent; the ratios are the point.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import resource
 import statistics
 import sys
@@ -37,16 +36,32 @@ from nodeil.data.features import EnsembleFeatures  # noqa: E402
 from nodeil.io import read_json  # noqa: E402
 from nodeil.methods.node_il import _member_stats, _windows, members_of  # noqa: E402
 from nodeil.models.nodes import ControlNODE, DynamicNODE  # noqa: E402
+from nodeil.models.ode import WeightGradTape  # noqa: E402
 from nodeil.tasks import get_task  # noqa: E402
 
 SETTINGS = {
     "paper: dopri5 + adjoint": SolverConfig(method="dopri5", rtol=1e-3, atol=1e-3, adjoint=True),
     "dopri5, direct backprop": SolverConfig(method="dopri5", rtol=1e-3, atol=1e-3, adjoint=False),
     "rk4 x2, direct": SolverConfig(method="rk4", steps_per_interval=2),
-    "rk4 x1, direct (default)": SolverConfig(method="rk4", steps_per_interval=1),
+    "rk4 x1, direct": SolverConfig(method="rk4", steps_per_interval=1),
     "midpoint x1, direct": SolverConfig(method="midpoint", steps_per_interval=1),
     "euler x1, direct": SolverConfig(method="euler", steps_per_interval=1),
 }
+PAPER, REFERENCE = "paper: dopri5 + adjoint", "dopri5, direct backprop"
+
+
+def _default_setting() -> str:
+    """The SETTINGS row that profiles/default.yaml's control solver is."""
+    from nodeil.config import load_params
+
+    solver = load_params(Path(__file__).resolve().parents[1] / "profiles" / "default.yaml").control.solver
+    for name, cfg in SETTINGS.items():
+        if (cfg.method, cfg.steps_per_interval, cfg.adjoint) == (solver.method, solver.steps_per_interval, solver.adjoint):
+            return name
+    raise SystemExit(f"profiles/default.yaml's control solver {solver} is not a benchmarked setting")
+
+
+DEFAULT = _default_setting()
 
 
 def maxrss_mb() -> float:
@@ -94,9 +109,11 @@ def bench_dynamics(task, data, iters, horizon, batch=16):
             x, u, m = train.sample(batch, gen)
             model.field.nfe = 0
             t0 = time.perf_counter()
-            loss = dyn_loss(model, feat, x, u, m)
             opt.zero_grad()
-            loss.backward()
+            with WeightGradTape(model) as tape:  # what nodeil.train.loop.fit does (adjoint rows: plain autograd)
+                loss = dyn_loss(model, feat, x, u, m)
+                loss.backward()
+                tape.flush()
             opt.step()
             times.append(time.perf_counter() - t0)
             nfes.append(model.field.nfe)
@@ -105,38 +122,60 @@ def bench_dynamics(task, data, iters, horizon, batch=16):
             own = (float(dyn_loss(model, feat, *held, steps=1)), float(dyn_loss(model, feat, *held)))
             model.solver = ref_solver
             ref = (float(dyn_loss(model, feat, *held, steps=1)), float(dyn_loss(model, feat, *held)))
+        model.solver = solver
         rows.append(dict(setting=name, iters=n_it, s_per_iter=statistics.median(times[2:]), nfe=statistics.mean(nfes),
                          rss_growth_mb=maxrss_mb() - rss0, one_step=own[0], multi_step=own[1],
-                         one_step_ref=ref[0], multi_step_ref=ref[1]))
+                         one_step_ref=ref[0], multi_step_ref=ref[1], model=model))
     return rows
 
 
-def bench_control(task, data, iters, horizon=10, batch=16, hidden=640):
-    members, feat, train, _ = dyn_setup(task, *data, horizon)
+def control_loss(task, members, feat, dyn, ctl, x):
+    x0 = x[:, :, 0]
+    g = torch.stack([task.goal(x0[e], k) for e, (_, k) in enumerate(members)])
+    cf = ctl(feat.state(x0), feat.goal(g, x0))
+    pred = dyn.rollout(feat.state(x0), feat.action(feat.control_to_action(cf, x0)))
+    return 500 * (pred - feat.state(x[:, :, 1:])).pow(2).mean()
+
+
+def bench_control(task, data, iters, trained_dyn=None, horizon=10, batch=16, hidden=640):
+    """Per-iteration time at the paper's shape; with ``trained_dyn`` also the held-out loss after
+    ``iters`` iterations trained through it, integrated with the dopri5 reference (both models)."""
+    members, feat, train, held = dyn_setup(task, *data, horizon)
+    ref_solver = SolverConfig(method="dopri5", rtol=1e-3, atol=1e-3)
     rows = []
     for name, solver in SETTINGS.items():
         torch.manual_seed(0)
-        dyn = DynamicNODE(len(members), task.state_dim, 8, 320, 3, 8, solver)
+        if trained_dyn is None:
+            dyn = DynamicNODE(len(members), task.state_dim, 8, 320, 3, 8, solver)
+        else:
+            dyn = DynamicNODE(len(members), task.state_dim, 8, 320, 3, 8, solver)
+            dyn.load_state_dict(trained_dyn.state_dict())
         for p in dyn.parameters():
             p.requires_grad_(False)
         ctl = ControlNODE(len(members), task.state_dim, 7, 8, horizon, hidden, 3, 8, solver)
-        opt = torch.optim.RMSprop(ctl.parameters(), lr=3e-4)
+        opt = torch.optim.RMSprop(ctl.parameters(), lr=1e-3)  # Table I
         gen = torch.Generator().manual_seed(0)
-        n_it = 3 if solver.adjoint else (5 if solver.method == "dopri5" else iters)
+        if trained_dyn is not None and solver.adjoint:
+            continue  # ~20 s an iteration; its gradients match "dopri5, direct" within 0.2 % (issue 5)
+        n_it = iters if trained_dyn is not None else (3 if solver.adjoint else (5 if solver.method == "dopri5" else iters))
         times = []
         for _ in range(n_it):
             x, u, m = train.sample(batch, gen)
-            x0 = x[:, :, 0]
-            g = torch.stack([task.goal(x0[e], k) for e, (_, k) in enumerate(members)])
             t0 = time.perf_counter()
-            cf = ctl(feat.state(x0), feat.goal(g, x0))
-            pred = dyn.rollout(feat.state(x0), feat.action(feat.control_to_action(cf, x0)))
-            loss = 500 * (pred - feat.state(x[:, :, 1:])).pow(2).mean()
             opt.zero_grad()
-            loss.backward()
+            with WeightGradTape(ctl, dyn) as tape:
+                loss = control_loss(task, members, feat, dyn, ctl, x)
+                loss.backward()
+                tape.flush()
             opt.step()
             times.append(time.perf_counter() - t0)
-        rows.append(dict(setting=name, iters=n_it, s_per_iter=statistics.median(times[1:] if len(times) > 1 else times)))
+        row = dict(setting=name, iters=n_it, s_per_iter=statistics.median(times[1:] if len(times) > 1 else times))
+        if trained_dyn is not None:
+            with torch.no_grad():
+                row["held_out"] = float(control_loss(task, members, feat, dyn, ctl, held[0]))
+                dyn.solver = ctl.solver = ref_solver
+                row["held_out_ref"] = float(control_loss(task, members, feat, dyn, ctl, held[0]))
+        rows.append(row)
     return rows
 
 
@@ -145,49 +184,82 @@ def mlp_flops(batch, d_in, hidden, layers, d_out):
     return sum(2 * batch * a * b for a, b in zip(dims[:-1], dims[1:]))
 
 
-def bench_flops(task, E=3, batch=16, horizon=10):
-    """Default-setting Control-NODE iteration: achieved GFLOP/s vs matmul throughput at its shapes."""
+def _gemm_seconds(shapes: list[tuple[int, int, int, int]], reps: int = 30) -> float:
+    """Median time of torch.bmm on (E, m, k) x (E, k, n) for each shape, summed: what the GEMMs
+    alone cost when nothing else runs (contiguous operands, warm caches)."""
+    total = 0.0
+    for (e, m, k, n) in shapes:
+        a, b = torch.randn(e, m, k), torch.randn(e, k, n)
+        ts = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            torch.bmm(a, b)
+            ts.append(time.perf_counter() - t0)
+        total += statistics.median(ts[3:])
+    return total
+
+
+def _mlp_gemms(E, batch, d_in, hidden, layers, d_out, trainable):
+    """Every GEMM one MLP call costs in a training iteration: forward, input gradient, weight gradient."""
+    dims = [d_in + 1] + [hidden] * layers + [d_out]
+    out = []
+    for a, b in zip(dims[:-1], dims[1:]):
+        out += [(E, batch, a, b), (E, batch, b, a)]
+        if trainable:
+            out.append((E, a, batch, b))
+    return out
+
+
+def bench_flops(task, E=3, batch=16, horizon=10, hidden=640):
+    """Default-setting Control-NODE iteration at the paper's shape: achieved GFLOP/s against
+    (a) a forward-shape bmm and (b) the same GEMMs (forward and backward shapes) timed alone."""
     torch.manual_seed(0)
-    solver = SETTINGS["rk4 x1, direct (default)"]
+    solver = SETTINGS[DEFAULT]
     dyn = DynamicNODE(E, task.state_dim, 8, 320, 3, 8, solver)
     for p in dyn.parameters():
         p.requires_grad_(False)
-    ctl = ControlNODE(E, task.state_dim, 7, 8, horizon, 640, 3, 8, solver)
+    ctl = ControlNODE(E, task.state_dim, 7, 8, horizon, hidden, 3, 8, solver)
     x0, g = torch.randn(E, batch, task.state_dim), torch.randn(E, batch, 7)
     opt = torch.optim.RMSprop(ctl.parameters(), lr=1e-4)
     times = []
-    for _ in range(8):
+    for _ in range(12):
         ctl.field.nfe = dyn.field.nfe = 0
         t0 = time.perf_counter()
-        u = ctl(x0, g)
-        loss = dyn.rollout(x0, u).pow(2).mean()
         opt.zero_grad()
-        loss.backward()
+        with WeightGradTape(ctl, dyn) as tape:
+            loss = dyn.rollout(x0, ctl(x0, g)).pow(2).mean()
+            loss.backward()
+            tape.flush()
         opt.step()
         times.append(time.perf_counter() - t0)
     t = statistics.median(times[2:])
-    f_ctl = mlp_flops(batch, 8 + 8 + task.state_dim + 7, 640, 3, 16) * ctl.field.nfe
-    f_dyn = mlp_flops(batch, task.state_dim + 8 + 8, 320, 3, task.state_dim + 8) * dyn.field.nfe
-    # forward + backward ~ 3x forward (the frozen dynamics still backpropagates to its inputs: ~2x)
+    ctl_in, dyn_in = 8 + 8 + task.state_dim + 7, task.state_dim + 8 + 8
+    f_ctl = mlp_flops(batch, ctl_in, hidden, 3, 16) * ctl.field.nfe
+    f_dyn = mlp_flops(batch, dyn_in, 320, 3, task.state_dim + 8) * dyn.field.nfe
+    # forward + backward = 3x forward (the frozen dynamics backpropagates to its inputs only: 2x)
     flops = E * (3 * f_ctl + 2 * f_dyn)
-    a, w = torch.randn(E, batch, 640), torch.randn(E, 640, 640)
+    gemms = (_mlp_gemms(E, batch, ctl_in, hidden, 3, 16, True) * ctl.field.nfe
+             + _mlp_gemms(E, batch, dyn_in, 320, 3, task.state_dim + 8, False) * dyn.field.nfe)
+    gemm_total = sum(_gemm_seconds([sh]) * gemms.count(sh) for sh in set(gemms))
+    a, w = torch.randn(E, batch, hidden), torch.randn(E, hidden, hidden)
     mm = []
     for _ in range(50):
         t0 = time.perf_counter()
         torch.bmm(a, w)
         mm.append(time.perf_counter() - t0)
-    shape_gflops = 2 * E * batch * 640 * 640 / statistics.median(mm[5:]) / 1e9
+    shape_gflops = 2 * E * batch * hidden * hidden / statistics.median(mm[5:]) / 1e9
     big = torch.randn(2048, 2048)
     t0 = time.perf_counter()
     for _ in range(5):
         big @ big
     peak = 5 * 2 * 2048**3 / (time.perf_counter() - t0) / 1e9
-    return dict(s_per_iter=t, gflops=flops / t / 1e9, matmul_same_shape_gflops=shape_gflops, matmul_2048_gflops=peak)
+    return dict(s_per_iter=t, gflops=flops / t / 1e9, matmul_same_shape_gflops=shape_gflops, matmul_2048_gflops=peak,
+                gemm_mix_gflops=flops / gemm_total / 1e9, gemm_seconds=gemm_total)
 
 
 def bench_ensemble(task, E=15, batch=16, horizon=8, hidden=256):
     """One batched ensemble of E members vs E separate one-member models, same total work."""
-    solver = SETTINGS["rk4 x1, direct (default)"]
+    solver = SETTINGS[DEFAULT]
 
     def iteration_time(members, n_models):
         torch.manual_seed(0)
@@ -203,9 +275,11 @@ def bench_ensemble(task, E=15, batch=16, horizon=8, hidden=256):
         for _ in range(6):
             t0 = time.perf_counter()
             for (dyn, ctl), opt in zip(pairs, opts):
-                loss = dyn.rollout(x0, ctl(x0, g)).pow(2).mean()
                 opt.zero_grad()
-                loss.backward()
+                with WeightGradTape(ctl, dyn) as tape:
+                    loss = dyn.rollout(x0, ctl(x0, g)).pow(2).mean()
+                    loss.backward()
+                    tape.flush()
                 opt.step()
             ts.append(time.perf_counter() - t0)
         return statistics.median(ts[1:])
@@ -243,8 +317,8 @@ def bench_mpc(task, data):
     return out
 
 
-def bench_sim(task, steps=200):
-    env = task.make_env("pd_ee_pose", steps + 10)
+def bench_sim(task, steps=200, reward_mode="none"):
+    env = task.make_env("pd_ee_pose", steps + 10, reward_mode=reward_mode)
     env.reset(seed=0)
     x = task.state(env)
     u = task.tcp_action_from_state(x, 1.0)
@@ -256,6 +330,55 @@ def bench_sim(task, steps=200):
     return steps / (time.perf_counter() - t0)
 
 
+def ensemble_iteration(task, E, threads, solver, dyn_horizon=1, ctl_horizon=10, batch=16, iters=4):
+    """Seconds per training iteration of one E-member Dynamic-NODE and one E-member Control-NODE
+    ensemble at the paper's widths (320 / 640) and horizons: what the paper profile's stages run."""
+    torch.set_num_threads(threads)
+    torch.manual_seed(0)
+    dyn = DynamicNODE(E, task.state_dim, 8, 320, 3, 8, solver)
+    opt = torch.optim.RMSprop(dyn.parameters(), lr=1e-4)
+    x0, u = torch.randn(E, batch, task.state_dim), torch.randn(E, batch, dyn_horizon, 8)
+    out = {}
+    for which in ("dynamics", "control"):
+        if which == "control":
+            for prm in dyn.parameters():
+                prm.requires_grad_(False)
+            ctl = ControlNODE(E, task.state_dim, 7, 8, ctl_horizon, 640, 3, 8, solver)
+            opt = torch.optim.RMSprop(ctl.parameters(), lr=1e-4)
+            g = torch.randn(E, batch, 7)
+        ts = []
+        for _ in range(iters + 1 if iters else 1):
+            t0 = time.perf_counter()
+            opt.zero_grad()
+            with WeightGradTape(dyn) if which == "dynamics" else WeightGradTape(ctl, dyn) as tape:
+                loss = (dyn.rollout(x0, u) if which == "dynamics" else dyn.rollout(x0, ctl(x0, g))).pow(2).mean()
+                loss.backward()
+                tape.flush()
+            opt.step()
+            ts.append(time.perf_counter() - t0)
+        out[which] = statistics.median(ts[1:] or ts)  # iters=0: one untimed-warm-up-free iteration (the adjoint's ~100 s)
+    torch.set_num_threads(1)
+    return out
+
+
+def queue_projection(stage_times: Path, changed: str = "control"):
+    """Wall time of a two-experiment `dvc exp run --queue` sweep over a control.* param, two workers.
+
+    From the default run's measured per-stage times: each experiment reruns ``changed`` and every
+    stage downstream of it; the two run side by side, each on one core, so each stage takes about
+    twice its 2-core wall time (its jobs ran on both cores) and the pair finishes together."""
+    import pandas as pd
+
+    if not stage_times.exists():
+        return None
+    t = pd.read_csv(stage_times) if stage_times.suffix == ".csv" else None
+    if t is None:
+        return None
+    downstream = {"control": ["control", "evaluate", "ablate", "sweep"]}[changed]
+    rerun = float(t[t["stage"].isin(downstream)]["wall_seconds"].sum())
+    return dict(rerun_s=rerun, two_experiments_two_workers_s=2 * rerun, sequential_two_cores_s=2 * rerun)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer iterations (a smoke run of the benchmark)")
@@ -265,32 +388,58 @@ def main():
     task = get_task("peg_insertion")
     data = load_data(task)
     iters = 40 if args.quick else 300
+    print(f"default setting (profiles/default.yaml): {DEFAULT}")
 
-    print(f"== 1. Dynamic-NODE training, 3 members (split 0's skills), batch 16, 8-step rollouts, {iters} iterations ==")
+    print(f"\n== 1. Dynamic-NODE training, 3 members (split 0's skills), batch 16, 8-step rollouts, {iters} iterations ==")
     rows = bench_dynamics(task, data, iters, horizon=8)
-    paper = rows[0]
-    ref = rows[1]
+    by = {r["setting"]: r for r in rows}
+    paper, ref = by[PAPER], by[REFERENCE]
     print(f"{'setting':28s} {'s/iter':>8s} {'speed-up':>8s} {'NFE':>6s} {'RSS+MB':>7s} {'1-step':>8s} {'8-step':>8s} "
           f"{'1-step@ref':>10s} {'8-step@ref':>10s} {'within 10% of dopri5':>20s}")
+    ok_dyn = {}
     for r in rows:
         ok = r["one_step_ref"] <= 1.1 * ref["one_step_ref"] and r["multi_step_ref"] <= 1.1 * ref["multi_step_ref"]
+        ok_dyn[r["setting"]] = ok or r["setting"] == PAPER
         print(f"{r['setting']:28s} {r['s_per_iter']:8.4f} {paper['s_per_iter'] / r['s_per_iter']:7.1f}x {r['nfe']:6.1f} "
               f"{r['rss_growth_mb']:7.1f} {r['one_step']:8.5f} {r['multi_step']:8.5f} {r['one_step_ref']:10.5f} "
-              f"{r['multi_step_ref']:10.5f} {'yes' if ok else 'NO':>20s}")
+              f"{r['multi_step_ref']:10.5f} {'(reference)' if r['setting'] == REFERENCE else 'yes' if ok else 'NO':>20s}")
     print("(errors: held-out feature MSE on split 0's test demos after the same iterations; '@ref' = the trained model "
-          "integrated with dopri5 rtol=atol=1e-3; the adjoint row trains fewer iterations, its errors are not comparable)")
+          "integrated with dopri5 rtol=atol=1e-3; the adjoint row trains fewer iterations, its errors are not comparable; "
+          "its gradients equal direct backprop's within 0.2 %, so 'dopri5, direct' is the paper setting's accuracy)")
 
-    print("\n== 2. Control-NODE training, paper shape (3 x 640, N = 10), 3 members, batch 16 ==")
-    crow = bench_control(task, data, 10 if args.quick else 20)
+    citers = 15 if args.quick else 150
+    print(f"\n== 2. Control-NODE training, paper shape (3 x 640, N = 10), 3 members, batch 16, {citers} iterations "
+          f"through the trained 'dopri5, direct' Dynamic-NODE ==")
+    crow = bench_control(task, data, citers, trained_dyn=ref["model"])
+    cpaper = bench_control(task, data, 3)[0]
+    assert cpaper["setting"] == PAPER
+    cref = next(r for r in crow if r["setting"] == REFERENCE)
+    print(f"{'setting':28s} {'s/iter':>8s} {'speed-up':>8s} {'held-out':>9s} {'held-out@ref':>12s} {'within 10% of dopri5':>20s}")
+    print(f"{PAPER:28s} {cpaper['s_per_iter']:8.3f} {1.0:7.1f}x {'':>9s} {'':>12s} {'(timed over 3 its)':>20s}")
+    ok_ctl = {PAPER: True}
     for r in crow:
-        print(f"{r['setting']:28s} {r['s_per_iter']:8.3f} s/iter  speed-up {crow[0]['s_per_iter'] / r['s_per_iter']:7.1f}x  "
-              f"(over {r['iters']} iterations)")
+        ok = r["held_out_ref"] <= 1.1 * cref["held_out_ref"]
+        ok_ctl[r["setting"]] = ok
+        print(f"{r['setting']:28s} {r['s_per_iter']:8.3f} {cpaper['s_per_iter'] / r['s_per_iter']:7.1f}x "
+              f"{r['held_out']:9.4f} {r['held_out_ref']:12.4f} "
+              f"{'(reference)' if r['setting'] == REFERENCE else 'yes' if ok else 'NO':>20s}")
+    print("(held-out = the Control-NODE loss, 500 x state MSE through the Dynamic-NODE, on split 0's test windows; "
+          "'@ref' = both models integrated with dopri5 rtol=atol=1e-3)")
+    eligible = [n for n in SETTINGS if ok_dyn.get(n) and ok_ctl.get(n) and n != PAPER]
+    fastest = min(eligible, key=lambda n: by[n]["s_per_iter"] + next(r["s_per_iter"] for r in crow if r["setting"] == n))
+    print(f"fastest setting within 10 % of dopri5 on both models: {fastest}; the default profile uses: {DEFAULT}")
+    dflt_c = next(r for r in crow if r["setting"] == DEFAULT)
+    print(f"speed-up of the default over the paper's setting: Dynamic-NODE {paper['s_per_iter'] / by[DEFAULT]['s_per_iter']:.0f}x, "
+          f"Control-NODE {cpaper['s_per_iter'] / dflt_c['s_per_iter']:.0f}x")
 
-    print("\n== 3. Achieved throughput of the default setting (Control-NODE 640 wide, rk4 x1) ==")
+    print(f"\n== 3. Achieved throughput of the default setting (Control-NODE 3 x 640, N = 10, {DEFAULT}) ==")
     f = bench_flops(task)
-    print(f"{f['gflops']:.1f} GFLOP/s achieved; matmul at the same shapes {f['matmul_same_shape_gflops']:.1f} GFLOP/s "
-          f"({100 * f['gflops'] / f['matmul_same_shape_gflops']:.0f} %); large 2048^2 matmul {f['matmul_2048_gflops']:.1f} "
-          f"GFLOP/s ({100 * f['gflops'] / f['matmul_2048_gflops']:.0f} %)")
+    print(f"{f['gflops']:.1f} GFLOP/s achieved ({f['s_per_iter'] * 1000:.0f} ms/iter)")
+    print(f"  vs the same GEMMs (forward and backward shapes) timed alone: {f['gemm_mix_gflops']:.1f} GFLOP/s -> "
+          f"{100 * f['gflops'] / f['gemm_mix_gflops']:.0f} % (the rest: activations, solver arithmetic, autograd, optimiser)")
+    print(f"  vs a forward-shape bmm (3, 16, 640) x (3, 640, 640): {f['matmul_same_shape_gflops']:.1f} GFLOP/s -> "
+          f"{100 * f['gflops'] / f['matmul_same_shape_gflops']:.0f} %")
+    print(f"  vs a large 2048^2 matmul: {f['matmul_2048_gflops']:.1f} GFLOP/s -> {100 * f['gflops'] / f['matmul_2048_gflops']:.0f} %")
 
     print("\n== 3b. 15 (split, skill) models: one batched ensemble vs 15 separate models (default widths) ==")
     for threads in (1, 2):
@@ -305,18 +454,30 @@ def main():
         print(f"{k:40s} {v:8.3f}")
 
     print("\n== 5. Simulator ==")
-    print(f"pd_ee_pose steps/s incl. state read-out: {bench_sim(task):.1f}")
+    for mode in ("normalized_dense", "none"):
+        print(f"pd_ee_pose steps/s incl. state read-out, reward {mode!r}: {bench_sim(task, reward_mode=mode):.1f}")
 
-    print("\n== 6. Projections (10k iterations, batch 16, 3 skills x 5 splits = 15 models per task, 5 tasks) ==")
-    models = 15 * 5
-    dyn_paper = paper["s_per_iter"] / 3 * 10_000 * models / 3600
-    ctl_paper = crow[0]["s_per_iter"] / 3 * 10_000 * models / 3600
-    dyn_fast = rows[3]["s_per_iter"] / 3 * 10_000 * models / 3600
-    ctl_fast = crow[3]["s_per_iter"] / 3 * 10_000 * models / 3600
-    print(f"paper setting:   Dynamic-NODE {dyn_paper:8.1f} h + Control-NODE {ctl_paper:8.1f} h = {(dyn_paper + ctl_paper) / 24:.1f} days (1 core)")
-    print(f"default setting: Dynamic-NODE {dyn_fast:8.1f} h + Control-NODE {ctl_fast:8.1f} h = {dyn_fast + ctl_fast:.1f} h (1 core), "
-          f"{(dyn_fast + ctl_fast) / 2:.1f} h on 2 cores (2 processes)")
-    _ = dataclasses
+    print("\n== 6. Projections: the paper profile's protocol (5 splits, every skill, 10k iterations, batch 16, "
+          "Dynamic-NODE 3 x 320 one-step, Control-NODE 3 x 640 N = 10), one ensemble per task and model ==")
+    from nodeil.tasks import task_names
+
+    members = {n: 5 * len(get_task(n).skills) for n in task_names()}
+    print("members per task:", members, "=", sum(members.values()))
+    for label, solver, its in (("paper setting (dopri5 + adjoint)", SETTINGS[PAPER], 0),
+                               (f"default setting ({DEFAULT})", SETTINGS[DEFAULT], 3 if args.quick else 5)):
+        for threads in ((1,) if solver.adjoint else (1, 2)):
+            per = {E: ensemble_iteration(task, E, threads, solver, iters=its) for E in sorted(set(members.values()))}
+            hours = sum((per[E]["dynamics"] + per[E]["control"]) * 10_000 for E in members.values()) / 3600
+            detail = ", ".join(f"E={E}: dyn {v['dynamics']:.3f} + ctl {v['control']:.3f} s/iter" for E, v in per.items())
+            print(f"{label}, {threads} thread(s): {hours:8.1f} h = {hours / 24:.2f} days   ({detail})")
+    q = queue_projection(Path("reports") / "stage_times.csv")
+    if q:
+        print(f"dvc exp run --queue, two experiments over a control.* param, `dvc queue start -j 2`: each reruns "
+              f"control -> evaluate -> ablate -> sweep ({q['rerun_s'] / 60:.1f} min of 2-core stage time in the default "
+              f"run); side by side on one core each: ~{q['two_experiments_two_workers_s'] / 60:.0f} min for both "
+              f"(the same as one after the other on both cores)")
+    else:
+        print("(no reports/stage_times.csv: run dvc repro first for the queue projection)")
 
 
 if __name__ == "__main__":

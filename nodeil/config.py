@@ -37,7 +37,8 @@ SolverName = Literal["dopri5", "rk4", "euler", "midpoint", "bosh3"]
 
 @dataclass(frozen=True)
 class SolverConfig:
-    method: SolverName = _f("rk4", "ODE solver (torchdiffeq name). Paper: dopri5.")
+    method: SolverName = _f("midpoint", "ODE solver (torchdiffeq name). Paper: dopri5. Default: the fastest within "
+                            "10 % of dopri5's held-out error (benchmarks/bench_node.py)")
     steps_per_interval: int = _f(1, "fixed-step solvers: steps per control interval", lo=1)
     rtol: float = _f(1e-3, "adaptive solvers: relative tolerance (paper 1e-3)", lo=0, lo_open=True)
     atol: float = _f(1e-3, "adaptive solvers: absolute tolerance (paper 1e-3)", lo=0, lo_open=True)

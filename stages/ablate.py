@@ -7,7 +7,7 @@ compares the predicted action sequence with the demonstrated one (no dynamics mo
 import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions
-from nodeil.evaluate.run import evaluate_splits, summarize
+from nodeil.evaluate.run import JobPool, submit_evaluation, summarize
 from nodeil.io import atomic_path, write_json
 from nodeil.methods.node_il import fit_control
 from nodeil.stage import begin, training_data
@@ -24,15 +24,23 @@ def main() -> None:
     opts = RolloutOptions.from_params(p, demos)
     full = {"control": ctx.art("control") / "control_node.pt"}
     variants = [(f"noise_sigma={s:g}", full, s) for s in p.ablate.noise_sigmas]
-    if p.ablate.without_dynamics:
+    summary, rows = {}, []
+    with JobPool(p.evaluate.workers) as pool:
+        # w/o Dynamic-NODE trains on one worker while the noise variants evaluate on the other
         wo = out / "control_wo_dynamics.pt"
         # only the ablated splits: members are (split, skill) in order, so the first splits keep their indices
-        fit_control(task, demos, bounds, splits[: p.ablate.splits], p.control, None, p.base.seed, wo)
-        variants.insert(0, ("w/o Dynamic-NODE", {"control": wo}, 0.0))
-    summary, rows = {}, []
-    for name, artifacts, sigma in variants:
-        per_split = evaluate_splits(task.name, "node_il", artifacts, test_seeds, opts, p.evaluate.workers, sigma=sigma,
-                                    seed=p.base.seed + 1)
+        training = pool.submit(fit_control, task, demos, bounds, splits[: p.ablate.splits], p.control, None,
+                               p.base.seed, wo) if p.ablate.without_dynamics else None
+        pending = {name: submit_evaluation(pool, task.name, "node_il", arts, test_seeds, opts, sigma=sigma,
+                                           seed=p.base.seed + 1) for name, arts, sigma in variants}
+        if training is not None:
+            training.result()
+            variants.insert(0, ("w/o Dynamic-NODE", {"control": wo}, 0.0))
+            pending["w/o Dynamic-NODE"] = submit_evaluation(pool, task.name, "node_il", {"control": wo}, test_seeds,
+                                                            opts, seed=p.base.seed + 1)
+        results = {name: pending[name].result() for name, _, _ in variants}
+    for name, _, sigma in variants:
+        per_split = results[name]
         summary[name] = {**summarize(per_split), "noise_sigma": sigma}
         rows += [{"variant": name, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]
         with start_run(task.name, "ablate", ctx.flat, ctx.hash, extra_tags={"variant": name}) as run:

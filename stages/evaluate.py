@@ -3,7 +3,7 @@
 import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions, aggregate
-from nodeil.evaluate.run import evaluate_splits, summarize
+from nodeil.evaluate.run import JobPool, submit_evaluation, summarize
 from nodeil.evaluate.video import render_rollout_video
 from nodeil.io import atomic_path, write_json
 from nodeil.stage import begin, training_data
@@ -22,8 +22,11 @@ def main() -> None:
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits}
     opts = RolloutOptions.from_params(p, demos)
     rows, summary = [], {}
-    for method in p.evaluate.methods:
-        per_split = evaluate_splits(task.name, method, artifacts, test_seeds, opts, p.evaluate.workers, seed=p.base.seed)
+    with JobPool(p.evaluate.workers) as pool:  # every (method, split) job queued at once on one pool
+        pending = {m: submit_evaluation(pool, task.name, m, artifacts, test_seeds, opts, seed=p.base.seed)
+                   for m in p.evaluate.methods}
+        results = {m: job.result() for m, job in pending.items()}
+    for method, per_split in results.items():
         for k, recs in per_split.items():
             with start_run(task.name, "evaluate", ctx.flat, ctx.hash, method=method, split=k) as run:
                 run.log_metrics(aggregate(recs))

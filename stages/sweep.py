@@ -2,12 +2,11 @@
 
 import pandas as pd
 
-from nodeil.evaluate.rollout import RolloutOptions
-from nodeil.evaluate.run import evaluate_splits, summarize
+from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions
+from nodeil.evaluate.run import JobPool, summarize
 from nodeil.io import atomic_path, write_json
-from nodeil.methods.training import train_method
 from nodeil.stage import begin, training_data
-from nodeil.sweep import points, subsample_train
+from nodeil.sweep import points, subsample_train, train_and_evaluate
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
@@ -26,18 +25,21 @@ def main() -> None:
     full_train = min(len(s["train"]) for s in splits)
     summary: dict[str, dict] = {}
     rows = []
-    for n in points(p.sweep.train_demos, full_train):
-        sub = subsample_train(splits, n, p.sweep.splits, p.base.seed)
-        for method in p.sweep.methods:
-            artifacts = train_method(method, task, demos, bounds, sub, p, p.base.seed, out / f"{method}_n{n}")
-            per_split = evaluate_splits(task.name, method, artifacts, test_seeds, opts, p.evaluate.workers,
-                                        seed=p.base.seed + 2)
-            s = {**summarize(per_split), "n_train": n}
-            summary.setdefault(method, {})[str(n)] = s
-            rows += [{"method": method, "n_train": n, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]
-            with start_run(task.name, "sweep", ctx.flat, ctx.hash, method=method,
-                           extra_tags={"n_train": str(n)}) as run:
-                run.log_metrics(s)
+    jobs = {}
+    with JobPool(p.evaluate.workers) as pool:  # one job per (n, method): retrain, then evaluate, on a worker
+        for n in points(p.sweep.train_demos, full_train):
+            sub = subsample_train(splits, n, p.sweep.splits, p.base.seed)
+            for method in p.sweep.methods:
+                jobs[n, method] = pool.submit(train_and_evaluate, method, task.name, demos, bounds, sub, p, p.base.seed,
+                                              out / f"{method}_n{n}", test_seeds, opts, p.base.seed + 2)
+        results = {key: job.result() for key, job in jobs.items()}
+    for (n, method), recs_by_split in results.items():
+        per_split = {k: [EpisodeRecord.from_dict(r) for r in recs] for k, recs in recs_by_split.items()}
+        s = {**summarize(per_split), "n_train": n}
+        summary.setdefault(method, {})[str(n)] = s
+        rows += [{"method": method, "n_train": n, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]
+        with start_run(task.name, "sweep", ctx.flat, ctx.hash, method=method, extra_tags={"n_train": str(n)}) as run:
+            run.log_metrics(s)
     episodes_csv = ctx.metrics_path("sweep").with_name("sweep_episodes.csv")
     with atomic_path(episodes_csv) as tmp:
         pd.DataFrame(rows).to_csv(tmp, index=False)

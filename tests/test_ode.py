@@ -6,7 +6,7 @@ from torch import nn
 
 from nodeil.config import SolverConfig
 from nodeil.models.nodes import ControlNODE, DynamicNODE
-from nodeil.models.ode import EnsembleLinear, TimeMLP, solve
+from nodeil.models.ode import EnsembleLinear, TimeMLP, WeightGradTape, solve
 
 
 class Linear(nn.Module):
@@ -112,3 +112,56 @@ def test_step_budget_exhaustion_is_a_clear_error():
     with pytest.raises(FloatingPointError, match="max_num_steps"):
         solve(Stiff(), torch.ones(1, 2), torch.tensor([0.0, 1.0]),
               SolverConfig(method="dopri5", rtol=1e-9, atol=1e-9, max_num_steps=5))
+
+
+def _control_through_dynamics_grads(taped: bool, adjoint: bool = False):
+    """Gradients of a Control-NODE loss through a frozen Dynamic-NODE, with or without the tape."""
+    torch.manual_seed(3)
+    solver = SolverConfig(method="rk4", adjoint=adjoint)
+    dyn = DynamicNODE(2, 5, 3, 16, 2, 2, solver).double()
+    for p in dyn.parameters():
+        p.requires_grad_(False)
+    ctl = ControlNODE(2, 5, 2, 3, 4, 24, 3, 2, solver).double()
+    x0, g, target = torch.randn(2, 6, 5).double(), torch.randn(2, 6, 2).double(), torch.randn(2, 6, 4, 5).double()
+    with WeightGradTape(ctl, dyn) as tape:
+        if not taped:
+            tape.layers = []  # the same block, with every layer on plain autograd
+            for m in list(ctl.modules()) + list(dyn.modules()):
+                if isinstance(m, EnsembleLinear):
+                    m.tape = None
+        loss = (dyn.rollout(x0, ctl(x0, g)) - target).pow(2).mean()
+        loss.backward()
+        tape.flush()
+    return {n: p.grad.clone() for n, p in ctl.named_parameters()}
+
+
+def test_weight_grad_tape_gives_plain_autograd_gradients():
+    plain, taped = _control_through_dynamics_grads(False), _control_through_dynamics_grads(True)
+    assert plain.keys() == taped.keys() and len(plain) == 10
+    for name in plain:
+        torch.testing.assert_close(taped[name], plain[name], rtol=1e-10, atol=1e-12, msg=name)
+    assert all(float(v.abs().max()) > 0 for v in taped.values())
+
+
+def test_weight_grad_tape_leaves_adjoint_models_on_plain_autograd():
+    """The adjoint asks autograd for parameter gradients directly: a taped layer would give zeros."""
+    torch.manual_seed(0)
+    dyn = DynamicNODE(1, 3, 2, 8, 2, 2, SolverConfig(method="rk4", adjoint=True))
+    assert WeightGradTape(dyn).layers == []
+    x0, u = torch.randn(1, 4, 3), torch.randn(1, 4, 2, 2)
+    with WeightGradTape(dyn) as tape:
+        dyn.rollout(x0, u).pow(2).sum().backward()
+        tape.flush()
+    assert all(p.grad is not None and float(p.grad.abs().max()) > 0 for p in dyn.parameters())
+
+
+def test_weight_grad_tape_without_flush_writes_no_gradient():
+    """An exception between backward and flush (the training loop's NaN guard) leaves .grad alone."""
+    torch.manual_seed(0)
+    dyn = DynamicNODE(1, 3, 2, 8, 2, 2, SolverConfig(method="rk4"))
+    with pytest.raises(RuntimeError, match="stop"):
+        with WeightGradTape(dyn):
+            dyn.rollout(torch.randn(1, 4, 3), torch.randn(1, 4, 2, 2)).pow(2).sum().backward()
+            raise RuntimeError("stop")
+    assert all(p.grad is None for n, p in dyn.named_parameters() if n.endswith("weight"))
+    assert all(m.tape is None for m in dyn.modules() if isinstance(m, EnsembleLinear))

@@ -246,7 +246,8 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
         return loss_on(x, u, m, g)
 
     hist = fit("control" if dyn is not None else "control_wo_dyn", model, train_loss, lambda: loss_on(*val_batch),
-               cfg.optim, seed, resume_ckpt, fingerprint=repr(cfg) + str(dynamics_path))
+               cfg.optim, seed, resume_ckpt, fingerprint=repr(cfg) + str(dynamics_path),
+               frozen=(dyn,) if isinstance(dyn, torch.nn.Module) else ())
     metrics = {"train_seconds": time.perf_counter() - t0, "val_loss_best": float(hist.val_loss and min(hist.val_loss) or 0)}
     with torch.no_grad():  # action error of the plan's first step on held-out windows (raw units)
         x, u, _ = val_batch

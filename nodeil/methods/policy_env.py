@@ -77,12 +77,7 @@ class PolicyEnv(gym.Env):
         self.max_episode_steps = max_episode_steps
         self.obs_mean, self.obs_std = np.asarray(obs_mean, np.float64), np.asarray(obs_std, np.float64)
         self.settle_tol, self.threshold = settle_tol, threshold
-        self.env = task.make_env(POLICY_CONTROL_MODE, max_episode_steps + 10)
-        # ManiSkill's documented "none" reward mode, set after construction because Task.make_env
-        # takes no reward argument: its dense reward is half of each step's CPU time (measured
-        # ~10 of ~20 ms on Peg Insertion) and nothing here reads it
-        base: Any = self.env.unwrapped
-        base._reward_mode = "none"
+        self.env = task.make_env(POLICY_CONTROL_MODE, max_episode_steps + 10)  # reward "none": unread here
         self.rng = np.random.default_rng(seed)
         n = task.state_dim + len(task.skills)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)

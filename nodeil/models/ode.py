@@ -18,6 +18,35 @@ from nodeil.config import SolverConfig
 ADAPTIVE = {"dopri5", "bosh3", "dopri8", "adaptive_heun"}
 
 
+class _TapedLinear(torch.autograd.Function):
+    """baddbmm whose weight gradient is accumulated in place on a tape (see WeightGradTape)."""
+
+    @staticmethod
+    def forward(ctx, x, weight, bias, tape):  # type: ignore[override]
+        ctx.save_for_backward(x)
+        ctx.tape = tape
+        return torch.baddbmm(bias, x, weight)
+
+    @staticmethod
+    def backward(ctx, gy):  # type: ignore[override]
+        (x,) = ctx.saved_tensors
+        tape = ctx.tape
+        if ctx.needs_input_grad[1]:
+            if tape.grad is None:
+                tape.grad = torch.bmm(x.transpose(1, 2), gy)
+            else:  # accumulate in place: plain autograd writes each call's gradient, then adds it
+                tape.grad.baddbmm_(x.transpose(1, 2), gy)
+        gx = torch.bmm(gy, tape.weight_t) if ctx.needs_input_grad[0] else None
+        gb = gy.sum(1, keepdim=True) if ctx.needs_input_grad[2] else None
+        return gx, None, gb, None
+
+
+class _Tape:
+    def __init__(self, weight: torch.Tensor):
+        self.weight_t = weight.detach().transpose(1, 2).contiguous()
+        self.grad: torch.Tensor | None = None
+
+
 class EnsembleLinear(nn.Module):
     """y = x @ W_e + b_e for each member e; x (E, B, in) -> (E, B, out)."""
 
@@ -26,9 +55,54 @@ class EnsembleLinear(nn.Module):
         bound = 1.0 / math.sqrt(d_in)
         self.weight = nn.Parameter(torch.empty(members, d_in, d_out).uniform_(-bound, bound))
         self.bias = nn.Parameter(torch.empty(members, 1, d_out).uniform_(-bound, bound))
+        self.tape: _Tape | None = None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.tape is not None and torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad):
+            return _TapedLinear.apply(x, self.weight, self.bias, self.tape)
         return torch.baddbmm(self.bias, x, self.weight)
+
+
+class WeightGradTape:
+    """Cheaper backward passes for the EnsembleLinear layers of ODE vector fields.
+
+    An ODE solve calls every layer once per function evaluation (32 times for rk4 over an 8-step
+    rollout). For each call plain autograd (torch.profiler, batch 16, 320 wide) computes the
+    input gradient against a *transposed view* of the weight (~1.5x slower than against a
+    contiguous copy here), writes that call's weight gradient to a fresh tensor, and adds it to
+    the running sum (an ``add_`` as costly as the GEMM itself). Inside this context each layer
+    keeps one contiguous W^T for the whole pass and accumulates its weight gradient in place
+    (``baddbmm_``); ``flush()`` moves the sums to ``.grad``. Frozen layers (e.g. the Dynamic-NODE
+    a Control-NODE trains through) get the contiguous W^T too. Same gradients up to float
+    summation order (tests/test_nodes.py checks them against plain autograd).
+
+    Usage: ``with WeightGradTape(model, frozen_model) as tape: loss.backward(); tape.flush()``.
+    Leaving the block without ``flush()`` (an exception) leaves every ``.grad`` untouched. The
+    weights must not change inside the block (the optimiser steps after it).
+    """
+
+    def __init__(self, *modules: nn.Module):
+        # the adjoint's backward re-evaluates the field and asks autograd for parameter gradients
+        # directly (torch.autograd.grad), which never sees the tape: those models keep plain autograd
+        plain = [mod for mod in modules if getattr(getattr(mod, "solver", None), "adjoint", False)]
+        self.layers = [m for mod in modules if mod not in plain for m in mod.modules() if isinstance(m, EnsembleLinear)]
+
+    def __enter__(self) -> WeightGradTape:
+        for layer in self.layers:
+            layer.tape = _Tape(layer.weight)
+        return self
+
+    def flush(self) -> None:
+        for layer in self.layers:
+            tape = layer.tape
+            if tape is None or tape.grad is None:
+                continue
+            layer.weight.grad = tape.grad if layer.weight.grad is None else layer.weight.grad + tape.grad
+            tape.grad = None
+
+    def __exit__(self, *exc) -> None:
+        for layer in self.layers:
+            layer.tape = None
 
 
 class TimeMLP(nn.Module):

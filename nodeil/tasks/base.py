@@ -69,7 +69,10 @@ class Task(ABC):
     def env_kwargs(self) -> dict[str, Any]:
         """Keyword arguments (besides control mode) that define the task instance; stored in demos."""
 
-    def make_env(self, control_mode: str, max_episode_steps: int, render: bool = False) -> gym.Env:
+    def make_env(self, control_mode: str, max_episode_steps: int, render: bool = False,
+                 reward_mode: str = "none") -> gym.Env:
+        """The task's env. No reward by default: nothing but RL reads it, and Peg Insertion's dense
+        reward is half of a step's CPU time (10.8 against 5.1 ms per pd_ee_pose step, measured)."""
         import mani_skill.envs  # noqa: F401  (registers ManiSkill's envs)
 
         import nodeil.tasks  # noqa: F401  (registers ours)
@@ -82,6 +85,7 @@ class Task(ABC):
             render_backend="cpu" if render else "none",
             render_mode="rgb_array" if render else None,
             max_episode_steps=max_episode_steps,
+            reward_mode=reward_mode,
             **self.env_kwargs(),
         )
 

@@ -13,6 +13,7 @@ import torch
 
 from nodeil.config import OptimConfig
 from nodeil.io import atomic_path
+from nodeil.models.ode import WeightGradTape
 from nodeil.progress import bar as progress_bar
 
 
@@ -40,12 +41,13 @@ def make_optimizer(params, cfg: OptimConfig) -> torch.optim.Optimizer:
 
 def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], torch.Tensor],
         val_fn: Callable[[], torch.Tensor], cfg: OptimConfig, seed: int, ckpt: Path | None = None,
-        fingerprint: str = "") -> History:
+        fingerprint: str = "", frozen: tuple[torch.nn.Module, ...] = ()) -> History:
     """Train ``model`` in place; on return it holds the best-validation weights.
 
     loss_fn(gen) -> per-member losses (E,) on a fresh batch drawn with ``gen``; their sum is
     minimised (members are independent, so each gets its own gradient). val_fn() -> (E,)
-    validation losses; each member keeps its own best weights.
+    validation losses; each member keeps its own best weights. ``frozen``: fixed models the loss
+    backpropagates through (a Control-NODE's Dynamic-NODE), for WeightGradTape's cheaper backward.
     """
     params = [p for p in model.parameters() if p.requires_grad]
     opt = make_optimizer(params, cfg)
@@ -82,14 +84,16 @@ def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], 
         lr = lr_at(cfg, it)
         for gp in opt.param_groups:
             gp["lr"] = lr
-        losses = loss_fn(gen)
-        loss = losses.sum()
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"[{name}] non-finite training loss {loss.item()} at iteration {it} "
-                                     f"(per-member: {losses.tolist()}); nothing was written. Lower the "
-                                     f"learning rate, enable grad_clip, or check the demos")
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
+        with WeightGradTape(model, *frozen) as tape:
+            losses = loss_fn(gen)
+            loss = losses.sum()
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"[{name}] non-finite training loss {loss.item()} at iteration {it} "
+                                         f"(per-member: {losses.tolist()}); nothing was written. Lower the "
+                                         f"learning rate, enable grad_clip, or check the demos")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            tape.flush()
         if cfg.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
         opt.step()
