@@ -27,7 +27,7 @@ dynamics:
   layers: 3              # Table I
   augment_dim: 8
   rollout_horizon: 8     # paper: 1 (one-step MSE); multi-step rollouts cut open-loop error (DESIGN.md)
-  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
+  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 16, iterations: 500, grad_clip: 1.0, val_every: 50}  # paper: 10k
 control:
@@ -43,7 +43,7 @@ control:
   action_weight: 100.0        # paper: 0 (states only)
   gripper_weight: 50.0        # paper: 0 (states only)
   action_frame: relative      # paper: absolute
-  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
+  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 16, iterations: 600, grad_clip: 1.0, val_every: 50}  # paper: 10k
 evaluate:

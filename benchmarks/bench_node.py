@@ -46,6 +46,7 @@ SETTINGS = {
     "rk4 x1, direct": SolverConfig(method="rk4", steps_per_interval=1),
     "midpoint x1, direct": SolverConfig(method="midpoint", steps_per_interval=1),
     "euler x1, direct": SolverConfig(method="euler", steps_per_interval=1),
+    "midpoint x1, float64": SolverConfig(method="midpoint", steps_per_interval=1, dtype="float64"),
 }
 PAPER, REFERENCE = "paper: dopri5 + adjoint", "dopri5, direct backprop"
 
@@ -56,7 +57,8 @@ def _default_setting() -> str:
 
     solver = load_params(Path(__file__).resolve().parents[1] / "profiles" / "default.yaml").control.solver
     for name, cfg in SETTINGS.items():
-        if (cfg.method, cfg.steps_per_interval, cfg.adjoint) == (solver.method, solver.steps_per_interval, solver.adjoint):
+        key = (cfg.method, cfg.steps_per_interval, cfg.adjoint, cfg.dtype)
+        if key == (solver.method, solver.steps_per_interval, solver.adjoint, solver.dtype):
             return name
     raise SystemExit(f"profiles/default.yaml's control solver {solver} is not a benchmarked setting")
 
@@ -179,19 +181,79 @@ def bench_control(task, data, iters, trained_dyn=None, horizon=10, batch=16, hid
     return rows
 
 
+def _peak_rss_job(which: str, setting: str, state_dim: int, iters: int) -> float:
+    """In a fresh process: peak RSS growth (MB) over ``iters`` training iterations of one model."""
+    torch.set_num_threads(1)
+    torch.set_flush_denormal(True)
+    solver = SETTINGS[setting]
+    torch.manual_seed(0)
+    E, B = 3, 16
+    dyn = DynamicNODE(E, state_dim, 8, 320, 3, 8, solver)
+    x0 = torch.randn(E, B, state_dim)
+    if which == "dynamics":
+        model, frozen = dyn, ()
+        u, target = torch.randn(E, B, 8, 8), torch.randn(E, B, 8, state_dim)
+        loss_fn = lambda: (dyn.rollout(x0, u) - target).pow(2).mean()  # noqa: E731
+    else:
+        for prm in dyn.parameters():
+            prm.requires_grad_(False)
+        model, frozen = ControlNODE(E, state_dim, 7, 8, 10, 640, 3, 8, solver), (dyn,)
+        g, target = torch.randn(E, B, 7), torch.randn(E, B, 10, state_dim)
+        loss_fn = lambda: (dyn.rollout(x0, model(x0, g)) - target).pow(2).mean()  # noqa: E731
+    opt = torch.optim.RMSprop(model.parameters(), lr=1e-4)
+    # the process's high-water mark is already set by the imports (mani_skill, sapien); reset it
+    # (Linux: writing 5 to clear_refs resets VmHWM to the current RSS) and read it after training
+    before = _proc_status_mb("VmRSS")
+    Path("/proc/self/clear_refs").write_text("5")
+    for _ in range(iters):
+        opt.zero_grad()
+        with WeightGradTape(model, *frozen) as tape:
+            loss_fn().backward()
+            tape.flush()
+        opt.step()
+    return _proc_status_mb("VmHWM") - before
+
+
+def _proc_status_mb(key: str) -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) / 1024
+    raise KeyError(key)
+
+
+def bench_memory(state_dim: int) -> dict[tuple[str, str], float]:
+    """Peak RSS growth of a training iteration per (model, setting), each in its own process (the
+    high-water mark of one process would hide every setting below the first large one)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    out = {}
+    with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"), max_tasks_per_child=1) as ex:
+        for which in ("dynamics", "control"):
+            for name in SETTINGS:
+                iters = 1 if (which == "control" and SETTINGS[name].adjoint) else 3
+                out[which, name] = ex.submit(_peak_rss_job, which, name, state_dim, iters).result()
+    return out
+
+
 def mlp_flops(batch, d_in, hidden, layers, d_out):
     dims = [d_in + 1] + [hidden] * layers + [d_out]
     return sum(2 * batch * a * b for a, b in zip(dims[:-1], dims[1:]))
 
 
-def _gemm_seconds(shapes: list[tuple[int, int, int, int]], reps: int = 30) -> float:
+def _gemm_seconds(shapes: list[tuple[int, int, int, int]], reps: int = 30, stream_mb: float = 0.0) -> float:
     """Median time of torch.bmm on (E, m, k) x (E, k, n) for each shape, summed: what the GEMMs
-    alone cost when nothing else runs (contiguous operands, warm caches)."""
+    alone cost when nothing else runs. stream_mb = 0: the same operands every time (hot in cache);
+    stream_mb > 0: cycling through that many MB of distinct right-hand operands, as an iteration
+    does with its layers' weights (~26 MB with their transposes at the paper's shape)."""
     total = 0.0
     for (e, m, k, n) in shapes:
-        a, b = torch.randn(e, m, k), torch.randn(e, k, n)
+        a = torch.randn(e, m, k)
+        copies = max(1, int(stream_mb * 2**20 / (4 * e * k * n))) if stream_mb else 1
+        bs = [torch.randn(e, k, n) for _ in range(copies)]
         ts = []
-        for _ in range(reps):
+        for i in range(max(reps, 2 * copies)):
+            b = bs[i % copies]
             t0 = time.perf_counter()
             torch.bmm(a, b)
             ts.append(time.perf_counter() - t0)
@@ -210,11 +272,11 @@ def _mlp_gemms(E, batch, d_in, hidden, layers, d_out, trainable):
     return out
 
 
-def bench_flops(task, E=3, batch=16, horizon=10, hidden=640):
+def bench_flops(task, E=3, batch=16, horizon=10, hidden=640, setting=None):
     """Default-setting Control-NODE iteration at the paper's shape: achieved GFLOP/s against
     (a) a forward-shape bmm and (b) the same GEMMs (forward and backward shapes) timed alone."""
     torch.manual_seed(0)
-    solver = SETTINGS[DEFAULT]
+    solver = SETTINGS[setting or DEFAULT]
     dyn = DynamicNODE(E, task.state_dim, 8, 320, 3, 8, solver)
     for p in dyn.parameters():
         p.requires_grad_(False)
@@ -241,6 +303,9 @@ def bench_flops(task, E=3, batch=16, horizon=10, hidden=640):
     gemms = (_mlp_gemms(E, batch, ctl_in, hidden, 3, 16, True) * ctl.field.nfe
              + _mlp_gemms(E, batch, dyn_in, 320, 3, task.state_dim + 8, False) * dyn.field.nfe)
     gemm_total = sum(_gemm_seconds([sh]) * gemms.count(sh) for sh in set(gemms))
+    # the iteration's own working set of weights: both models' weights plus WeightGradTape's transposes
+    weights_mb = 2 * sum(prm.numel() * prm.element_size() for prm in [*ctl.parameters(), *dyn.parameters()]) / 2**20
+    gemm_streamed = sum(_gemm_seconds([sh], stream_mb=weights_mb) * gemms.count(sh) for sh in set(gemms))
     a, w = torch.randn(E, batch, hidden), torch.randn(E, hidden, hidden)
     mm = []
     for _ in range(50):
@@ -254,7 +319,8 @@ def bench_flops(task, E=3, batch=16, horizon=10, hidden=640):
         big @ big
     peak = 5 * 2 * 2048**3 / (time.perf_counter() - t0) / 1e9
     return dict(s_per_iter=t, gflops=flops / t / 1e9, matmul_same_shape_gflops=shape_gflops, matmul_2048_gflops=peak,
-                gemm_mix_gflops=flops / gemm_total / 1e9, gemm_seconds=gemm_total)
+                gemm_mix_gflops=flops / gemm_total / 1e9, gemm_seconds=gemm_total,
+                gemm_streamed_gflops=flops / gemm_streamed / 1e9, weights_mb=weights_mb)
 
 
 def bench_ensemble(task, E=15, batch=16, horizon=8, hidden=256):
@@ -374,7 +440,8 @@ def queue_projection(stage_times: Path, changed: str = "control"):
     t = pd.read_csv(stage_times) if stage_times.suffix == ".csv" else None
     if t is None:
         return None
-    downstream = {"control": ["control", "evaluate", "ablate", "sweep"]}[changed]
+    # the stages that declare the control params section or read the control stage's outputs (dvc.yaml)
+    downstream = {"control": ["control", "gp_il", "evaluate", "ablate", "sweep", "report"]}[changed]
     rerun = float(t[t["stage"].isin(downstream)]["wall_seconds"].sum())
     return dict(rerun_s=rerun, two_experiments_two_workers_s=2 * rerun, sequential_two_cores_s=2 * rerun)
 
@@ -382,10 +449,14 @@ def queue_projection(stage_times: Path, changed: str = "control"):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer iterations (a smoke run of the benchmark)")
+    ap.add_argument("--only", choices=["memory", "queue", "flops"], help="print one cheap section and stop")
     args = ap.parse_args()
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
     task = get_task("peg_insertion")
+    if args.only:
+        {"memory": print_memory, "queue": print_queue, "flops": print_flops}[args.only](task)
+        return
     data = load_data(task)
     iters = 40 if args.quick else 300
     print(f"default setting (profiles/default.yaml): {DEFAULT}")
@@ -394,15 +465,17 @@ def main():
     rows = bench_dynamics(task, data, iters, horizon=8)
     by = {r["setting"]: r for r in rows}
     paper, ref = by[PAPER], by[REFERENCE]
-    print(f"{'setting':28s} {'s/iter':>8s} {'speed-up':>8s} {'NFE':>6s} {'RSS+MB':>7s} {'1-step':>8s} {'8-step':>8s} "
+    print(f"{'setting':28s} {'s/iter':>8s} {'speed-up':>8s} {'NFE':>6s} {'1-step':>8s} {'8-step':>8s} "
           f"{'1-step@ref':>10s} {'8-step@ref':>10s} {'within 10% of dopri5':>20s}")
     ok_dyn = {}
     for r in rows:
         ok = r["one_step_ref"] <= 1.1 * ref["one_step_ref"] and r["multi_step_ref"] <= 1.1 * ref["multi_step_ref"]
         ok_dyn[r["setting"]] = ok or r["setting"] == PAPER
+        verdict = ("(reference)" if r["setting"] == REFERENCE else f"(n/a: {r['iters']} its)" if r["setting"] == PAPER
+                   else "yes" if ok else "NO")
         print(f"{r['setting']:28s} {r['s_per_iter']:8.4f} {paper['s_per_iter'] / r['s_per_iter']:7.1f}x {r['nfe']:6.1f} "
-              f"{r['rss_growth_mb']:7.1f} {r['one_step']:8.5f} {r['multi_step']:8.5f} {r['one_step_ref']:10.5f} "
-              f"{r['multi_step_ref']:10.5f} {'(reference)' if r['setting'] == REFERENCE else 'yes' if ok else 'NO':>20s}")
+              f"{r['one_step']:8.5f} {r['multi_step']:8.5f} {r['one_step_ref']:10.5f} "
+              f"{r['multi_step_ref']:10.5f} {verdict:>20s}")
     print("(errors: held-out feature MSE on split 0's test demos after the same iterations; '@ref' = the trained model "
           "integrated with dopri5 rtol=atol=1e-3; the adjoint row trains fewer iterations, its errors are not comparable; "
           "its gradients equal direct backprop's within 0.2 %, so 'dopri5, direct' is the paper setting's accuracy)")
@@ -432,14 +505,9 @@ def main():
     print(f"speed-up of the default over the paper's setting: Dynamic-NODE {paper['s_per_iter'] / by[DEFAULT]['s_per_iter']:.0f}x, "
           f"Control-NODE {cpaper['s_per_iter'] / dflt_c['s_per_iter']:.0f}x")
 
-    print(f"\n== 3. Achieved throughput of the default setting (Control-NODE 3 x 640, N = 10, {DEFAULT}) ==")
-    f = bench_flops(task)
-    print(f"{f['gflops']:.1f} GFLOP/s achieved ({f['s_per_iter'] * 1000:.0f} ms/iter)")
-    print(f"  vs the same GEMMs (forward and backward shapes) timed alone: {f['gemm_mix_gflops']:.1f} GFLOP/s -> "
-          f"{100 * f['gflops'] / f['gemm_mix_gflops']:.0f} % (the rest: activations, solver arithmetic, autograd, optimiser)")
-    print(f"  vs a forward-shape bmm (3, 16, 640) x (3, 640, 640): {f['matmul_same_shape_gflops']:.1f} GFLOP/s -> "
-          f"{100 * f['gflops'] / f['matmul_same_shape_gflops']:.0f} %")
-    print(f"  vs a large 2048^2 matmul: {f['matmul_2048_gflops']:.1f} GFLOP/s -> {100 * f['gflops'] / f['matmul_2048_gflops']:.0f} %")
+    print_memory(task)
+
+    print_flops(task)
 
     print("\n== 3b. 15 (split, skill) models: one batched ensemble vs 15 separate models (default widths) ==")
     for threads in (1, 2):
@@ -470,12 +538,41 @@ def main():
             hours = sum((per[E]["dynamics"] + per[E]["control"]) * 10_000 for E in members.values()) / 3600
             detail = ", ".join(f"E={E}: dyn {v['dynamics']:.3f} + ctl {v['control']:.3f} s/iter" for E, v in per.items())
             print(f"{label}, {threads} thread(s): {hours:8.1f} h = {hours / 24:.2f} days   ({detail})")
+    print_queue(task)
+
+
+def print_flops(task) -> None:
+    for setting in dict.fromkeys([DEFAULT, "rk4 x1, direct"]):
+        print(f"\n== 3. Achieved throughput: Control-NODE 3 x 640, N = 10, {setting}"
+              f"{' (default)' if setting == DEFAULT else ''} ==")
+        f = bench_flops(task, setting=setting)
+        print(f"{f['gflops']:.1f} GFLOP/s achieved ({f['s_per_iter'] * 1000:.0f} ms/iter)")
+        print(f"  vs the same GEMMs (forward and backward shapes) timed alone, operands hot in cache: "
+              f"{f['gemm_mix_gflops']:.1f} GFLOP/s -> {100 * f['gflops'] / f['gemm_mix_gflops']:.0f} %")
+        print(f"  vs the same GEMMs cycling through {f['weights_mb']:.0f} MB of right-hand operands (the iteration's "
+              f"weights and their transposes): {f['gemm_streamed_gflops']:.1f} GFLOP/s -> "
+              f"{100 * f['gflops'] / f['gemm_streamed_gflops']:.0f} %")
+        print(f"  vs a forward-shape bmm (3, 16, 640) x (3, 640, 640): {f['matmul_same_shape_gflops']:.1f} GFLOP/s -> "
+              f"{100 * f['gflops'] / f['matmul_same_shape_gflops']:.0f} %")
+        print(f"  vs a large 2048^2 matmul: {f['matmul_2048_gflops']:.1f} GFLOP/s -> "
+              f"{100 * f['gflops'] / f['matmul_2048_gflops']:.0f} %")
+
+
+def print_memory(task) -> None:
+    print("\n== 2b. Peak memory: RSS growth over training iterations (peak minus before), each setting in a fresh process ==")
+    mem = bench_memory(task.state_dim)
+    print(f"{'setting':28s} {'Dynamic-NODE MB':>16s} {'Control-NODE MB':>16s}   (shapes of sections 1 and 2)")
+    for name in SETTINGS:
+        print(f"{name:28s} {mem['dynamics', name]:16.1f} {mem['control', name]:16.1f}")
+
+
+def print_queue(task) -> None:
     q = queue_projection(Path("reports") / "stage_times.csv")
     if q:
         print(f"dvc exp run --queue, two experiments over a control.* param, `dvc queue start -j 2`: each reruns "
-              f"control -> evaluate -> ablate -> sweep ({q['rerun_s'] / 60:.1f} min of 2-core stage time in the default "
-              f"run); side by side on one core each: ~{q['two_experiments_two_workers_s'] / 60:.0f} min for both "
-              f"(the same as one after the other on both cores)")
+              f"control, gp_il, evaluate, ablate, sweep, report ({q['rerun_s'] / 60:.1f} min of 2-core stage time in "
+              f"the default run); side by side on one core each: ~{q['two_experiments_two_workers_s'] / 60:.0f} min "
+              f"for both (the same as one after the other on both cores)")
     else:
         print("(no reports/stage_times.csv: run dvc repro first for the queue projection)")
 

@@ -44,6 +44,8 @@ class SolverConfig:
     atol: float = _f(1e-3, "adaptive solvers: absolute tolerance (paper 1e-3)", lo=0, lo_open=True)
     adjoint: bool = _f(False, "backpropagate with the adjoint method (paper: true)")
     max_num_steps: int = _f(2000, "adaptive solvers: step budget per solve before the stage fails", lo=1)
+    dtype: Literal["float32", "float64"] = _f("float32", "the model's weights and ODE state (inputs are cast in, outputs "
+                                              "back); float64: ~2x slower here (benchmarks/bench_node.py)")
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ dynamics:
   layers: 3              # Table I
   augment_dim: 8
   rollout_horizon: 1
-  solver: {method: dopri5, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: true, max_num_steps: 2000}
+  solver: {method: dopri5, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: true, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: step, lr_decay_every: 2500, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 16, iterations: 10000, grad_clip: 0.0, val_every: 250}
 control:
@@ -42,7 +42,7 @@ control:
   action_weight: 0.0
   gripper_weight: 0.0
   action_frame: absolute
-  solver: {method: dopri5, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: true, max_num_steps: 2000}
+  solver: {method: dopri5, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: true, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: step, lr_decay_every: 2500, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 16, iterations: 10000, grad_clip: 0.0, val_every: 250}
 evaluate:

@@ -13,7 +13,7 @@ dynamics:
   layers: 3
   augment_dim: 2
   rollout_horizon: 3
-  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
+  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 4, iterations: 6, grad_clip: 1.0, val_every: 3}
 control:
@@ -29,7 +29,7 @@ control:
   action_weight: 100.0
   gripper_weight: 50.0
   action_frame: relative
-  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000}
+  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.0003, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 4, iterations: 6, grad_clip: 1.0, val_every: 3}
 evaluate: {methods: [node_il, bc, gail, bco, gp_il], max_steps_factor: 1.0, video_episodes: 1, workers: 2, max_tcp_step: 0.02, switch_signal: plan_majority, stall_steps: 40}

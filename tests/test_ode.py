@@ -165,3 +165,19 @@ def test_weight_grad_tape_without_flush_writes_no_gradient():
             raise RuntimeError("stop")
     assert all(p.grad is None for n, p in dyn.named_parameters() if n.endswith("weight"))
     assert all(m.tape is None for m in dyn.modules() if isinstance(m, EnsembleLinear))
+
+
+def test_solver_dtype_float64_runs_the_model_in_double_and_returns_the_input_dtype():
+    torch.manual_seed(0)
+    f32 = DynamicNODE(2, 4, 3, 16, 2, 2, SolverConfig(method="midpoint"))
+    f64 = DynamicNODE(2, 4, 3, 16, 2, 2, SolverConfig(method="midpoint", dtype="float64"))
+    f64.load_state_dict(f32.state_dict())  # same weights, cast to double on load
+    assert all(p.dtype == torch.float64 for p in f64.parameters())
+    x0, u = torch.randn(2, 5, 4), torch.randn(2, 5, 3, 3)
+    out32, out64 = f32.rollout(x0, u), f64.rollout(x0, u)
+    assert out64.dtype == torch.float32
+    exact = f32.double().rollout(x0.double(), u.double())
+    assert float((out64.double() - exact).abs().max()) < 1e-6 < float((out32.double() - exact).abs().max()) * 10
+    ctl = ControlNODE(2, 4, 2, 3, 5, 16, 2, 2, SolverConfig(method="midpoint", dtype="float64"))
+    plan = ctl(x0, torch.randn(2, 5, 2))
+    assert plan.dtype == torch.float32 and plan.shape == (2, 5, 5, 3)

@@ -44,13 +44,14 @@ class DynamicNODE(nn.Module):
         self.field = _DynamicsField(members, state_dim, action_dim, augment, hidden, layers)
         self.solver = solver or SolverConfig()
         self.register_buffer("_t01", torch.tensor([0.0, 1.0]))
+        self.to(getattr(torch, self.solver.dtype))
 
     def step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """x (E, B, D), u (E, B, U) -> x_next (E, B, D)."""
+        """x (E, B, D), u (E, B, U) -> x_next (E, B, D), in x's dtype (the solve runs in the model's)."""
         aug = x.new_zeros(*x.shape[:-1], self.augment)
-        z0 = torch.cat([x, aug, u], dim=-1)
-        z1 = solve(self.field, z0, self._t01.to(x.dtype), self.solver)[-1]
-        return z1[..., : self.state_dim]
+        z0 = torch.cat([x, aug, u], dim=-1).to(self._t01.dtype)
+        z1 = solve(self.field, z0, self._t01, self.solver)[-1]
+        return z1[..., : self.state_dim].to(x.dtype)
 
     def rollout(self, x0: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """x0 (E, B, D), actions (E, B, H, U) -> states x_1..x_H (E, B, H, D)."""
@@ -107,6 +108,7 @@ class ControlNODE(nn.Module):
         self.field = _ControlField(members, self.zdim, cond, hidden, layers)
         self.cond_field = _CondField(self.field, self.zdim)
         self.solver = solver or SolverConfig()
+        self.to(getattr(torch, self.solver.dtype))
 
     def forward(self, x0: torch.Tensor, g: torch.Tensor, steps: int | None = None) -> torch.Tensor:
         """x0 (E, B, D), g (E, B, G) -> actions (E, B, steps, U); steps defaults to the horizon.
@@ -114,12 +116,13 @@ class ControlNODE(nn.Module):
         steps=1 integrates only to the first action: what MPC applies.
         """
         n = self.horizon if steps is None else steps
-        c = torch.cat([x0, g], dim=-1)
+        dtype = self.encode.weight.dtype
+        c = torch.cat([x0, g], dim=-1).to(dtype)
         z0 = self.encode(c)
-        times = torch.arange(n + 1, dtype=x0.dtype, device=x0.device)
+        times = torch.arange(n + 1, dtype=dtype, device=x0.device)
         if self.solver.adjoint:
             zs = solve(self.cond_field, torch.cat([z0, c], dim=-1), times, self.solver)[..., : self.zdim]
         else:
             self.field.cond = c
             zs = solve(self.field, z0, times, self.solver)
-        return zs[1:, ..., : self.action_dim].permute(1, 2, 0, 3)
+        return zs[1:, ..., : self.action_dim].permute(1, 2, 0, 3).to(x0.dtype)
