@@ -19,7 +19,6 @@ Numbers are machine-dependent; the ratios are the point.
 from __future__ import annotations
 
 import argparse
-import resource
 import statistics
 import sys
 import time
@@ -66,8 +65,24 @@ def _default_setting() -> str:
 DEFAULT = _default_setting()
 
 
-def maxrss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+def train_step(opt, models: tuple, loss_fn, *args) -> torch.Tensor:
+    """One optimiser step on loss_fn(*args) the way nodeil.train.loop.fit takes it: WeightGradTape
+    over ``models`` (the trained one first, then any frozen one it backpropagates through)."""
+    opt.zero_grad()
+    with WeightGradTape(*models) as tape:
+        loss = loss_fn(*args)
+        loss.backward()
+        tape.flush()
+    opt.step()
+    return loss
+
+
+def rollout_loss(dyn, x0, u) -> torch.Tensor:
+    return dyn.rollout(x0, u).pow(2).mean()
+
+
+def plan_loss(dyn, ctl, x0, g) -> torch.Tensor:
+    return dyn.rollout(x0, ctl(x0, g)).pow(2).mean()
 
 
 def load_data(task):
@@ -106,17 +121,11 @@ def bench_dynamics(task, data, iters, horizon, batch=16):
         gen = torch.Generator().manual_seed(0)
         n_it = iters if not solver.adjoint else max(iters // 4, 20)
         times, nfes = [], []
-        rss0 = maxrss_mb()
         for _ in range(n_it):
             x, u, m = train.sample(batch, gen)
             model.field.nfe = 0
             t0 = time.perf_counter()
-            opt.zero_grad()
-            with WeightGradTape(model) as tape:  # what nodeil.train.loop.fit does (adjoint rows: plain autograd)
-                loss = dyn_loss(model, feat, x, u, m)
-                loss.backward()
-                tape.flush()
-            opt.step()
+            train_step(opt, (model,), dyn_loss, model, feat, x, u, m)
             times.append(time.perf_counter() - t0)
             nfes.append(model.field.nfe)
         # held-out error, always integrated with the accurate reference solver, plus its own solver
@@ -126,7 +135,7 @@ def bench_dynamics(task, data, iters, horizon, batch=16):
             ref = (float(dyn_loss(model, feat, *held, steps=1)), float(dyn_loss(model, feat, *held)))
         model.solver = solver
         rows.append(dict(setting=name, iters=n_it, s_per_iter=statistics.median(times[2:]), nfe=statistics.mean(nfes),
-                         rss_growth_mb=maxrss_mb() - rss0, one_step=own[0], multi_step=own[1],
+                         one_step=own[0], multi_step=own[1],
                          one_step_ref=ref[0], multi_step_ref=ref[1], model=model))
     return rows
 
@@ -139,37 +148,30 @@ def control_loss(task, members, feat, dyn, ctl, x):
     return 500 * (pred - feat.state(x[:, :, 1:])).pow(2).mean()
 
 
-def bench_control(task, data, iters, trained_dyn=None, horizon=10, batch=16, hidden=640):
+def bench_control(task, data, iters, trained_dyn=None, horizon=10, batch=16, hidden=640, settings=SETTINGS):
     """Per-iteration time at the paper's shape; with ``trained_dyn`` also the held-out loss after
     ``iters`` iterations trained through it, integrated with the dopri5 reference (both models)."""
     members, feat, train, held = dyn_setup(task, *data, horizon)
     ref_solver = SolverConfig(method="dopri5", rtol=1e-3, atol=1e-3)
     rows = []
-    for name, solver in SETTINGS.items():
+    for name, solver in settings.items():
+        if trained_dyn is not None and solver.adjoint:
+            continue  # ~20 s an iteration; its gradients match "dopri5, direct" within 0.2 % (issue 5)
         torch.manual_seed(0)
-        if trained_dyn is None:
-            dyn = DynamicNODE(len(members), task.state_dim, 8, 320, 3, 8, solver)
-        else:
-            dyn = DynamicNODE(len(members), task.state_dim, 8, 320, 3, 8, solver)
+        dyn = DynamicNODE(len(members), task.state_dim, 8, 320, 3, 8, solver)
+        if trained_dyn is not None:
             dyn.load_state_dict(trained_dyn.state_dict())
         for p in dyn.parameters():
             p.requires_grad_(False)
         ctl = ControlNODE(len(members), task.state_dim, 7, 8, horizon, hidden, 3, 8, solver)
         opt = torch.optim.RMSprop(ctl.parameters(), lr=1e-3)  # Table I
         gen = torch.Generator().manual_seed(0)
-        if trained_dyn is not None and solver.adjoint:
-            continue  # ~20 s an iteration; its gradients match "dopri5, direct" within 0.2 % (issue 5)
         n_it = iters if trained_dyn is not None else (3 if solver.adjoint else (5 if solver.method == "dopri5" else iters))
         times = []
         for _ in range(n_it):
             x, u, m = train.sample(batch, gen)
             t0 = time.perf_counter()
-            opt.zero_grad()
-            with WeightGradTape(ctl, dyn) as tape:
-                loss = control_loss(task, members, feat, dyn, ctl, x)
-                loss.backward()
-                tape.flush()
-            opt.step()
+            train_step(opt, (ctl, dyn), control_loss, task, members, feat, dyn, ctl, x)
             times.append(time.perf_counter() - t0)
         row = dict(setting=name, iters=n_it, s_per_iter=statistics.median(times[1:] if len(times) > 1 else times))
         if trained_dyn is not None:
@@ -206,11 +208,7 @@ def _peak_rss_job(which: str, setting: str, state_dim: int, iters: int) -> float
     before = _proc_status_mb("VmRSS")
     Path("/proc/self/clear_refs").write_text("5")
     for _ in range(iters):
-        opt.zero_grad()
-        with WeightGradTape(model, *frozen) as tape:
-            loss_fn().backward()
-            tape.flush()
-        opt.step()
+        train_step(opt, (model, *frozen), loss_fn)
     return _proc_status_mb("VmHWM") - before
 
 
@@ -287,12 +285,7 @@ def bench_flops(task, E=3, batch=16, horizon=10, hidden=640, setting=None):
     for _ in range(12):
         ctl.field.nfe = dyn.field.nfe = 0
         t0 = time.perf_counter()
-        opt.zero_grad()
-        with WeightGradTape(ctl, dyn) as tape:
-            loss = dyn.rollout(x0, ctl(x0, g)).pow(2).mean()
-            loss.backward()
-            tape.flush()
-        opt.step()
+        train_step(opt, (ctl, dyn), plan_loss, dyn, ctl, x0, g)
         times.append(time.perf_counter() - t0)
     t = statistics.median(times[2:])
     ctl_in, dyn_in = 8 + 8 + task.state_dim + 7, task.state_dim + 8 + 8
@@ -341,12 +334,7 @@ def bench_ensemble(task, E=15, batch=16, horizon=8, hidden=256):
         for _ in range(6):
             t0 = time.perf_counter()
             for (dyn, ctl), opt in zip(pairs, opts):
-                opt.zero_grad()
-                with WeightGradTape(ctl, dyn) as tape:
-                    loss = dyn.rollout(x0, ctl(x0, g)).pow(2).mean()
-                    loss.backward()
-                    tape.flush()
-                opt.step()
+                train_step(opt, (ctl, dyn), plan_loss, dyn, ctl, x0, g)
             ts.append(time.perf_counter() - t0)
         return statistics.median(ts[1:])
 
@@ -415,12 +403,10 @@ def ensemble_iteration(task, E, threads, solver, dyn_horizon=1, ctl_horizon=10, 
         ts = []
         for _ in range(iters + 1 if iters else 1):
             t0 = time.perf_counter()
-            opt.zero_grad()
-            with WeightGradTape(dyn) if which == "dynamics" else WeightGradTape(ctl, dyn) as tape:
-                loss = (dyn.rollout(x0, u) if which == "dynamics" else dyn.rollout(x0, ctl(x0, g))).pow(2).mean()
-                loss.backward()
-                tape.flush()
-            opt.step()
+            if which == "dynamics":
+                train_step(opt, (dyn,), rollout_loss, dyn, x0, u)
+            else:
+                train_step(opt, (ctl, dyn), plan_loss, dyn, ctl, x0, g)
             ts.append(time.perf_counter() - t0)
         out[which] = statistics.median(ts[1:] or ts)  # iters=0: one untimed-warm-up-free iteration (the adjoint's ~100 s)
     torch.set_num_threads(1)
@@ -484,8 +470,7 @@ def main():
     print(f"\n== 2. Control-NODE training, paper shape (3 x 640, N = 10), 3 members, batch 16, {citers} iterations "
           f"through the trained 'dopri5, direct' Dynamic-NODE ==")
     crow = bench_control(task, data, citers, trained_dyn=ref["model"])
-    cpaper = bench_control(task, data, 3)[0]
-    assert cpaper["setting"] == PAPER
+    (cpaper,) = bench_control(task, data, 3, settings={PAPER: SETTINGS[PAPER]})
     cref = next(r for r in crow if r["setting"] == REFERENCE)
     print(f"{'setting':28s} {'s/iter':>8s} {'speed-up':>8s} {'held-out':>9s} {'held-out@ref':>12s} {'within 10% of dopri5':>20s}")
     print(f"{PAPER:28s} {cpaper['s_per_iter']:8.3f} {1.0:7.1f}x {'':>9s} {'':>12s} {'(timed over 3 its)':>20s}")

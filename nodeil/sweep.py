@@ -26,14 +26,12 @@ def points(train_demos: list[int], full_train: int) -> list[int]:
 
 
 def train_and_evaluate(method: str, task_name: str, demos: list, bounds: list, splits: list[dict], p, seed: int,
-                       out, test_seeds: dict[int, list[int]], opts, eval_seed: int) -> dict[int, list[dict]]:
+                       out, test_seeds: dict[int, list[int]], opts, eval_seed: int) -> dict[int, list]:
     """One sweep point of one method, as one job: retrain on ``splits``, then evaluate every split in
-    this process. The sweep runs these jobs side by side, one per worker."""
-    from nodeil.evaluate.run import evaluate_one_split
+    this process (EpisodeRecords per split). The sweep runs these jobs side by side, one per worker."""
+    from nodeil.evaluate.run import evaluate_splits
     from nodeil.methods.training import train_method
     from nodeil.tasks import get_task
 
     artifacts = train_method(method, get_task(task_name), demos, bounds, splits, p, seed, out)
-    arts = {k: str(v) for k, v in artifacts.items()}
-    return {k: evaluate_one_split(task_name, method, arts, k, seeds, opts, 0.0, eval_seed * 1000 + k)
-            for k, seeds in sorted(test_seeds.items())}
+    return evaluate_splits(task_name, method, artifacts, test_seeds, opts, workers=1, seed=eval_seed)

@@ -2,7 +2,7 @@
 
 import pandas as pd
 
-from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions
+from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.evaluate.run import JobPool, summarize
 from nodeil.io import atomic_path, write_json
 from nodeil.stage import begin, training_data
@@ -33,8 +33,7 @@ def main() -> None:
                 jobs[n, method] = pool.submit(train_and_evaluate, method, task.name, demos, bounds, sub, p, p.base.seed,
                                               out / f"{method}_n{n}", test_seeds, opts, p.base.seed + 2)
         results = {key: job.result() for key, job in jobs.items()}
-    for (n, method), recs_by_split in results.items():
-        per_split = {k: [EpisodeRecord.from_dict(r) for r in recs] for k, recs in recs_by_split.items()}
+    for (n, method), per_split in results.items():
         s = {**summarize(per_split), "n_train": n}
         summary.setdefault(method, {})[str(n)] = s
         rows += [{"method": method, "n_train": n, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]

@@ -74,7 +74,7 @@ class WeightGradTape:
     keeps one contiguous W^T for the whole pass and accumulates its weight gradient in place
     (``baddbmm_``); ``flush()`` moves the sums to ``.grad``. Frozen layers (e.g. the Dynamic-NODE
     a Control-NODE trains through) get the contiguous W^T too. Same gradients up to float
-    summation order (tests/test_nodes.py checks them against plain autograd).
+    summation order (tests/test_ode.py checks them against plain autograd).
 
     Usage: ``with WeightGradTape(model, frozen_model) as tape: loss.backward(); tape.flush()``.
     Leaving the block without ``flush()`` (an exception) leaves every ``.grad`` untouched. The
