@@ -84,7 +84,9 @@ class RLConfig:
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    source: Literal["planner", "rl"] = _f("planner", "planner = ManiSkill motion planning (mplib); rl = SB3 policy")
+    source: Literal["feedback", "planner", "rl"] = _f("feedback", "feedback = the task's state-feedback expert (u a function "
+                                                      "of x, run in pd_ee_pose; nodeil.experts.feedback); planner = the "
+                                                      "time-scripted privileged planner; rl = SB3 policy")
     check_episodes: int = _f(10, "episodes the expert stage runs to measure the expert's success rate", lo=1)
     min_success_rate: float = _f(0.3, "demos fail loudly if the expert's measured success is below this", lo=0, hi=1)
     rl: RLConfig = field(default_factory=RLConfig, metadata={"help": "the SB3 RL expert"})

@@ -28,6 +28,11 @@ def prepare_expert(task: Task, p: Params, out: Path) -> tuple[dict, dict | None]
         model = load_rl_model(out / "rl_model.zip")
         env = TcpRecorder(make_rl_env(task, p.expert.rl.control_mode, p.expert.rl.max_episode_steps), task)
         max_steps = p.expert.rl.max_episode_steps
+    elif p.expert.source == "feedback":
+        from nodeil.experts.feedback import make_feedback_env
+
+        env = make_feedback_env(task, p.demos.max_episode_steps + 1)
+        max_steps = p.demos.max_episode_steps
     else:
         env = TcpRecorder(task.make_env(task.planner_control_mode, p.demos.max_episode_steps), task)
         max_steps = p.demos.max_episode_steps

@@ -111,6 +111,28 @@ class Task(ABC):
     def run_planner(self, env: gym.Env, seed: int) -> bool:
         """Run the privileged expert on ``env`` (in ``planner_control_mode``) from ``seed``; True on success."""
 
+    # ---- state-feedback expert and grasp checks -----------------------------------------------
+    def expert_action(self, x: np.ndarray) -> np.ndarray:
+        """The state-feedback expert (expert.source = feedback): u (8,) as a function of x alone."""
+        raise NotImplementedError(f"task {self.name!r} has no state-feedback expert; use expert.source=planner")
+
+    def holding(self, x: np.ndarray) -> bool:
+        """Grasping tasks: True while the fingers hold the object (read from x)."""
+        return False
+
+    def empty_grasp(self, x: np.ndarray) -> bool:
+        """Grasping tasks: True when the fingers are closed on nothing (finger opening ~ 0)."""
+        return False
+
+    @staticmethod
+    def _cat(parts: list[Any]) -> Any:
+        """Concatenate along the last axis, numpy or torch alike (goals must work on both)."""
+        import torch
+
+        if isinstance(parts[0], torch.Tensor):
+            return torch.cat(parts, -1)
+        return np.concatenate(parts, -1)
+
     # ---- actions -------------------------------------------------------------------------------
     def tcp_action_from_state(self, x_next: np.ndarray, gripper: float) -> np.ndarray:
         """Hindsight label: the TCP pose reached at t+1 (from x_{t+1}) plus the gripper command at t."""

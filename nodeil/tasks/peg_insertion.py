@@ -6,9 +6,9 @@ registered env ``NodeilPegInsertionSide-v1`` takes ``peg_half_width`` / ``cleara
 the paper's) and keeps everything else (randomised poses, success rule, dense reward) from
 ManiSkill's task. ``peg_half_width=None`` reproduces ManiSkill's randomised width.
 
-State x (28,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_velocity (linear
-3 m/s + angular 3 rad/s, world frame), gripper_opening (1, m), peg_pose (7), hole_pose (7). Goal g:
-peg pose for reach/grasp, hole (goal) pose for insertion. The TCP velocity makes the state Markov:
+State x (31,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_velocity (linear
+3 m/s + angular 3 rad/s, world frame), gripper_opening (1, m), peg_pose (7), peg_head_pos (3), hole_pose (7).
+Goal g: peg pose for reach/grasp; for insertion, where the TCP must go for the head to reach the hole centre. The TCP velocity makes the state Markov:
 without it the expert's next displacement (accelerating or braking) is not a function of x.
 """
 
@@ -108,6 +108,7 @@ class PegInsertion(Task):
         StatePart("tcp_velocity", 6, "twist"),
         StatePart("gripper_opening", 1, "scalar"),
         StatePart("peg_pose", 7, "pose"),
+        StatePart("peg_head_pos", 3, "pos"),
         StatePart("hole_pose", 7, "pose"),
     )
     quat_refs = {
@@ -130,18 +131,42 @@ class PegInsertion(Task):
         tcp = _np(base.agent.tcp.pose.raw_pose)
         vel = np.concatenate([_np(base.agent.tcp.linear_velocity), _np(base.agent.tcp.angular_velocity)])
         peg = _np(base.peg.pose.raw_pose)
+        head = _np(base.peg_head_pose.p)  # (ManiSkill's peg_head_pos adds the offset unrotated)
         hole = _np(base.box_hole_pose.raw_pose)
         qpos = _np(base.agent.robot.get_qpos())
         opening = np.array([qpos[-2] + qpos[-1]])
         return np.concatenate([
             tcp[:3], self._aligned("tcp_pose", tcp[3:]), vel, opening,
-            peg[:3], self._aligned("peg_pose", peg[3:]),
+            peg[:3], self._aligned("peg_pose", peg[3:]), head,
             hole[:3], self._aligned("hole_pose", hole[3:]),
         ]).astype(np.float64)
 
     def goal(self, x: Any, skill: int) -> Any:
-        part = "hole_pose" if skill >= 2 else "peg_pose"
-        return x[..., self.part_slice(part)]
+        """reach / grasp: the peg's pose. reach_target: where the TCP must go for the peg's head to
+        sit at the hole centre with today's grasp (hole + TCP - head; relative to the TCP that is the
+        head-to-hole vector, which carries the peg's length and any in-hand slip), and the hole's
+        orientation."""
+        if skill < 2:
+            return x[..., self.part_slice("peg_pose")]
+        hole = x[..., self.part_slice("hole_pose")]
+        tcp = x[..., self.part_slice("tcp_pose")][..., :3]
+        head = x[..., self.part_slice("peg_head_pos")]
+        return self._cat([hole[..., :3] + tcp - head, hole[..., 3:7]])
+
+    def expert_action(self, x: np.ndarray) -> np.ndarray:
+        from nodeil.experts.peg_feedback import expert_action
+
+        return expert_action(self, x)
+
+    def holding(self, x: np.ndarray) -> bool:
+        from nodeil.experts.peg_feedback import holding
+
+        return holding(self, x)
+
+    def empty_grasp(self, x: np.ndarray) -> bool:
+        from nodeil.experts.peg_feedback import empty_grasp
+
+        return empty_grasp(self, x)
 
     def metrics(self, env) -> dict[str, float]:
         """success as ManiSkill implements it (head within 15 mm past the hole centre, inside the

@@ -1,0 +1,129 @@
+"""State-feedback expert for Peg Insertion: every action is a function of the state vector x alone.
+
+Phases come from the state (nodeil.experts.feedback explains why), each a target pose the TCP
+steps towards by at most MAX_POS_STEP / MAX_ROT_STEP per control step:
+
+* not holding the peg: hover above the grasp point (behind the peg's centre, fingers across
+  its axis, TCP x along the peg's axis), descend once aligned over it, close once at it;
+* fingers closed on nothing (opening ~ 0): open and go back to hovering;
+* holding: carry the peg so that its head sits at the standoff point in front of the hole, on
+  the hole's axis, at the hole's orientation; the grasp transform is read from the state every
+  step, so in-hand slip is corrected for, not assumed away;
+* on the axis and aligned (or already inside the box): push the head 10 mm further along the
+  axis per step, still steering the lateral error to zero.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nodeil.experts.feedback import step_towards
+from nodeil.tasks.base import Task
+from nodeil.tasks.geometry import quat_angle_deg, quat_conj, quat_from_matrix, quat_mul, quat_rotate
+
+MAX_POS_STEP = 0.015  # m per control step (below evaluate.max_tcp_step: the clamp costs the expert nothing)
+MAX_ROT_STEP = 0.12  # rad per control step
+HOVER_HEIGHT = 0.06  # pre-grasp height above the grasp point
+DESCEND_XY_TOL = 0.006
+DESCEND_ROT_TOL_DEG = 5.0
+CLOSE_POS_TOL = 0.005
+#: finger openings (m): below EMPTY the fingers met nothing; a held 25 mm peg reads ~ 0.025
+EMPTY_OPENING = 0.006
+HOLD_WIDTH_MARGIN = 0.004
+HOLD_AXIS_DIST = 0.02  # TCP within this of the peg's axis line while holding
+STANDOFF = 0.02  # head this far in front of the box face before pushing
+ALIGN_LATERAL_TOL = 0.002
+ALIGN_ROT_TOL_DEG = 2.0
+PUSH_STEP = 0.01
+PUSH_DEPTH = 0.01  # final head depth past the hole centre
+
+
+def peg_geometry(task: Task, x: np.ndarray) -> dict[str, np.ndarray | float]:
+    """Named quantities the expert (and the failure analysis) read from x."""
+    tcp = x[task.part_slice("tcp_pose")]
+    peg = x[task.part_slice("peg_pose")]
+    head = x[task.part_slice("peg_head_pos")]
+    hole = x[task.part_slice("hole_pose")]
+    half_length = float(np.linalg.norm(head - peg[:3]))
+    axis = (head - peg[:3]) / max(half_length, 1e-9)
+    head_in_hole = quat_rotate(quat_conj(hole[3:7]), head - hole[:3])
+    axis_in_hole = quat_rotate(quat_conj(hole[3:7]), axis)
+    return {"tcp_p": tcp[:3], "tcp_q": tcp[3:7], "peg_p": peg[:3], "peg_q": peg[3:7], "head": head,
+            "hole_p": hole[:3], "hole_q": hole[3:7], "half_length": half_length, "axis": axis,
+            "head_in_hole": head_in_hole, "axis_in_hole": axis_in_hole,
+            "opening": float(x[task.part_slice("gripper_opening")][0])}
+
+
+def grasp_pose(g: dict) -> tuple[np.ndarray, np.ndarray]:
+    """TCP pose of the grasp: pointing down, x along the peg's (horizontal) axis, behind its centre."""
+    a = np.array([g["axis"][0], g["axis"][1], 0.0])
+    a /= max(np.linalg.norm(a), 1e-9)
+    z = np.array([0.0, 0.0, -1.0])
+    y = np.cross(z, a)
+    q = quat_from_matrix(np.stack([a, y, z], axis=1))
+    back = max(0.05, float(g["half_length"]) / 2 + 0.01)
+    p = np.asarray(g["peg_p"]) - a * back
+    p[2] = max(float(g["peg_p"][2]), 0.012)
+    return p, q
+
+
+def peg_width(task: Task) -> float:
+    """The peg's face width (m): the task's geometry param; ManiSkill's randomised widths are <= 50 mm."""
+    hw = getattr(task, "peg_half_width", None)
+    return 2 * hw if hw is not None else 0.05
+
+
+def holding(task: Task, x: np.ndarray) -> bool:
+    """Fingers closed on the peg: closed to about the peg's width, not empty, TCP on the peg's axis line."""
+    g = peg_geometry(task, x)
+    if not EMPTY_OPENING < g["opening"] < peg_width(task) + HOLD_WIDTH_MARGIN:
+        return False
+    rel = np.asarray(g["tcp_p"]) - np.asarray(g["peg_p"])
+    along = float(rel @ g["axis"])
+    off_axis = float(np.linalg.norm(rel - along * g["axis"]))
+    return off_axis < HOLD_AXIS_DIST and abs(along) < float(g["half_length"])
+
+
+def empty_grasp(task: Task, x: np.ndarray) -> bool:
+    return float(x[task.part_slice("gripper_opening")][0]) <= EMPTY_OPENING
+
+
+def expert_action(task: Task, x: np.ndarray) -> np.ndarray:
+    g = peg_geometry(task, x)
+    tcp_p, tcp_q = np.asarray(g["tcp_p"]), np.asarray(g["tcp_q"])
+    if empty_grasp(task, x):
+        gp, gq = grasp_pose(g)
+        return step_towards(task, x, gp + [0, 0, HOVER_HEIGHT], gq, +1.0, MAX_POS_STEP, MAX_ROT_STEP)
+    if not holding(task, x):
+        gp, gq = grasp_pose(g)
+        xy_err = float(np.linalg.norm((gp - tcp_p)[:2]))
+        rot_err = float(quat_angle_deg(gq, tcp_q))
+        at_grasp = float(np.linalg.norm(gp - tcp_p)) < CLOSE_POS_TOL and rot_err < DESCEND_ROT_TOL_DEG
+        if at_grasp:
+            return step_towards(task, x, gp, gq, -1.0, MAX_POS_STEP, MAX_ROT_STEP)
+        above = xy_err < DESCEND_XY_TOL and rot_err < DESCEND_ROT_TOL_DEG
+        target = gp if above else gp + [0, 0, HOVER_HEIGHT]
+        return step_towards(task, x, target, gq, +1.0, MAX_POS_STEP, MAX_ROT_STEP)
+    # holding: steer the peg's head along the hole's axis
+    L = float(g["half_length"])
+    h = np.asarray(g["head_in_hole"])
+    lateral = float(np.linalg.norm(h[1:]))
+    tilt = float(np.degrees(np.arccos(np.clip(g["axis_in_hole"][0], -1.0, 1.0))))
+    face = -L  # the box spans +-L along the hole axis around the hole centre
+    standoff_x = face - STANDOFF
+    inside = h[0] > face - 0.003
+    aligned = lateral < ALIGN_LATERAL_TOL and tilt < ALIGN_ROT_TOL_DEG and h[0] > standoff_x - 0.01
+    if inside or aligned:
+        target_x = min(h[0] + PUSH_STEP, PUSH_DEPTH)
+    else:
+        target_x = standoff_x
+    # desired peg pose: the hole's orientation, head at (target_x, 0, 0) in the hole frame
+    hole_p, hole_q = np.asarray(g["hole_p"]), np.asarray(g["hole_q"])
+    peg_p_des = hole_p + quat_rotate(hole_q, np.array([target_x - L, 0.0, 0.0]))
+    # keep today's grasp transform (peg -> TCP), read from the state
+    peg_q = np.asarray(g["peg_q"])
+    rel_p = quat_rotate(quat_conj(peg_q), tcp_p - np.asarray(g["peg_p"]))
+    rel_q = quat_mul(quat_conj(peg_q), tcp_q)
+    tcp_p_des = peg_p_des + quat_rotate(hole_q, rel_p)
+    tcp_q_des = quat_mul(hole_q, rel_q)
+    return step_towards(task, x, tcp_p_des, tcp_q_des, -1.0, MAX_POS_STEP, MAX_ROT_STEP)
