@@ -390,6 +390,13 @@ class BeakerFilling(Task):
     def goal(self, x: Any, skill: int) -> Any:
         return x[..., self.part_slice("prepour_pose" if skill == 0 else "pour_pose")]
 
+    def expert_action(self, x: np.ndarray) -> np.ndarray:
+        """State-feedback expert (nodeil.experts.beaker_feedback): carry to the pre-pour pose,
+        tilt about the lip, hold; the phase is read from x every step."""
+        from nodeil.experts.beaker_feedback import expert_action
+
+        return expert_action(self, x)
+
     def metrics(self, env) -> dict[str, float]:
         """success: >= 90 % of the particles inside the beaker, all at rest (``evaluate``);
         translation error: horizontal distance (m) of the particles' centroid from the beaker

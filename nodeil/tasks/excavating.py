@@ -90,7 +90,11 @@ LIFT_PITCH_DEG = -25.0  # tilted back (front edge up) after the lift, so the sph
 #: command by 0.5-2 cm, so the reached TCP ends near the goal and the demo's dig skill ends there
 DIG_MARGIN = 0.004
 PREDIG_TIP_DX, PREDIG_TIP_HEIGHT = -0.045, 0.03  # tip position rel. to the pool centre / surface
-DIG_TIP_DX = -0.02
+#: -0.01 (was -0.02): in the bed the TCP slides forward more easily than down, so the state-feedback
+#: expert (nodeil.experts.excavating_feedback) reaches the dig depth ~1 cm in front of the old dig
+#: point; here the dig point lies on its path (closest approach 7-12 mm, well inside the
+#: segmentation threshold of 20 mm) and the scripted expert still digs, drags and lifts
+DIG_TIP_DX = -0.01
 LIFT_TIP_DX, LIFT_TIP_HEIGHT = 0.02, 0.10
 
 _Q_DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # TCP pointing down, TCP x = world x
@@ -394,6 +398,12 @@ class Excavating(Task):
         rot = float(quat_angle_deg(base.best_quat, scoop_quat(DIG_PITCH_DEG)))
         return {"success": float(base.reached), "translation_error_m": float(base.best_region_dist),
                 "rotation_error_deg": rot, "lifted_particles": float(base.lifted_particles())}
+
+    def expert_action(self, x: np.ndarray) -> np.ndarray:
+        """The state-feedback expert (nodeil.experts.excavating_feedback): u (8,) from x alone."""
+        from nodeil.experts.excavating_feedback import expert_action
+
+        return expert_action(self, x)
 
     def run_planner(self, env, seed: int) -> bool:
         from nodeil.experts.excavating_expert import solve_excavating

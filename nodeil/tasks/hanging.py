@@ -424,6 +424,11 @@ class Hanging(Task):
         part = ("carry_point", "release_point")[min(skill, 1)]
         return x[..., self.part_slice(part)]
 
+    def expert_action(self, x: np.ndarray) -> np.ndarray:
+        from nodeil.experts.hanging_feedback import expert_action
+
+        return expert_action(self, x)
+
     def metrics(self, env) -> dict[str, float]:
         """success: released, settled and hanging on the rod (``HangingEnv`` docstring has the
         rule). translation_error_m: horizontal distance (m) of the strip's middle link from the

@@ -16,7 +16,10 @@ pocket (frame height within 5 mm of the slot frame, tilt < 10 deg) and released 
 
 State x (28,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_velocity (linear 3
 m/s + angular 3 rad/s, world frame), gripper_opening (1, m), piece_pose (7), slot_pose (7).
-Goal g: the piece pose for reach / grasp, the slot pose for reach_target.
+Goal g: the piece pose for reach / grasp; for reach_target the TCP pose that puts the piece (as it
+sits in the hand) onto the slot frame, slot * piece^-1 * tcp.
+
+State-feedback expert (``expert_action``, ``holding``, ``empty_grasp``): nodeil.experts.kits_feedback.
 """
 
 from __future__ import annotations
@@ -250,6 +253,24 @@ def _np(t: Any) -> np.ndarray:
     return t.detach().cpu().numpy()[0] if isinstance(t, torch.Tensor) else np.asarray(t)
 
 
+def _qconj(task: Task, q: Any) -> Any:
+    return task._cat([q[..., 0:1], -q[..., 1:4]])
+
+
+def _qmul(task: Task, a: Any, b: Any) -> Any:
+    """Hamilton product of wxyz quaternions (..., 4), numpy or torch alike."""
+    aw, ax, ay, az = (a[..., i:i + 1] for i in range(4))
+    bw, bx, by, bz = (b[..., i:i + 1] for i in range(4))
+    return task._cat([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+
+
+def _qrot(task: Task, q: Any, v: Any) -> Any:
+    """Rotate vectors v (..., 3) by unit wxyz quaternions q (..., 4), numpy or torch alike."""
+    qv = task._cat([v[..., 0:1] * 0, v])
+    return _qmul(task, _qmul(task, q, qv), _qconj(task, q))[..., 1:4]
+
+
 def _yaw_ref(yaw: float) -> np.ndarray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
@@ -300,8 +321,41 @@ class KitsAssembling(Task):
         ]).astype(np.float64)
 
     def goal(self, x: Any, skill: int) -> Any:
-        part = "slot_pose" if skill >= 2 else "piece_pose"
-        return x[..., self.part_slice(part)]
+        """reach / grasp: the piece's pose. reach_target: where the TCP must go for the piece frame to
+        sit on the slot frame with today's grasp: slot * piece^-1 * tcp (position slot + R_slot
+        R_piece^T (tcp - piece), which carries the grasp offset and any in-hand slip; orientation
+        q_slot q_piece^-1 q_tcp, sign-aligned as the TCP's). Numpy and torch alike."""
+        if skill < 2:
+            return x[..., self.part_slice("piece_pose")]
+        return self.place_tcp_pose(x)
+
+    def place_tcp_pose(self, x: Any) -> Any:
+        """(..., 7): the TCP pose that puts the piece, as it sits in the hand in x, onto the slot frame."""
+        tcp = x[..., self.part_slice("tcp_pose")]
+        piece = x[..., self.part_slice("piece_pose")]
+        slot = x[..., self.part_slice("slot_pose")]
+        rel = _qmul(self, slot[..., 3:7], _qconj(self, piece[..., 3:7]))  # q_slot q_piece^-1
+        p = slot[..., :3] + _qrot(self, rel, tcp[..., :3] - piece[..., :3])
+        q = _qmul(self, rel, tcp[..., 3:7])
+        ref = self.quat_refs["tcp_pose"]
+        dot = sum(q[..., i:i + 1] * float(ref[i]) for i in range(4))
+        q = q * (1 - 2 * (dot < 0))
+        return self._cat([p, q])
+
+    def expert_action(self, x: np.ndarray) -> np.ndarray:
+        from nodeil.experts.kits_feedback import expert_action
+
+        return expert_action(self, x)
+
+    def holding(self, x: np.ndarray) -> bool:
+        from nodeil.experts.kits_feedback import holding
+
+        return holding(self, x)
+
+    def empty_grasp(self, x: np.ndarray) -> bool:
+        from nodeil.experts.kits_feedback import empty_grasp
+
+        return empty_grasp(self, x)
 
     def metrics(self, env) -> dict[str, float]:
         """success as ``KitsAssemblingEnv.evaluate`` (X-Y < 20 mm, yaw < 10 deg, resting in the pocket,

@@ -1,0 +1,178 @@
+"""State-feedback expert for Kits Assembling: every action is a function of the state vector x alone.
+
+Phases come from the state (nodeil.experts.feedback explains why), each a target pose the TCP
+steps towards by at most MAX_POS_STEP / MAX_ROT_STEP per control step; ``tcp_velocity`` is never
+read (the learned policy does not see it):
+
+* placed (piece resting aligned in the pocket) and not holding: open, back off upwards;
+* fingers closed on nothing (opening ~ 0): open and go back to hovering above the grasp point;
+* not holding the piece: hover above the grasp point (the long arm's centre, fingers across the
+  arm, i.e. along the piece's y axis, of its two signs the one nearer the TCP's closing axis),
+  descend once aligned over it (fingers open), close once at it;
+* holding, piece still on the table and the fingers not yet settled on it: keep closing in place;
+* holding: carry the piece so that its frame sits HOVER_HEIGHT above the slot frame at the slot's
+  orientation (lift straight up first while it is low and far from the slot); the grasp transform
+  is read from the state every step, so in-hand slip is corrected for, not assumed away;
+* above the slot and aligned (or already down in the pocket): lower onto the pocket floor, still
+  steering the X-Y / yaw error to zero; at the floor and aligned: release (open).
+
+The gripper closes once, at the grasp point, and stays closed until the release: the reach /
+grasp / reach_target segmentation of the "gripper" rule (nodeil.data.segment) holds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nodeil.experts.feedback import step_towards
+from nodeil.tasks.base import Task
+from nodeil.tasks.geometry import (
+    quat_angle_deg,
+    quat_conj,
+    quat_from_matrix,
+    quat_mul,
+    quat_rotate,
+    quat_to_mat,
+)
+from nodeil.tasks.kits_assembling import PIECE_HALF_HEIGHT, PIECE_RECTS, XY_TOL, YAW_TOL_DEG
+
+MAX_POS_STEP = 0.015  # m per control step
+MAX_ROT_STEP = 0.12  # rad per control step
+#: grasp this far below the piece's top face (as the planner expert): fingertips stay above the walls
+GRASP_BELOW_TOP = 0.015
+HOVER_HEIGHT = 0.06  # pre-grasp height above the grasp point
+DESCEND_XY_TOL = 0.006
+DESCEND_ROT_TOL_DEG = 5.0
+CLOSE_POS_TOL = 0.005
+#: the long arm's width (m), across which the fingers close
+PIECE_WIDTH = 2 * PIECE_RECTS[0][3]
+#: finger openings (m): below EMPTY the fingers met nothing; a held 25 mm arm reads ~ 0.025
+EMPTY_OPENING = 0.006
+HOLD_WIDTH_MARGIN = 0.004
+DESCEND_MIN_OPENING = PIECE_WIDTH + 0.015  # descend over the arm only with the fingers well apart
+SETTLED_WIDTH_MARGIN = 0.001  # closed this tight: the fingers are on the piece, lift it
+HOLD_DIST = 0.02  # TCP within this of the grasp point (piece frame) while holding
+ON_TABLE_Z = PIECE_HALF_HEIGHT + 0.004  # piece frame below this: still (about) on the table
+PLACE_HOVER = 0.04  # piece frame this high above the slot frame before lowering
+LIFT_Z = 0.03  # piece frame below slot frame + this and far from the slot in X-Y: lift straight up first
+LIFT_XY = 0.03
+LOWER_XY_TOL = 0.002
+LOWER_YAW_TOL_DEG = 1.5
+IN_POCKET_HEIGHT = 0.012  # piece frame this close above the slot frame: the piece is down between the walls
+PLACE_DEPTH = -0.001  # lower the piece frame to this height above the slot frame (the floor stops it)
+RELEASE_HEIGHT = 0.004
+RELEASE_XY_TOL = 0.006
+RELEASE_YAW_TOL_DEG = 4.0
+RETREAT = 0.05
+
+
+def kits_geometry(task: Task, x: np.ndarray) -> dict:
+    """Named quantities the expert (and the failure analysis) read from x."""
+    tcp = x[task.part_slice("tcp_pose")]
+    piece = x[task.part_slice("piece_pose")]
+    slot = x[task.part_slice("slot_pose")]
+    # piece in the slot frame: X-Y distance, yaw, height (as KitsAssemblingEnv.placement_errors)
+    rel_p = quat_rotate(quat_conj(slot[3:7]), piece[:3] - slot[:3])
+    rel_m = quat_to_mat(quat_mul(quat_conj(slot[3:7]), piece[3:7]))
+    return {"tcp_p": tcp[:3], "tcp_q": tcp[3:7], "piece_p": piece[:3], "piece_q": piece[3:7],
+            "slot_p": slot[:3], "slot_q": slot[3:7],
+            "xy_err": float(np.linalg.norm(piece[:2] - slot[:2])),
+            "yaw_err_deg": float(np.degrees(np.arctan2(rel_m[1, 0], rel_m[0, 0]))),
+            "height": float(piece[2] - slot[2]), "rel_p": rel_p,
+            "opening": float(x[task.part_slice("gripper_opening")][0])}
+
+
+def grasp_pose(g: dict) -> tuple[np.ndarray, np.ndarray]:
+    """TCP grasp pose: pointing down at the long arm's centre, closing along the piece's y axis (the
+    sign nearer the TCP's current closing axis, so the wrist turns <= 90 deg)."""
+    rot = quat_to_mat(g["piece_q"])
+    tcp_closing = quat_to_mat(g["tcp_q"])[:, 1]
+    c = np.array([rot[0, 1], rot[1, 1], 0.0])
+    c /= max(np.linalg.norm(c), 1e-9)
+    if float(c @ tcp_closing) < 0:
+        c = -c
+    z = np.array([0.0, 0.0, -1.0])
+    q = quat_from_matrix(np.stack([np.cross(c, z), c, z], axis=1))
+    p = np.asarray(g["piece_p"], float) + rot @ np.array([PIECE_RECTS[0][0], PIECE_RECTS[0][1], 0.0])
+    p[2] = g["piece_p"][2] + PIECE_HALF_HEIGHT - GRASP_BELOW_TOP
+    return p, q
+
+
+def place_tcp_pose(g: dict, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """TCP pose that puts the piece, as it sits in the hand now, ``height`` above the slot frame at
+    the slot's orientation: slot * piece^-1 * tcp."""
+    piece_q = np.asarray(g["piece_q"])
+    rel_p = quat_rotate(quat_conj(piece_q), np.asarray(g["tcp_p"]) - np.asarray(g["piece_p"]))
+    rel_q = quat_mul(quat_conj(piece_q), g["tcp_q"])
+    slot_q = np.asarray(g["slot_q"])
+    p = np.asarray(g["slot_p"]) + np.array([0.0, 0.0, height]) + quat_rotate(slot_q, rel_p)
+    return p, quat_mul(slot_q, rel_q)
+
+
+def holding(task: Task, x: np.ndarray) -> bool:
+    """Fingers closed on the piece: closed to about the arm's width (not empty) and the TCP at the
+    grasp point, read in the piece frame."""
+    g = kits_geometry(task, x)
+    if not EMPTY_OPENING < g["opening"] < PIECE_WIDTH + HOLD_WIDTH_MARGIN:
+        return False
+    gp, _ = grasp_pose(g)
+    return float(np.linalg.norm(np.asarray(g["tcp_p"]) - gp)) < HOLD_DIST
+
+
+def empty_grasp(task: Task, x: np.ndarray) -> bool:
+    return float(x[task.part_slice("gripper_opening")][0]) <= EMPTY_OPENING
+
+
+def placed(g: dict) -> bool:
+    """The piece rests in the pocket within the success tolerances (less a margin)."""
+    return (g["xy_err"] < XY_TOL * 0.75 and abs(g["yaw_err_deg"]) < YAW_TOL_DEG * 0.75
+            and abs(g["height"]) < RELEASE_HEIGHT)
+
+
+def phase(task: Task, x: np.ndarray) -> str:
+    """The expert's phase at x (for traces and tests); expert_action branches the same way."""
+    return _decide(task, x)[0]
+
+
+def expert_action(task: Task, x: np.ndarray) -> np.ndarray:
+    return _decide(task, x)[1]
+
+
+def _decide(task: Task, x: np.ndarray) -> tuple[str, np.ndarray]:
+    g = kits_geometry(task, x)
+    tcp_p, tcp_q = np.asarray(g["tcp_p"]), np.asarray(g["tcp_q"])
+
+    def go(p, q, grip):
+        return step_towards(task, x, p, q, grip, MAX_POS_STEP, MAX_ROT_STEP)
+
+    is_holding = holding(task, x)
+    if not is_holding and placed(g) and not empty_grasp(task, x):
+        return "retreat", go(tcp_p + [0, 0, RETREAT], tcp_q, +1.0)
+    if empty_grasp(task, x):
+        gp, gq = grasp_pose(g)
+        return "reopen", go(gp + [0, 0, HOVER_HEIGHT], gq, +1.0)
+    if not is_holding:
+        gp, gq = grasp_pose(g)
+        xy_err = float(np.linalg.norm((gp - tcp_p)[:2]))
+        rot_err = float(quat_angle_deg(gq, tcp_q))
+        if float(np.linalg.norm(gp - tcp_p)) < CLOSE_POS_TOL and rot_err < DESCEND_ROT_TOL_DEG:
+            return "close", go(gp, gq, -1.0)
+        if xy_err < DESCEND_XY_TOL and rot_err < DESCEND_ROT_TOL_DEG and g["opening"] > DESCEND_MIN_OPENING:
+            return "descend", go(gp, gq, +1.0)
+        return "hover", go(gp + [0, 0, HOVER_HEIGHT], gq, +1.0)
+    # holding
+    if g["piece_p"][2] < ON_TABLE_Z and g["opening"] > PIECE_WIDTH + SETTLED_WIDTH_MARGIN:
+        gp, gq = grasp_pose(g)
+        return "close", go(gp, gq, -1.0)
+    aligned = g["xy_err"] < LOWER_XY_TOL and abs(g["yaw_err_deg"]) < LOWER_YAW_TOL_DEG
+    in_pocket = g["height"] < IN_POCKET_HEIGHT and g["xy_err"] < RELEASE_XY_TOL
+    if in_pocket and g["height"] < RELEASE_HEIGHT and g["xy_err"] < RELEASE_XY_TOL \
+            and abs(g["yaw_err_deg"]) < RELEASE_YAW_TOL_DEG:
+        return "release", go(tcp_p, tcp_q, +1.0)
+    if in_pocket or (aligned and g["height"] < PLACE_HOVER + 0.01):
+        p, q = place_tcp_pose(g, PLACE_DEPTH)
+        return "lower", go(p, q, -1.0)
+    p, q = place_tcp_pose(g, PLACE_HOVER)
+    if g["height"] < LIFT_Z and g["xy_err"] > LIFT_XY:
+        return "lift", go(np.array([tcp_p[0], tcp_p[1], max(p[2], tcp_p[2])]), q, -1.0)
+    return "carry", go(p, q, -1.0)
