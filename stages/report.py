@@ -11,7 +11,9 @@ from nodeil.report.tables import (
     PM,
     TASK_LABELS,
     _write,
+    FAILURE_NOTE,
     ablation_rows,
+    failure_rows,
     load_metrics,
     paper_tables,
     ranking_notes,
@@ -20,6 +22,7 @@ from nodeil.report.tables import (
     timing_rows,
 )
 from nodeil.stage import begin
+from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
 
@@ -30,13 +33,14 @@ def main() -> None:
     out.mkdir(exist_ok=True)
     metrics = load_metrics(Path("metrics"))
     tasks = p.base.tasks
-    hp = [t for t in tasks if t in ("peg_insertion", "kits_assembling", "beaker_filling")]
+    hp = [t for t in tasks if get_task(t).high_precision]
     md = []
     md.append(_write(table_rows(metrics, "success_rate", "table2_success", tasks, 2), out, "table2_success",
                      "Table II — success rate", PM))
     notes = ranking_notes(metrics, tasks)
     md.append("Where our success ranking differs from the paper's:\n\n" + ("\n".join(f"- {n}" for n in notes) or "- nowhere")
               + "\n")
+    md.append(_write(failure_rows(metrics, tasks), out, "failures", "How the test episodes ended", FAILURE_NOTE))
     md.append(_write(table_rows(metrics, "translation_error_m", "table3_translation_error_m", hp, 3), out,
                      "table3_translation_error", "Table III — translation error (m), high-precision tasks", PM))
     t4 = table4_rows(metrics, tasks)

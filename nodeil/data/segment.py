@@ -3,7 +3,9 @@
 * ``gripper`` rule (tasks with grasping): skill 0 (reach) lasts up to and including the step
   whose gripper command first switches to closed (psi = -1); skill 1 (grasp) lasts while the
   fingers are still closing (opening changes by more than ``settle_tol`` per step); the rest is
-  skill 2 (reach target).
+  skill 2 (reach target). A closed gripper that holds nothing (``task.empty_grasp(x)``: finger
+  opening ~ 0) is not a grasp: from skill 1 or 2 the tracker goes back to skill 0, so the reach
+  policy re-opens and tries again instead of "carrying" air.
 * ``distance`` rule (tasks without grasping): skill k ends once the TCP is within ``threshold``
   of skill k's target position (``task.goal(x, k)[:3]``).
 
@@ -37,6 +39,8 @@ class SkillTracker:
     #: online: consecutive closed-gripper commands before reach hands over (1 = the demos' rule)
     patience: int = 1
     skill: int = 0
+    #: how often an empty grasp sent the tracker back to skill 0
+    regrasps: int = 0
     _prev_opening: float | None = None
     _closed_count: int = 0
 
@@ -44,6 +48,10 @@ class SkillTracker:
         n = len(self.task.skills)
         if self.task.segmentation_rule == "gripper":
             opening = float(x[self.task.part_slice("gripper_opening")][0])
+            if self.skill >= 1 and self.task.empty_grasp(x):
+                self.skill, self._closed_count, self._prev_opening = 0, 0, None
+                self.regrasps += 1
+                return 0
             if self.skill == 1 and self._prev_opening is not None and abs(opening - self._prev_opening) < self.settle_tol:
                 self.skill = 2
             self._prev_opening = opening

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from nodeil.data.segment import SkillTracker
+from nodeil.evaluate.failures import EpisodeTrace, classify
 from nodeil.experts.recording import POLICY_CONTROL_MODE
 from nodeil.tasks.base import Task
 
@@ -30,6 +31,14 @@ class EpisodeRecord:
     plan_ms: float
     #: the task's extra metrics at episode end (e.g. particles lifted), stored as ``extra_<name>``
     extra: dict[str, float] = field(default_factory=dict)
+    #: the furthest skill entered (an empty grasp sends the tracker back, final_skill does not show it)
+    max_skill: int = 0
+    #: why it failed (nodeil.evaluate.failures.classify); "success" otherwise
+    failure: str = ""
+    #: grasping tasks: the object held (task.holding) for >= HELD_MIN_STEPS consecutive steps
+    grasp_held: float = 0.0
+    #: grasping tasks: closed-gripper steps on which the fingers held nothing
+    empty_grasps: int = 0
 
     #: the metric keys every task returns; anything else a task's metrics() gives is an extra
     CORE = ("success", "translation_error_m", "rotation_error_deg")
@@ -43,6 +52,8 @@ class EpisodeRecord:
     def from_dict(d: dict[str, Any]) -> EpisodeRecord:
         d = dict(d)
         extra = {k[len("extra_"):]: float(d.pop(k)) for k in list(d) if k.startswith("extra_")}
+        if not isinstance(d.get("failure", ""), str):  # an empty CSV cell reads back as NaN
+            d["failure"] = ""
         return EpisodeRecord(**d, extra=extra)
 
 
@@ -104,8 +115,9 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
     rng = np.random.default_rng(noise_seed)
     tracker = SkillTracker(task, opts.settle_tol, opts.threshold, patience=opts.switch_patience)
     plan_s, m, steps = 0.0, task.metrics(env), 0
-    last_sane, diverged = m, False
+    last_sane, diverged, stalled = m, False, False
     history: list[np.ndarray] = []
+    trace = EpisodeTrace(grasping=task.segmentation_rule == "gripper", n_skills=len(task.skills))
     for step in range(1, opts.max_steps + 1):
         steps = step
         x = task.state(env)
@@ -126,6 +138,7 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
             psi = float(u[-1])
         tracker.commanded(psi)
         plan_s += time.perf_counter() - t0
+        trace.observe(skill, task.holding(x), task.empty_grasp(x), psi)
         env.step(task.env_action(env, clamp_tcp_target(task, x, u, opts.max_tcp_step)))
         if frames is not None:
             img = env.render()
@@ -135,13 +148,16 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
         if m["success"]:
             break
         if opts.stall_steps and _stalled(task, history, x, opts.stall_steps):
+            stalled = True
             break
     if diverged:
         m = {**last_sane, "success": 0.0, "sim_diverged": 1.0}
     return EpisodeRecord(seed=seed, success=m["success"], translation_error_m=m["translation_error_m"],
                          rotation_error_deg=m["rotation_error_deg"], length=steps, final_skill=tracker.skill,
                          plan_ms=1000 * plan_s / max(steps, 1),
-                         extra={k: float(v) for k, v in m.items() if k not in EpisodeRecord.CORE})
+                         extra={k: float(v) for k, v in m.items() if k not in EpisodeRecord.CORE},
+                         max_skill=trace.max_skill, grasp_held=float(trace.grasp_held), empty_grasps=trace.empty_grasps,
+                         failure=classify(trace, bool(m["success"]), stalled, diverged, tracker.skill, task.skills))
 
 
 def evaluate_policy(task: Task, policy, seeds: list[int], opts: RolloutOptions, noise_sigma: float = 0.0,
@@ -157,7 +173,7 @@ def evaluate_policy(task: Task, policy, seeds: list[int], opts: RolloutOptions, 
 
 def aggregate(records: list[EpisodeRecord]) -> dict[str, float]:
     a = {k: float(np.mean([getattr(r, k) for r in records])) for k in
-         ("success", "translation_error_m", "rotation_error_deg", "length", "plan_ms")}
+         ("success", "translation_error_m", "rotation_error_deg", "length", "plan_ms", "grasp_held")}
     for k in sorted({k for r in records for k in r.extra}):
         missing = 0.0 if k == "sim_diverged" else np.nan  # only diverged episodes carry the flag
         a[f"extra_{k}"] = float(np.mean([r.extra.get(k, missing) for r in records]))

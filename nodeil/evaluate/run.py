@@ -14,6 +14,7 @@ policy, its seeds come from its arguments, and it runs on one torch thread eithe
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
@@ -122,14 +123,23 @@ def summarize(per_split: dict[int, list[EpisodeRecord]]) -> dict[str, float]:
     aggs = [aggregate(r) for _, r in sorted(per_split.items())]
     out = {}
     extras = sorted({k for a in aggs for k in a if k.startswith("extra_")})
-    for key in ("success_rate", "translation_error_m", "rotation_error_deg", "plan_ms", *extras):
+    for key in ("success_rate", "translation_error_m", "rotation_error_deg", "plan_ms", "grasp_held", *extras):
         vals = np.array([a.get(key, np.nan) for a in aggs])
         out[f"{key}_mean"] = float(vals.mean())
         out[f"{key}_std"] = float(vals.std())
     # how far episodes got through the skill chain: the first diagnostic when success is low
-    finals = np.array([r.final_skill for _, recs in sorted(per_split.items()) for r in recs])
-    for k in range(int(finals.max()) + 1 if len(finals) else 0):
-        out[f"reached_skill{k}_rate"] = float((finals >= k).mean())
+    recs_all = [r for _, recs in sorted(per_split.items()) for r in recs]
+    reached = np.array([max(r.max_skill, r.final_skill) for r in recs_all])
+    success = np.array([r.success for r in recs_all])
+    n_skills = int(reached.max()) + 1 if len(reached) else 0
+    for k in range(n_skills):
+        # entered: the tracker got to skill k at some step; completed: it went past k (or, for the
+        # last skill, the task succeeded). An empty grasp is not a completed reach (the tracker
+        # returns to reach), so a grasp skill "entered" on air is not "completed".
+        out[f"entered_skill{k}_rate"] = float((reached >= k).mean())
+        out[f"completed_skill{k}_rate"] = float(((reached > k) | (success > 0)).mean())
+    for label, count in sorted(Counter(r.failure for r in recs_all if r.failure).items()):
+        out[f"outcome_{label}"] = count
     out["n_splits"] = len(aggs)
     out["episodes_per_split"] = int(np.mean([a["n_episodes"] for a in aggs]))
     return out

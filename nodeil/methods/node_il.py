@@ -19,7 +19,7 @@ import torch
 from nodeil.config import ControlConfig, DynamicsConfig, SolverConfig
 from nodeil.data.demos import Demo
 from nodeil.data.features import EnsembleFeatures, MemberStats
-from nodeil.data.windows import member_windows, stack_members
+from nodeil.data.windows import Windows, member_windows, stack_members
 from nodeil.io import atomic_path
 from nodeil.models.nodes import ControlNODE, DynamicNODE
 from nodeil.tasks.base import ACTION_DIM, Task
@@ -255,11 +255,36 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
         uhat = feat.control_to_action(model(feat.state(x0) * mask, feat.goal(goals(x0), x0), steps=1), x0)[:, :, 0]
         pos = task.workspace_high - task.workspace_low
         metrics["val_first_action_pos_mm"] = float(((uhat[..., :3] - u[:, :, 0, :3]) * torch.tensor(pos / 2)).norm(dim=-1).mean() * 1000)
+        metrics.update(first_action_errors(task, model, feat, mask, goals, members, {
+            "train": train, "test": _windows(demos, bounds, splits, members, N, "hold", "test")}, seed))
     save_checkpoint(out, "control_node", model, {
         "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in _stats_of(feat)],
         "relative": relative, "task": task.name, "state_dim": task.state_dim, "with_dynamics": dyn is not None,
         "input_mask": mask.tolist()})
     return hist, metrics
+
+
+@torch.no_grad()
+def first_action_errors(task: Task, model: ControlNODE, feat: EnsembleFeatures, mask: torch.Tensor, goals,
+                        members: list[tuple[int, int]], windows: dict[str, Windows], seed: int) -> dict[str, float]:
+    """Per skill, on train and test windows: mean distance (mm) between the plan's first TCP target
+    and the demonstrated one, beside the "hold still" baseline (target = the current TCP). A skill
+    whose error is not well below holding still has not learnt to move (issue 11)."""
+    half = torch.tensor((task.workspace_high - task.workspace_low) / 2)
+    tcp = task.part_slice("tcp_pose")
+    out: dict[str, float] = {}
+    for part, w in windows.items():
+        x, u, _ = w.subset(256, torch.Generator().manual_seed(seed + 2))
+        x0 = x[:, :, 0]
+        uhat = feat.control_to_action(model(feat.state(x0) * mask, feat.goal(goals(x0), x0), steps=1), x0)[:, :, 0]
+        err = ((uhat[..., :3] - u[:, :, 0, :3]) * half).norm(dim=-1).mean(1) * 1000  # (E,)
+        demo_p = task.denormalize_pos(u[:, :, 0, :3].double().numpy())
+        hold = torch.tensor(np.linalg.norm(demo_p - x0[..., tcp][..., :3].double().numpy(), axis=-1).mean(1) * 1000)
+        for k, name in enumerate(task.skills):
+            sel = [e for e, (_, kk) in enumerate(members) if kk == k]
+            out[f"first_action_mm_{part}_{name}"] = float(err[sel].mean())
+            out[f"hold_still_mm_{part}_{name}"] = float(hold[sel].mean())
+    return out
 
 
 def input_mask(task: Task, hidden_parts: list[str]) -> torch.Tensor:

@@ -160,3 +160,37 @@ def table4_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
                 "paper E_T / E_R / R_S": (f"{pv['E_T'][0]:.3f} / {pv['E_R'][0]:.1f} / {pv['R_S'][0]:.2f}" if pv else "—"),
             })
     return pd.DataFrame(rows)
+
+
+def failure_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+    """Per task and method: how the test episodes ended (nodeil.evaluate.failures), the grasp-held
+    rate (grasping tasks) and how far through the skill chain they got."""
+    rows = []
+    for t in tasks:
+        for m, v in metrics.get(t, {}).get("evaluate", {}).items():
+            if not isinstance(v, dict) or "success_rate_mean" not in v:
+                continue
+            outcomes = {k[len("outcome_"):]: int(n) for k, n in v.items() if k.startswith("outcome_")}
+            n = sum(outcomes.values())
+            if not n:
+                continue
+            skills = sorted(int(k[len("entered_skill"):-len("_rate")]) for k in v if k.startswith("entered_skill"))
+            rows.append({
+                "Task": TASK_LABELS.get(t, t), "Method": METHOD_LABELS.get(m, m), "episodes": n,
+                "outcomes": ", ".join(f"{k} {c}" for k, c in sorted(outcomes.items(), key=lambda kv: -kv[1])),
+                "grasp held": f"{v['grasp_held_mean']:.2f}" if "grasp_held_mean" in v and metrics[t].get("segment", {}).get(
+                    "grasp_steps_mean") is not None else "—",
+                "skills entered / completed": " · ".join(
+                    f"{k}: {v[f'entered_skill{k}_rate']:.2f}/{v.get(f'completed_skill{k}_rate', float('nan')):.2f}" for k in skills),
+            })
+    return pd.DataFrame(rows)
+
+
+FAILURE_NOTE = ("Outcomes count every test episode of every split. Grasping tasks: never_grasped (the gripper never "
+                "closed), grasped_air (it closed, but the object was never held for 5 consecutive steps, read from the "
+                "finger opening and the object's pose), dropped (held, then lost), held_not_placed (held at the end "
+                "but not placed / inserted); _stalled: the episode ended at rest (evaluate.stall_steps). Other "
+                "tasks: stalled_in_<skill> / timed_out_in_<skill>, the skill the episode ended in. 'grasp held': "
+                "share of episodes with the object held for >= 5 consecutive steps. Skills entered / completed: "
+                "share of episodes whose skill tracker entered skill k / went past it (the last skill: the task "
+                "succeeded); an empty grasp sends the tracker back to the reach skill.")

@@ -8,7 +8,7 @@ ManiSkill's task. ``peg_half_width=None`` reproduces ManiSkill's randomised widt
 
 State x (31,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_velocity (linear
 3 m/s + angular 3 rad/s, world frame), gripper_opening (1, m), peg_pose (7), peg_head_pos (3), hole_pose (7).
-Goal g: peg pose for reach/grasp; for insertion, where the TCP must go for the head to reach the hole centre. The TCP velocity makes the state Markov:
+Goal g: the grasp pose for reach/grasp; for insertion, where the TCP must go for the head to reach the hole centre. The TCP velocity makes the state Markov:
 without it the expert's next displacement (accelerating or braking) is not a function of x.
 """
 
@@ -147,11 +147,26 @@ class PegInsertion(Task):
         head-to-hole vector, which carries the peg's length and any in-hand slip), and the hole's
         orientation."""
         if skill < 2:
-            return x[..., self.part_slice("peg_pose")]
+            return self.grasp_goal(x)
         hole = x[..., self.part_slice("hole_pose")]
         tcp = x[..., self.part_slice("tcp_pose")][..., :3]
         head = x[..., self.part_slice("peg_head_pos")]
         return self._cat([hole[..., :3] + tcp - head, hole[..., 3:7]])
+
+    def grasp_goal(self, x: Any) -> Any:
+        """(..., 7) the grasp pose the expert closes at, in arithmetic that works on numpy and torch:
+        the point L/2 + 10 mm behind the peg's centre along its axis (L = half-length, from the head
+        position), and the peg's orientation turned by pi about its axis (TCP pointing down, TCP x
+        along the peg). It equals nodeil.experts.peg_feedback.grasp_pose for a peg lying flat."""
+        peg = x[..., self.part_slice("peg_pose")]
+        c, q = peg[..., :3], peg[..., 3:7]
+        d = x[..., self.part_slice("peg_head_pos")] - c
+        half_length = (d[..., 0:1] ** 2 + d[..., 1:2] ** 2 + d[..., 2:3] ** 2) ** 0.5
+        p = c - d * (0.5 + 0.01 / half_length)
+        # q * (0, 1, 0, 0): rotation by pi about the peg's own x axis
+        w, qx, qy, qz = q[..., 0:1], q[..., 1:2], q[..., 2:3], q[..., 3:4]
+        q_tcp = self._cat([-qx, w, qz, -qy])
+        return self._cat([p, q_tcp])
 
     def expert_action(self, x: np.ndarray) -> np.ndarray:
         from nodeil.experts.peg_feedback import expert_action
