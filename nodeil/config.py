@@ -97,6 +97,8 @@ class DemosConfig:
     n_demos: int = _f(100, "successful demonstrations per task (paper: 100)", lo=2)
     max_attempts: int = _f(400, "expert episodes tried at most before the stage fails", lo=1)
     max_episode_steps: int = _f(600, "step limit of one expert episode", lo=1)
+    action_noise: float = _f(0.0, "feedback expert: std (m) of Gaussian noise on the executed TCP target while the "
+                             "recorded action stays the expert's (DART: demos show how to steer back); 0 = paper", lo=0)
 
 
 @dataclass(frozen=True)
@@ -144,6 +146,8 @@ class EvaluateConfig:
     switch_patience: int = _f(1, "closed-gripper commands in a row before the policy hands reach over to grasp (1 = paper's rule)", lo=1)
     stall_steps: int = _f(0, "end an episode as failed once the TCP and fingers have moved < 1 mm for this many steps (a deterministic rollout at rest stays at rest); 0 = run to the step limit", lo=0)
     max_tcp_step: float = _f(0.0, "safety clamp: a commanded TCP target at most this far (m) from the current TCP; 0 = off (paper)", lo=0)
+    episodes_per_split: int = _f(0, "test episodes evaluated per split (the first of each split's test list; 0 = all, "
+                                 "the paper's protocol); evaluate and ablate", lo=0)
 
 
 @dataclass(frozen=True)

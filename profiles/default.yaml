@@ -10,14 +10,15 @@ base:
   val_fraction: 0.15     # of each split's train demos, for checkpoint selection (never the test split)
   torch_threads: 2
 expert:
-  source: planner        # planner | rl
+  source: feedback       # feedback (state-feedback expert, u = f(x)) | planner (time-scripted mplib) | rl (SB3)
   check_episodes: 5
   min_success_rate: 0.3
   rl: {algo: sac, total_timesteps: 20000, control_mode: pd_ee_delta_pose, max_episode_steps: 100, learning_starts: 1000}
 demos:
-  n_demos: 24            # paper: 100 (train 17 = 14 + 3 validation, test 7 per split)
-  max_attempts: 120
+  n_demos: 100           # paper: 100 (train 70 = 60 + 10 validation, test 30 per split)
+  max_attempts: 150
   max_episode_steps: 600
+  action_noise: 0.0025   # paper: 0 (DART: executed targets perturbed, labels the expert's own)
 segment:
   gripper_settle_tol: 0.0002
   distance_threshold: 0.02
@@ -45,7 +46,7 @@ control:
   action_frame: relative      # paper: absolute
   solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
-          weight_decay: 0.0001, batch_size: 16, iterations: 600, grad_clip: 1.0, val_every: 50}  # paper: 10k
+          weight_decay: 0.0001, batch_size: 16, iterations: 3000, grad_clip: 1.0, val_every: 50}  # paper: 10k
 evaluate:
   methods: [node_il, bc, gail, bco, gp_il]
   max_steps_factor: 1.5
@@ -55,6 +56,7 @@ evaluate:
   switch_patience: 1
   stall_steps: 40        # end stalled (at-rest) failing episodes early; paper: run to the limit
   max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
+  episodes_per_split: 10 # test episodes evaluated per split (paper: 0 = all 30)
 ablate:
   tasks: [peg_insertion, kits_assembling]   # paper Table V
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5

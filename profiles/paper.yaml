@@ -9,7 +9,7 @@ base:
   val_fraction: 0.15     # of each split's train demos, for checkpoint selection (never the test split)
   torch_threads: 1
 expert:
-  source: planner        # planner | rl
+  source: feedback       # feedback (state-feedback expert, u = f(x)) | planner (time-scripted mplib) | rl (SB3)
   check_episodes: 20
   min_success_rate: 0.3
   rl: {algo: sac, total_timesteps: 20000, control_mode: pd_ee_delta_pose, max_episode_steps: 100, learning_starts: 1000}

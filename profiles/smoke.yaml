@@ -2,7 +2,7 @@
 # numbers mean nothing; it proves every stage runs, writes what it declares, and logs to MLflow.
 base: {profile: smoke, seed: 0, tasks: [peg_insertion], n_splits: 2, train_fraction: 0.5, val_fraction: 0.0, torch_threads: 1}
 expert:
-  source: planner
+  source: feedback       # feedback (state-feedback expert, u = f(x)) | planner (time-scripted mplib) | rl (SB3)
   check_episodes: 1
   min_success_rate: 0.3
   rl: {algo: sac, total_timesteps: 200, control_mode: pd_ee_delta_pose, max_episode_steps: 20, learning_starts: 50}

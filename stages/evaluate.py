@@ -19,7 +19,7 @@ def main() -> None:
     # NODE-IL's two checkpoint files, plus every other method's directory artifacts/<task>/<method>/
     artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt",
                  **{m: ctx.art(m) for m in p.evaluate.methods if m != "node_il"}}
-    test_seeds = {s["split"]: [demos[i].seed for i in s["test"]] for s in splits}
+    test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][: p.evaluate.episodes_per_split or None] for s in splits}
     opts = RolloutOptions.from_params(p, demos)
     rows, summary = [], {}
     with JobPool(p.evaluate.workers) as pool:  # every (method, split) job queued at once on one pool

@@ -8,10 +8,10 @@ from nodeil.io import atomic_path
 from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
+    FAILURE_NOTE,
     PM,
     TASK_LABELS,
     _write,
-    FAILURE_NOTE,
     ablation_rows,
     failure_rows,
     load_metrics,

@@ -52,7 +52,7 @@ def _mutate(d, path, value):
     ("base.train_fraction", 1.0, "base.train_fraction: 1.0 is out of range; allowed: (0, 1)"),
     ("base.train_fraction", 0, "base.train_fraction: 0.0 is out of range"),
     ("control.solver.method", "rk45", "control.solver.method: 'rk45' is not allowed; allowed values: 'dopri5', 'rk4'"),
-    ("expert.source", "human", "expert.source: 'human' is not allowed; allowed values: 'planner', 'rl'"),
+    ("expert.source", "human", "expert.source: 'human' is not allowed; allowed values: 'feedback', 'planner', 'rl'"),
     ("base.tasks", [], "base.tasks: the task list is empty; allowed tasks: "),
     ("base.tasks", ["peg_insertion", "juggling"], "base.tasks[1]: unknown task 'juggling'; allowed tasks: "),
     ("evaluate.methods", ["node_il", "dagger"], "evaluate.methods[1]: unknown method 'dagger'; allowed: "),

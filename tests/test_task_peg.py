@@ -48,7 +48,7 @@ def test_initial_state_is_determined_by_the_seed(env, peg):
     c = peg.state(env)
     np.testing.assert_array_equal(a, c)
     assert np.abs(a - b).max() > 1e-3
-    assert a.shape == (peg.state_dim,) == (28,)
+    assert a.shape == (peg.state_dim,) == (31,)
 
 
 def test_planner_expert_solves_seeds_and_its_tcp_relabel_replays(peg, env):
@@ -58,6 +58,6 @@ def test_planner_expert_solves_seeds_and_its_tcp_relabel_replays(peg, env):
             assert peg.run_planner(rec, seed)
             ep = replay_tcp_actions(peg, env, seed, np.stack(rec.actions))
             assert ep.success, ep.metrics
-            assert ep.states.shape == (len(rec.actions) + 1, 28)
+            assert ep.states.shape == (len(rec.actions) + 1, 31)
     finally:
         rec.close()

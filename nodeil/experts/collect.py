@@ -50,7 +50,7 @@ def _raise_if_weak(task: Task, source: str, stats: dict, n_demos: int, min_succe
 
 
 def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_steps: int, seed_base: int,
-                      min_success_rate: float) -> tuple[list[Episode], dict[str, float]]:
+                      min_success_rate: float, action_noise: float = 0.0) -> tuple[list[Episode], dict[str, float]]:
     """State-feedback expert episodes, recorded as they run (nothing to relabel or replay)."""
     from nodeil.experts.feedback import action_lead_mm, make_feedback_env, run_feedback_episode
 
@@ -64,7 +64,7 @@ def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_s
         while len(kept) < n_demos and attempts < max_attempts:
             seed = seed_base + attempts
             attempts += 1
-            ep = run_feedback_episode(task, env, seed, max_episode_steps)
+            ep = run_feedback_episode(task, env, seed, max_episode_steps, action_noise)
             if ep.success and len(ep.actions) >= 2:
                 kept.append(ep)
                 leads.append(action_lead_mm(task, ep.states, ep.actions))
@@ -88,9 +88,10 @@ def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_s
 
 def collect(task: Task, source: str, n_demos: int, max_attempts: int, max_episode_steps: int, seed_base: int,
             rl_model_path: Path | None = None, rl_control_mode: str = "pd_ee_delta_pose",
-            min_success_rate: float = 0.0) -> tuple[list[Episode], dict[str, float]]:
+            min_success_rate: float = 0.0, action_noise: float = 0.0) -> tuple[list[Episode], dict[str, float]]:
     if source == "feedback":
-        return _collect_feedback(task, n_demos, max_attempts, max_episode_steps, seed_base, min_success_rate)
+        return _collect_feedback(task, n_demos, max_attempts, max_episode_steps, seed_base, min_success_rate,
+                                 action_noise)
     rl_model = None
     if source == "planner":
         env = TcpRecorder(task.make_env(task.planner_control_mode, max_episode_steps), task)

@@ -39,16 +39,26 @@ def step_towards(task: Task, x: np.ndarray, p_target: np.ndarray, q_target: np.n
     return np.concatenate([task.normalize_pos(p), q, [1.0 if gripper >= 0 else -1.0]])
 
 
-def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int) -> Episode:
+def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action_noise: float = 0.0) -> Episode:
     """One expert episode from ``seed`` on a pd_ee_pose ``env``; ends at the first success (as a
-    rollout does) or after ``max_steps``."""
+    rollout does) or after ``max_steps``.
+
+    ``action_noise`` > 0 (m): the *executed* TCP target is the expert's plus Gaussian noise of that
+    std per axis, while the *recorded* action stays the expert's own (DART, Laskey et al. 2017):
+    the demos then visit the states just off the nominal path, labelled with how the expert steers
+    back, which is what a closed-loop imitator needs once it drifts. Seeded by ``seed``."""
     env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
     x = task.state(env)
     states, actions = [x], []
     m = task.metrics(env)
     for _ in range(max_steps):
         u = task.expert_action(x)
-        env.step(task.env_action(env, u))
+        executed = u
+        if action_noise > 0:
+            executed = u.copy()
+            executed[:3] = task.normalize_pos(task.denormalize_pos(u[:3]) + rng.normal(0.0, action_noise, 3))
+        env.step(task.env_action(env, executed))
         x = task.state(env)
         states.append(x)
         actions.append(u)

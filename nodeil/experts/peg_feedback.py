@@ -24,16 +24,22 @@ from nodeil.tasks.geometry import quat_angle_deg, quat_conj, quat_from_matrix, q
 MAX_POS_STEP = 0.015  # m per control step (below evaluate.max_tcp_step: the clamp costs the expert nothing)
 MAX_ROT_STEP = 0.12  # rad per control step
 HOVER_HEIGHT = 0.06  # pre-grasp height above the grasp point
-DESCEND_XY_TOL = 0.006
-DESCEND_ROT_TOL_DEG = 5.0
-CLOSE_POS_TOL = 0.005
+#: descent funnel: at half these errors the TCP may descend all the way, at 1.5x it hovers
+DESCEND_XY_TOL = 0.01
+DESCEND_ROT_TOL_DEG = 8.0
+#: close once this near the grasp point (the fingers open 80 mm around a 25 mm peg)
+CLOSE_XY_TOL = 0.008
+CLOSE_Z_TOL = 0.006
 #: finger openings (m): below EMPTY the fingers met nothing; a held 25 mm peg reads ~ 0.025
 EMPTY_OPENING = 0.006
 HOLD_WIDTH_MARGIN = 0.004
 HOLD_AXIS_DIST = 0.02  # TCP within this of the peg's axis line while holding
-STANDOFF = 0.02  # head this far in front of the box face before pushing
-ALIGN_LATERAL_TOL = 0.002
-ALIGN_ROT_TOL_DEG = 2.0
+STANDOFF = 0.03  # head this far in front of the box face before pushing
+#: the advance towards the face ramps down from full speed (aligned) to none at this lateral error
+ALIGN_LATERAL_TOL = 0.004
+ALIGN_ROT_TOL_DEG = 3.0
+#: head this close to the hole axis counts as in the hole (hole half-width 17 mm, peg 12.5 mm)
+INSIDE_LATERAL_TOL = 0.004
 PUSH_STEP = 0.01
 PUSH_DEPTH = 0.01  # final head depth past the hole centre
 
@@ -98,12 +104,14 @@ def expert_action(task: Task, x: np.ndarray) -> np.ndarray:
         gp, gq = grasp_pose(g)
         xy_err = float(np.linalg.norm((gp - tcp_p)[:2]))
         rot_err = float(quat_angle_deg(gq, tcp_q))
-        at_grasp = float(np.linalg.norm(gp - tcp_p)) < CLOSE_POS_TOL and rot_err < DESCEND_ROT_TOL_DEG
+        at_grasp = xy_err < CLOSE_XY_TOL and abs(float(tcp_p[2] - gp[2])) < CLOSE_Z_TOL and rot_err < DESCEND_ROT_TOL_DEG
         if at_grasp:
             return step_towards(task, x, gp, gq, -1.0, MAX_POS_STEP, MAX_ROT_STEP)
-        above = xy_err < DESCEND_XY_TOL and rot_err < DESCEND_ROT_TOL_DEG
-        target = gp if above else gp + [0, 0, HOVER_HEIGHT]
-        return step_towards(task, x, target, gq, +1.0, MAX_POS_STEP, MAX_ROT_STEP)
+        # a funnel: the height allowed above the grasp point grows with the horizontal (and
+        # rotational) error, so the descent is a smooth function of the state, not a threshold
+        misalign = max(xy_err / DESCEND_XY_TOL, rot_err / DESCEND_ROT_TOL_DEG)
+        height = min(HOVER_HEIGHT, HOVER_HEIGHT * max(0.0, misalign - 0.5))
+        return step_towards(task, x, gp + [0, 0, height], gq, +1.0, MAX_POS_STEP, MAX_ROT_STEP)
     # holding: steer the peg's head along the hole's axis
     L = float(g["half_length"])
     h = np.asarray(g["head_in_hole"])
@@ -111,10 +119,18 @@ def expert_action(task: Task, x: np.ndarray) -> np.ndarray:
     tilt = float(np.degrees(np.arccos(np.clip(g["axis_in_hole"][0], -1.0, 1.0))))
     face = -L  # the box spans +-L along the hole axis around the hole centre
     standoff_x = face - STANDOFF
-    inside = h[0] > face - 0.003
-    aligned = lateral < ALIGN_LATERAL_TOL and tilt < ALIGN_ROT_TOL_DEG and h[0] > standoff_x - 0.01
-    if inside or aligned:
+    # in the hole: past the face with the head inside the hole's cross-section. A head at the face
+    # plane but off the hole is jammed against the box: back off to the standoff and re-align.
+    inside = h[0] > face - 0.003 and lateral < INSIDE_LATERAL_TOL
+    jammed = h[0] > face - 0.003 and not inside
+    if inside:
         target_x = min(h[0] + PUSH_STEP, PUSH_DEPTH)
+    elif not jammed and h[0] > standoff_x - 0.01 and tilt < ALIGN_ROT_TOL_DEG:
+        # near the standoff: advance in proportion to how well the head is aligned (a smooth gate,
+        # not a threshold: an imitator reproduces a ramp, a step it blurs into hovering); the
+        # lateral error is steered to zero meanwhile
+        gate = float(np.clip(1.0 - lateral / ALIGN_LATERAL_TOL, 0.0, 1.0))
+        target_x = h[0] + PUSH_STEP * gate
     else:
         target_x = standoff_x
     # desired peg pose: the hole's orientation, head at (target_x, 0, 0) in the hole frame
