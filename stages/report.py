@@ -9,11 +9,13 @@ from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
     FAILURE_NOTE,
+    SKILL_NOTE,
     PM,
     TASK_LABELS,
     _write,
     ablation_rows,
     failure_rows,
+    skill_rows,
     load_metrics,
     paper_tables,
     ranking_notes,
@@ -41,6 +43,9 @@ def main() -> None:
     md.append("Where our success ranking differs from the paper's:\n\n" + ("\n".join(f"- {n}" for n in notes) or "- nowhere")
               + "\n")
     md.append(_write(failure_rows(metrics, tasks), out, "failures", "How the test episodes ended", FAILURE_NOTE))
+    skills = skill_rows(metrics, tasks)
+    if len(skills):
+        md.append(_write(skills, out, "skills", "Skill-only success", SKILL_NOTE))
     md.append(_write(table_rows(metrics, "translation_error_m", "table3_translation_error_m", hp, 3), out,
                      "table3_translation_error", "Table III — translation error (m), high-precision tasks", PM))
     t4 = table4_rows(metrics, tasks)

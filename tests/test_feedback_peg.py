@@ -11,8 +11,8 @@ from nodeil.experts import peg_feedback as pf
 from nodeil.experts.feedback import action_lead_mm, make_feedback_env, run_feedback_episode
 from nodeil.tasks import get_task
 
-N_EPISODES = 8
-SEED0 = 20_000
+N_EPISODES = 10
+SEED0 = 30_000
 
 
 @pytest.fixture(scope="module")
@@ -84,3 +84,32 @@ def test_grasp_goal_matches_the_expert_and_works_on_torch(task, episodes):
         assert abs(abs(float(np.dot(g[3:], gq))) - 1.0) < 1e-9
         np.testing.assert_allclose(task.goal(torch.tensor(x), 0).numpy(), g, atol=1e-12)
         np.testing.assert_allclose(task.goal(torch.tensor(x), 2).numpy(), task.goal(x, 2), atol=1e-12)
+
+
+class _ExpertPolicy:
+    """The expert behind the policy interface: an oracle for the evaluation harness."""
+
+    def __init__(self, task):
+        self.task = task
+
+    def act(self, x, skill):
+        return self.task.expert_action(x)
+
+    def plan(self, x, skill, steps=None):
+        return self.task.expert_action(x)[None]
+
+
+def test_skill_only_evaluation_scores_the_expert_one_on_every_skill(task):
+    from nodeil.evaluate.rollout import RolloutOptions, rollout
+    from nodeil.evaluate.skill_eval import evaluate_skills, skill_success
+
+    opts = RolloutOptions(max_steps=300, settle_tol=2e-4, threshold=0.02, max_tcp_step=0.02,
+                          switch_signal="plan_majority", stall_steps=40)
+    recs = evaluate_skills(task, _ExpertPolicy(task), [SEED0 + 50, SEED0 + 51], opts)
+    assert skill_success(recs, 3) == {"skill0_success": 1.0, "skill0_episodes": 2, "skill1_success": 1.0,
+                                      "skill1_episodes": 2, "skill2_success": 1.0, "skill2_episodes": 2}
+    # and the chained rollout of the same oracle: success, held grasp, the whole skill chain
+    env = make_feedback_env(task, 400)
+    rec = rollout(task, env, _ExpertPolicy(task), SEED0 + 50, opts)
+    env.close()
+    assert rec.success == 1.0 and rec.failure == "success" and rec.grasp_held == 1.0 and rec.max_skill == 2

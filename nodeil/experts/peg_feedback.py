@@ -116,12 +116,13 @@ def expert_action(task: Task, x: np.ndarray) -> np.ndarray:
     L = float(g["half_length"])
     h = np.asarray(g["head_in_hole"])
     lateral = float(np.linalg.norm(h[1:]))
-    tilt = float(np.degrees(np.arccos(np.clip(g["axis_in_hole"][0], -1.0, 1.0))))
+    tilt = float(np.degrees(np.arccos(np.clip(np.asarray(g["axis_in_hole"])[0], -1.0, 1.0))))
     face = -L  # the box spans +-L along the hole axis around the hole centre
     standoff_x = face - STANDOFF
     # in the hole: past the face with the head inside the hole's cross-section. A head at the face
     # plane but off the hole is jammed against the box: back off to the standoff and re-align.
-    inside = h[0] > face - 0.003 and lateral < INSIDE_LATERAL_TOL
+    # (deep in the box the hole's walls bound the lateral error: past the face the head is in)
+    inside = h[0] > face + 0.005 or (h[0] > face - 0.003 and lateral < INSIDE_LATERAL_TOL)
     jammed = h[0] > face - 0.003 and not inside
     if inside:
         target_x = min(h[0] + PUSH_STEP, PUSH_DEPTH)

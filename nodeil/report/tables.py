@@ -194,3 +194,26 @@ FAILURE_NOTE = ("Outcomes count every test episode of every split. Grasping task
                 "share of episodes with the object held for >= 5 consecutive steps. Skills entered / completed: "
                 "share of episodes whose skill tracker entered skill k / went past it (the last skill: the task "
                 "succeeded); an empty grasp sends the tracker back to the reach skill.")
+
+
+def skill_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+    """Skill-only success (stage skill_eval): each skill started from the expert's boundary state."""
+    rows = []
+    for t in tasks:
+        se = metrics.get(t, {}).get("skill_eval")
+        if not se:
+            continue
+        for m, v in se.items():
+            if not isinstance(v, dict):
+                continue
+            row = {"Task": TASK_LABELS.get(t, t), "Method": METHOD_LABELS.get(m, m)}
+            for k, name in enumerate(se["skills"]):
+                row[name] = f"{v[f'skill{k}_success']:.2f} (n={v[f'skill{k}_episodes']})"
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+SKILL_NOTE = ("Each skill is started from the state the task's state-feedback expert reaches at that skill's "
+              "boundary (same skill tracker as a rollout) on split 0's evaluated test episodes; success = the "
+              "tracker moves past the skill (the last skill: the task succeeds) within the rollout step limit. "
+              "A broken skill shows here even when an earlier one already fails the chained episode.")
