@@ -9,16 +9,16 @@ from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
     FAILURE_NOTE,
-    SKILL_NOTE,
     PM,
+    SKILL_NOTE,
     TASK_LABELS,
     _write,
     ablation_rows,
     failure_rows,
-    skill_rows,
     load_metrics,
     paper_tables,
     ranking_notes,
+    skill_rows,
     table4_rows,
     table_rows,
     timing_rows,
