@@ -247,6 +247,26 @@ stages:
       metrics:
       - metrics/${item}/ablate.json:
           cache: false
+  skill_eval:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.skill_eval --task ${item}
+      deps:
+      - stages/skill_eval.py
+      - nodeil/evaluate
+      - nodeil/methods
+      - nodeil/experts
+      - nodeil/tasks
+      - artifacts/${item}/segment
+      - artifacts/${item}/control
+      - artifacts/${item}/dynamics
+      params:
+      - base
+      - segment
+      - evaluate
+      metrics:
+      - metrics/${item}/skill_eval.json:
+          cache: false
   sweep:
     foreach: ${base.tasks}
     do:

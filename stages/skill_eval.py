@@ -1,4 +1,4 @@
-"""skill_eval: each skill of every method from the expert's own state at its boundary (split 0)."""
+"""skill_eval: each NODE-IL skill from the expert's own state at its boundary (split 0's test episodes)."""
 
 from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.evaluate.skill_eval import evaluate_skills, skill_success
@@ -13,12 +13,11 @@ def main() -> None:
     ctx = begin("skill_eval", ["base", "segment", "evaluate"])
     p, task = ctx.params, get_task(ctx.task_name)
     demos, _, splits = training_data(ctx, task)
-    artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt",
-                 **{m: ctx.art(m) for m in p.evaluate.methods if m != "node_il"}}
+    artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt"}
     seeds = [demos[i].seed for i in splits[0]["test"]][: p.evaluate.episodes_per_split or None]
     opts = RolloutOptions.from_params(p, demos)
     summary: dict = {"split": 0, "skills": list(task.skills)}
-    for method in p.evaluate.methods:
+    for method in ["node_il"]:  # the method under study; a baseline is one entry away (and minutes per task)
         policy = load_policy(method, artifacts, task, 0)
         summary[method] = skill_success(evaluate_skills(task, policy, seeds, opts), len(task.skills))
         with start_run(task.name, "skill_eval", ctx.flat, ctx.hash, method=method, split=0) as run:

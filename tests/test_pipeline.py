@@ -40,7 +40,7 @@ def repo(tmp_path_factory):
 def test_every_stage_wrote_its_outputs(repo):
     root, _, out = repo
     for stage in ("expert", "demos", "segment", "dynamics", "control", "bc", "bco", "gail", "gp_il", "evaluate", "ablate",
-                  "sweep"):
+                  "skill_eval", "sweep"):
         assert f"[{stage}:peg_insertion] wrote" in out
         assert (root / "metrics" / "peg_insertion" / f"{stage}.json").exists()
     assert (root / "artifacts/peg_insertion/demos/trajectory.h5").exists()
@@ -50,6 +50,10 @@ def test_every_stage_wrote_its_outputs(repo):
     assert ev["n_splits"] == 2 and ev["episodes_per_split"] == 2 and 0 <= ev["success_rate_mean"] <= 1
     every = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
     assert {"node_il", "bc", "gail", "bco", "gp_il"} <= set(every)
+    # every episode has an outcome label, and the labels add up to the episodes evaluated
+    assert sum(v for k, v in ev.items() if k.startswith("outcome_")) == ev["n_splits"] * ev["episodes_per_split"]
+    se = json.loads((root / "metrics/peg_insertion/skill_eval.json").read_text())
+    assert se["skills"] == ["reach", "grasp", "reach_target"] and 0 <= se["node_il"]["skill2_success"] <= 1
     ab = json.loads((root / "metrics/peg_insertion/ablate.json").read_text())
     assert set(ab) - {"wall_seconds"} == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
     t2 = (root / "reports/table2_success.md").read_text()
@@ -59,7 +63,7 @@ def test_every_stage_wrote_its_outputs(repo):
     assert sw["points"]["node_il"]["1"]["n_train"] == 1
     assert sw["points"]["node_il"]["1"]["n_splits"] == 1 and sw["points"]["node_il"]["1"]["episodes_per_split"] == 1
     for f in ("README.md", "table3_translation_error.csv", "table5_ablation.csv", "fig3_tasks.png", "fig4_errors.png",
-              "fig5_data_efficiency.png", "fig6_noise.png", "stage_times.md", "table4_dynamics.md"):
+              "fig5_data_efficiency.png", "fig6_noise.png", "stage_times.md", "table4_dynamics.md", "failures.md", "skills.md"):
         assert (root / "reports" / f).exists(), f
     assert "profile `smoke`" in (root / "reports/README.md").read_text()
     # no temporary leftovers from the atomic writes
@@ -104,7 +108,7 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
         # every stage that reads the control section (GP-IL trains its Control-NODE with it, the sweep
         # retrains NODE-IL) or the control checkpoint, and nothing upstream or beside it (dynamics, bc, ...)
         assert ran == {"control@peg_insertion", "gp_il@peg_insertion", "evaluate@peg_insertion", "ablate@peg_insertion",
-                       "sweep@peg_insertion", "report"}, out
+                       "skill_eval@peg_insertion", "sweep@peg_insertion", "report"}, out
     finally:
         (root / "params.yaml").write_text(params)
         _run("dvc repro", root, env)  # back to the original params (restored from DVC's run cache)

@@ -13,8 +13,9 @@ read (the learned policy does not see it):
 * holding: carry the piece so that its frame sits HOVER_HEIGHT above the slot frame at the slot's
   orientation (lift straight up first while it is low and far from the slot); the grasp transform
   is read from the state every step, so in-hand slip is corrected for, not assumed away;
-* above the slot and aligned (or already down in the pocket): lower onto the pocket floor, still
-  steering the X-Y / yaw error to zero; at the floor and aligned: release (open).
+* above the slot: lower down a funnel (the height allowed above the slot grows with the X-Y and
+  yaw errors) onto the pocket floor, still steering the X-Y / yaw error to zero; at the floor and
+  aligned: release (open).
 
 The gripper closes once, at the grasp point, and stays closed until the release: the reach /
 grasp / reach_target segmentation of the "gripper" rule (nodeil.data.segment) holds.
@@ -56,8 +57,9 @@ ON_TABLE_Z = PIECE_HALF_HEIGHT + 0.004  # piece frame below this: still (about) 
 PLACE_HOVER = 0.04  # piece frame this high above the slot frame before lowering
 LIFT_Z = 0.03  # piece frame below slot frame + this and far from the slot in X-Y: lift straight up first
 LIFT_XY = 0.03
-LOWER_XY_TOL = 0.002
-LOWER_YAW_TOL_DEG = 1.5
+#: descent funnel above the slot: full descent below half these errors, hover at 1.5x
+FUNNEL_XY = 0.006
+FUNNEL_YAW_DEG = 4.0
 IN_POCKET_HEIGHT = 0.012  # piece frame this close above the slot frame: the piece is down between the walls
 PLACE_DEPTH = -0.001  # lower the piece frame to this height above the slot frame (the floor stops it)
 RELEASE_HEIGHT = 0.004
@@ -164,13 +166,19 @@ def _decide(task: Task, x: np.ndarray) -> tuple[str, np.ndarray]:
     if g["piece_p"][2] < ON_TABLE_Z and g["opening"] > PIECE_WIDTH + SETTLED_WIDTH_MARGIN:
         gp, gq = grasp_pose(g)
         return "close", go(gp, gq, -1.0)
-    aligned = g["xy_err"] < LOWER_XY_TOL and abs(g["yaw_err_deg"]) < LOWER_YAW_TOL_DEG
     in_pocket = g["height"] < IN_POCKET_HEIGHT and g["xy_err"] < RELEASE_XY_TOL
     if in_pocket and g["height"] < RELEASE_HEIGHT and g["xy_err"] < RELEASE_XY_TOL \
             and abs(g["yaw_err_deg"]) < RELEASE_YAW_TOL_DEG:
         return "release", go(tcp_p, tcp_q, +1.0)
-    if in_pocket or (aligned and g["height"] < PLACE_HOVER + 0.01):
+    if in_pocket:
         p, q = place_tcp_pose(g, PLACE_DEPTH)
+        return "lower", go(p, q, -1.0)
+    # above the slot: a funnel, the height allowed above the slot grows with the X-Y and yaw errors
+    # (a smooth function of the state; an imitator blurs a hard "aligned" threshold into hovering)
+    misalign = max(g["xy_err"] / FUNNEL_XY, abs(g["yaw_err_deg"]) / FUNNEL_YAW_DEG)
+    allowed = float(np.clip(PLACE_HOVER * (misalign - 0.5), PLACE_DEPTH, PLACE_HOVER))
+    if allowed < PLACE_HOVER and g["height"] < PLACE_HOVER + 0.01:
+        p, q = place_tcp_pose(g, allowed)
         return "lower", go(p, q, -1.0)
     p, q = place_tcp_pose(g, PLACE_HOVER)
     if g["height"] < LIFT_Z and g["xy_err"] > LIFT_XY:
