@@ -81,7 +81,7 @@ def test_grasp_goal_matches_the_expert_and_works_on_torch(task, episodes):
         gp, gq = pf.grasp_pose(pf.peg_geometry(task, x))
         g = task.goal(x, 0)
         np.testing.assert_allclose(g[:3], gp, atol=1e-9)
-        assert abs(abs(float(np.dot(g[3:], gq))) - 1.0) < 1e-9
+        assert abs(abs(float(np.dot(g[3:], gq))) - 1.0) < 1e-6  # the stored quaternion is float32-unit
         np.testing.assert_allclose(task.goal(torch.tensor(x), 0).numpy(), g, atol=1e-12)
         np.testing.assert_allclose(task.goal(torch.tensor(x), 2).numpy(), task.goal(x, 2), atol=1e-12)
 
