@@ -207,10 +207,10 @@ def skill_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
             if not isinstance(v, dict):
                 continue
             row = {"Task": TASK_LABELS.get(t, t), "Method": METHOD_LABELS.get(m, m)}
-            for k, name in enumerate(se["skills"]):
-                row[name] = f"{v[f'skill{k}_success']:.2f} (n={v[f'skill{k}_episodes']})"
+            for k, name in enumerate(se["skills"]):  # skills differ per task: name them in the cell
+                row[f"skill {k + 1}"] = f"{name}: {v[f'skill{k}_success']:.2f} (n={v[f'skill{k}_episodes']})"
             rows.append(row)
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows).fillna("—")  # two-skill tasks have no third skill
 
 
 SKILL_NOTE = ("Each skill is started from the state the task's state-feedback expert reaches at that skill's "
