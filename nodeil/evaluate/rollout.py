@@ -109,6 +109,17 @@ def _stalled(task: Task, history: list[np.ndarray], x: np.ndarray, window: int) 
     return float(np.abs(np.stack(history) - key).max()) < 1e-3
 
 
+def policy_action(task: Task, policy, x: np.ndarray, skill: int, switch_signal: str) -> tuple[np.ndarray, float]:
+    """The action to apply and the gripper command the skill tracker sees. With ``plan_majority``
+    the reach skill of a gripper task hands over on the mean psi of the whole N-step plan (its
+    last-step "close" is a one-step event that regression blurs); otherwise on u_0's psi."""
+    if switch_signal == "plan_majority" and skill == 0 and task.segmentation_rule == "gripper":
+        plan = policy.plan(x, skill)
+        return plan[0], float(np.mean(plan[:, -1]))
+    u = policy.act(x, skill)
+    return u, float(u[-1])
+
+
 def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigma: float = 0.0, noise_seed: int = 0,
             frames: list | None = None) -> EpisodeRecord:
     env.reset(seed=seed)
@@ -130,12 +141,7 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
         obs = x + (rng.normal(0.0, noise_sigma, x.shape) * policy.state_std(tracker.skill) if noise_sigma > 0 else 0.0)
         t0 = time.perf_counter()
         skill = tracker.observe(obs)
-        if opts.switch_signal == "plan_majority" and skill == 0 and task.segmentation_rule == "gripper":
-            plan = policy.plan(obs, skill)
-            u, psi = plan[0], float(np.mean(plan[:, -1]))
-        else:
-            u = policy.act(obs, skill)
-            psi = float(u[-1])
+        u, psi = policy_action(task, policy, obs, skill, opts.switch_signal)
         tracker.commanded(psi)
         plan_s += time.perf_counter() - t0
         trace.observe(skill, task.holding(x), task.empty_grasp(x), psi)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nodeil.data.segment import SkillTracker
-from nodeil.evaluate.rollout import DIVERGED_STATE, RolloutOptions, clamp_tcp_target
+from nodeil.evaluate.rollout import DIVERGED_STATE, RolloutOptions, clamp_tcp_target, policy_action
 from nodeil.tasks.base import Task
 
 
@@ -52,12 +52,7 @@ def skill_rollout(task: Task, env, policy, seed: int, skill: int, opts: RolloutO
             return SkillRecord(seed, skill, 1.0, step)
         if k < skill:  # an empty grasp sent the tracker back: the skill failed
             return SkillRecord(seed, skill, 0.0, step)
-        if opts.switch_signal == "plan_majority" and k == 0 and task.segmentation_rule == "gripper":
-            plan = policy.plan(x, k)
-            u, psi = plan[0], float(np.mean(plan[:, -1]))
-        else:
-            u = policy.act(x, k)
-            psi = float(u[-1])
+        u, psi = policy_action(task, policy, x, k, opts.switch_signal)
         tracker.commanded(psi)
         env.step(task.env_action(env, clamp_tcp_target(task, x, u, opts.max_tcp_step)))
         if last and task.metrics(env)["success"]:

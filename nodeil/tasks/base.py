@@ -112,17 +112,29 @@ class Task(ABC):
         """Run the privileged expert on ``env`` (in ``planner_control_mode``) from ``seed``; True on success."""
 
     # ---- state-feedback expert and grasp checks -----------------------------------------------
+    #: module in nodeil.experts holding the task's state-feedback expert: ``expert_action(task, x)``
+    #: and, for grasping tasks, ``holding(task, x)`` / ``empty_grasp(task, x)``; imported on first
+    #: use, so that the task modules do not import their experts (which import the task modules)
+    feedback_module: str | None = None
+
+    def _feedback(self) -> Any:
+        import importlib
+
+        if self.feedback_module is None:
+            raise NotImplementedError(f"task {self.name!r} has no state-feedback expert; use expert.source=planner")
+        return importlib.import_module(f"nodeil.experts.{self.feedback_module}")
+
     def expert_action(self, x: np.ndarray) -> np.ndarray:
         """The state-feedback expert (expert.source = feedback): u (8,) as a function of x alone."""
-        raise NotImplementedError(f"task {self.name!r} has no state-feedback expert; use expert.source=planner")
+        return self._feedback().expert_action(self, x)
 
     def holding(self, x: np.ndarray) -> bool:
-        """Grasping tasks: True while the fingers hold the object (read from x)."""
-        return False
+        """Grasping tasks: True while the fingers hold the object (read from x); False without a grasp."""
+        return self.segmentation_rule == "gripper" and bool(self._feedback().holding(self, x))
 
     def empty_grasp(self, x: np.ndarray) -> bool:
         """Grasping tasks: True when the fingers are closed on nothing (finger opening ~ 0)."""
-        return False
+        return self.segmentation_rule == "gripper" and bool(self._feedback().empty_grasp(self, x))
 
     @staticmethod
     def _cat(parts: list[Any]) -> Any:

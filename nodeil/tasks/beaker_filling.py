@@ -344,6 +344,7 @@ class BeakerFilling(Task):
     env_id = "NodeilBeakerFilling-v1"
     skills = ("carry", "pour")
     segmentation_rule = "distance"
+    feedback_module = "beaker_feedback"
     high_precision = True
     planner_control_mode = "pd_ee_pose"
     state_parts = (
@@ -389,13 +390,6 @@ class BeakerFilling(Task):
 
     def goal(self, x: Any, skill: int) -> Any:
         return x[..., self.part_slice("prepour_pose" if skill == 0 else "pour_pose")]
-
-    def expert_action(self, x: np.ndarray) -> np.ndarray:
-        """State-feedback expert (nodeil.experts.beaker_feedback): carry to the pre-pour pose,
-        tilt about the lip, hold; the phase is read from x every step."""
-        from nodeil.experts.beaker_feedback import expert_action
-
-        return expert_action(self, x)
 
     def metrics(self, env) -> dict[str, float]:
         """success: >= 90 % of the particles inside the beaker, all at rest (``evaluate``);

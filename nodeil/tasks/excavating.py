@@ -347,6 +347,7 @@ class Excavating(Task):
     env_id = "NodeilExcavating-v1"
     skills = ("approach", "dig", "lift")
     segmentation_rule = "distance"
+    feedback_module = "excavating_feedback"
     high_precision = False
     planner_control_mode = "pd_ee_pose"
     state_parts = (
@@ -398,12 +399,6 @@ class Excavating(Task):
         rot = float(quat_angle_deg(base.best_quat, scoop_quat(DIG_PITCH_DEG)))
         return {"success": float(base.reached), "translation_error_m": float(base.best_region_dist),
                 "rotation_error_deg": rot, "lifted_particles": float(base.lifted_particles())}
-
-    def expert_action(self, x: np.ndarray) -> np.ndarray:
-        """The state-feedback expert (nodeil.experts.excavating_feedback): u (8,) from x alone."""
-        from nodeil.experts.excavating_feedback import expert_action
-
-        return expert_action(self, x)
 
     def run_planner(self, env, seed: int) -> bool:
         from nodeil.experts.excavating_expert import solve_excavating

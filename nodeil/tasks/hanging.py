@@ -386,6 +386,7 @@ class Hanging(Task):
     env_id = "NodeilHanging-v1"
     skills = ("carry", "release")
     segmentation_rule = "distance"
+    feedback_module = "hanging_feedback"
     high_precision = False
     planner_control_mode = "pd_ee_pose"
     state_parts = (
@@ -423,11 +424,6 @@ class Hanging(Task):
     def goal(self, x: Any, skill: int) -> Any:
         part = ("carry_point", "release_point")[min(skill, 1)]
         return x[..., self.part_slice(part)]
-
-    def expert_action(self, x: np.ndarray) -> np.ndarray:
-        from nodeil.experts.hanging_feedback import expert_action
-
-        return expert_action(self, x)
 
     def metrics(self, env) -> dict[str, float]:
         """success: released, settled and hanging on the rod (``HangingEnv`` docstring has the

@@ -281,6 +281,7 @@ class KitsAssembling(Task):
     env_id = "NodeilKitsAssembling-v1"
     skills = ("reach", "grasp", "reach_target")
     segmentation_rule = "gripper"
+    feedback_module = "kits_feedback"
     high_precision = True
     planner_control_mode = "pd_joint_pos"
     state_parts = (
@@ -341,21 +342,6 @@ class KitsAssembling(Task):
         dot = sum(q[..., i:i + 1] * float(ref[i]) for i in range(4))
         q = q * (1 - 2 * (dot < 0))
         return self._cat([p, q])
-
-    def expert_action(self, x: np.ndarray) -> np.ndarray:
-        from nodeil.experts.kits_feedback import expert_action
-
-        return expert_action(self, x)
-
-    def holding(self, x: np.ndarray) -> bool:
-        from nodeil.experts.kits_feedback import holding
-
-        return holding(self, x)
-
-    def empty_grasp(self, x: np.ndarray) -> bool:
-        from nodeil.experts.kits_feedback import empty_grasp
-
-        return empty_grasp(self, x)
 
     def metrics(self, env) -> dict[str, float]:
         """success as ``KitsAssemblingEnv.evaluate`` (X-Y < 20 mm, yaw < 10 deg, resting in the pocket,

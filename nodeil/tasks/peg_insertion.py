@@ -102,6 +102,7 @@ class PegInsertion(Task):
     env_id = "NodeilPegInsertionSide-v1"
     skills = ("reach", "grasp", "reach_target")
     segmentation_rule = "gripper"
+    feedback_module = "peg_feedback"
     high_precision = True
     state_parts = (
         StatePart("tcp_pose", 7, "pose"),
@@ -167,21 +168,6 @@ class PegInsertion(Task):
         w, qx, qy, qz = q[..., 0:1], q[..., 1:2], q[..., 2:3], q[..., 3:4]
         q_tcp = self._cat([-qx, w, qz, -qy])
         return self._cat([p, q_tcp])
-
-    def expert_action(self, x: np.ndarray) -> np.ndarray:
-        from nodeil.experts.peg_feedback import expert_action
-
-        return expert_action(self, x)
-
-    def holding(self, x: np.ndarray) -> bool:
-        from nodeil.experts.peg_feedback import holding
-
-        return holding(self, x)
-
-    def empty_grasp(self, x: np.ndarray) -> bool:
-        from nodeil.experts.peg_feedback import empty_grasp
-
-        return empty_grasp(self, x)
 
     def metrics(self, env) -> dict[str, float]:
         """success as ManiSkill implements it (head within 15 mm past the hole centre, inside the
