@@ -19,6 +19,8 @@ demos:
   max_attempts: 150
   max_episode_steps: 600
   action_noise: 0.0025   # paper: 0 (DART: executed targets perturbed, labels the expert's own)
+  tail_steps: 8          # Kits Assembling: expert steps past the first success (the release skill)
+  workers: 2             # feedback expert processes (reruns identical; episodes differ from workers: 1; ours)
 segment:
   gripper_settle_tol: 0.0002
   distance_threshold: 0.02
@@ -41,7 +43,8 @@ control:
   first_state_weight: 100.0   # paper: 0
   hidden_state_parts: [tcp_velocity]  # paper: [] (the policy sees the whole state)
   input_noise: 0.3            # paper: 0
-  action_weight: 100.0        # paper: 0 (states only)
+  action_weight: 1000.0       # paper: 0 (states only); chosen on validation demos
+  action_weight_per_task: {hanging: 100.0}  # 1000 dropped Hanging to 0.33 on validation demos (ours)
   gripper_weight: 50.0        # paper: 0 (states only)
   action_frame: relative      # paper: absolute
   solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
@@ -60,7 +63,7 @@ evaluate:
 ablate:
   tasks: [peg_insertion, kits_assembling]   # paper Table V
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5
-  splits: 3
+  splits: 2             # paper: 5 (budget)
   without_dynamics: true
 sweep:                   # Fig. 5 (paper: 10 ... 70 demos, 5 splits, every test episode)
   train_demos: [5]

@@ -99,6 +99,9 @@ class DemosConfig:
     max_episode_steps: int = _f(600, "step limit of one expert episode", lo=1)
     action_noise: float = _f(0.0, "feedback expert: std (m) of Gaussian noise on the executed TCP target while the "
                              "recorded action stays the expert's (DART: demos show how to steer back); 0 = paper", lo=0)
+    tail_steps: int = _f(8, "feedback expert, tasks whose last skill is a release (Kits Assembling): steps recorded past "
+                         "the first success, so the release skill is shown (it would be one step long)", lo=0)
+    workers: int = _f(1, "feedback expert: processes collecting episodes side by side (reruns with the same value are identical)", lo=1)
 
 
 @dataclass(frozen=True)
@@ -130,10 +133,17 @@ class ControlConfig:
     hidden_state_parts: list[str] = _f([], "state parts the Control-NODE does not see (fed as their training mean); the Dynamic-NODE still rolls out the full state. [] = paper")
     input_noise: float = _f(0.0, "std of Gaussian noise added to the planning state x_0 during training (standardised units; targets unchanged); 0 = paper", lo=0)
     action_weight: float = _f(0.0, "weight of an MSE between the plan's pose targets and the demonstrated ones (standardised); 0 = paper", lo=0)
+    action_weight_per_task: dict[str, float] = _f({}, "action_weight for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
     gripper_weight: float = _f(0.0, "weight of an MSE on the predicted gripper command psi against the demos' (0 = paper: states only)", lo=0)
     action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning state's TCP, goal relative to the TCP")
     solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
     optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
+
+    def for_task(self, task_name: str) -> ControlConfig:
+        """This config with the task's own entries (action_weight_per_task) applied."""
+        if task_name in self.action_weight_per_task:
+            return dataclasses.replace(self, action_weight=self.action_weight_per_task[task_name])
+        return self
 
 
 @dataclass(frozen=True)
@@ -250,6 +260,8 @@ def _type_name(tp: Any) -> str:
         return "one of " + ", ".join(repr(a) for a in get_args(tp))
     if get_origin(tp) is list:
         return f"a list of {_type_name(get_args(tp)[0])}"
+    if get_origin(tp) is dict:
+        return f"a mapping of {_type_name(get_args(tp)[0])} to {_type_name(get_args(tp)[1])}"
     return getattr(tp, "__name__", str(tp))
 
 
@@ -267,6 +279,11 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
         if not isinstance(value, list):
             raise ParamsError(f"{path}: expected {_type_name(tp)}, got {value!r}")
         return [_coerce(v, get_args(tp)[0], f"{path}[{i}]") for i, v in enumerate(value)]
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ParamsError(f"{path}: expected {_type_name(tp)}, got {value!r}")
+        kt, vt = get_args(tp)
+        return {_coerce(k, kt, path): _coerce(v, vt, f"{path}.{k}") for k, v in value.items()}
     if origin in (typing.Union, types.UnionType):
         for arg in get_args(tp):
             try:
@@ -351,6 +368,11 @@ def _validate_semantics(p: Params) -> None:
     for i, t in enumerate(p.ablate.tasks):
         if t not in p.base.tasks:
             raise ParamsError(f"ablate.tasks[{i}]: {t!r} is not in base.tasks; allowed: {', '.join(p.base.tasks)}")
+    for t, w in p.control.action_weight_per_task.items():
+        if t not in task_names():
+            raise ParamsError(f"control.action_weight_per_task: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
+        if w < 0:
+            raise ParamsError(f"control.action_weight_per_task.{t}: {w!r} is out of range; allowed: [0, inf)")
     for key, n in (("ablate.splits", p.ablate.splits), ("sweep.splits", p.sweep.splits)):
         if n > p.base.n_splits:
             raise ParamsError(f"{key}: {n} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")

@@ -18,7 +18,8 @@ def main() -> None:
         episodes, stats = collect(task, p.expert.source, p.demos.n_demos, p.demos.max_attempts, p.demos.max_episode_steps,
                                   seed_base=1000 + 100_000 * p.base.seed, rl_model_path=ctx.art("expert") / "rl_model.zip",
                                   rl_control_mode=p.expert.rl.control_mode, min_success_rate=p.expert.min_success_rate,
-                                  action_noise=p.demos.action_noise)
+                                  action_noise=p.demos.action_noise,
+                                  tail_steps=p.demos.tail_steps if task.has_release_skill else 0, workers=p.demos.workers)
         save_demos(out, task, episodes, task.env_id, p.demos.max_episode_steps, p.expert.source)
         stats["mean_length"] = sum(len(e.actions) for e in episodes) / len(episodes)
         stats["expert_check_success_rate"] = expert["success_rate"]

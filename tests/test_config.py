@@ -64,11 +64,22 @@ def _mutate(d, path, value):
     ("sweep.methods", ["node_il", "dagger"], "sweep.methods[1]: unknown method 'dagger'; allowed: "),
     ("sweep.train_demos", [10, 0], "sweep.train_demos[1]: 0 is out of range; allowed: [1, inf)"),
     ("sweep.splits", 9, "sweep.splits: 9 exceeds base.n_splits"),
+    ("control.action_weight_per_task", {"juggling": 5.0}, "control.action_weight_per_task: unknown task 'juggling'; allowed tasks: "),
+    ("control.action_weight_per_task", {"hanging": "big"}, "control.action_weight_per_task.hanging: expected a number, got 'big'"),
+    ("control.action_weight_per_task", {"hanging": -1.0}, "control.action_weight_per_task.hanging: -1.0 is out of range"),
+    ("control.action_weight_per_task", [1.0], "control.action_weight_per_task: expected a mapping of str to float"),
 ])
 def test_bad_params_name_the_key_and_the_allowed_values(base, path, value, message):
     with pytest.raises(ParamsError) as e:
         params_from_dict(_mutate(base, path, value))
     assert message in str(e.value)
+
+
+def test_per_task_action_weight_applies_to_the_named_task_only(base):
+    p = params_from_dict(_mutate(base, "control.action_weight_per_task", {"beaker_filling": 7.0}))
+    assert p.control.for_task("beaker_filling").action_weight == 7.0
+    assert p.control.for_task("hanging").action_weight == p.control.action_weight
+    assert p.control.for_task("hanging") is p.control
 
 
 def test_missing_keys_take_documented_defaults(base):

@@ -3,7 +3,9 @@
 * ``gripper`` rule (tasks with grasping): skill 0 (reach) lasts up to and including the step
   whose gripper command first switches to closed (psi = -1); skill 1 (grasp) lasts while the
   fingers are still closing (opening changes by more than ``settle_tol`` per step); the rest is
-  skill 2 (reach target). A closed gripper that holds nothing (``task.empty_grasp(x)``: finger
+  skill 2 (reach target). Tasks whose object must be let go (``task.has_release_skill``) have a
+  skill 3 (release), entered from skill 2 once the object sits where it is released
+  (``task.release_ready(x)``, a state rule like the distance rule's). A closed gripper that holds nothing (``task.empty_grasp(x)``: finger
   opening ~ 0) is not a grasp: from skill 1 or 2 the tracker goes back to skill 0, so the reach
   policy re-opens and tries again instead of "carrying" air.
 * ``distance`` rule (tasks without grasping): skill k ends once the TCP is within ``threshold``
@@ -54,6 +56,8 @@ class SkillTracker:
                 return 0
             if self.skill == 1 and self._prev_opening is not None and abs(opening - self._prev_opening) < self.settle_tol:
                 self.skill = 2
+            if self.skill == 2 and n > 3 and self.task.release_ready(x):
+                self.skill = 3
             self._prev_opening = opening
         else:
             while self.skill < n - 1:

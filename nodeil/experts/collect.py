@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -49,31 +50,72 @@ def _raise_if_weak(task: Task, source: str, stats: dict, n_demos: int, min_succe
             f"raise demos.max_attempts or lower demos.n_demos")
 
 
-def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_steps: int, seed_base: int,
-                      min_success_rate: float, action_noise: float = 0.0) -> tuple[list[Episode], dict[str, float]]:
-    """State-feedback expert episodes, recorded as they run (nothing to relabel or replay)."""
-    from nodeil.experts.feedback import action_lead_mm, make_feedback_env, run_feedback_episode
+#: one env per worker process and task, kept across jobs (building a scene costs seconds)
+_WORKER_ENVS: dict[tuple[str, int], Any] = {}
 
-    env = make_feedback_env(task, max_episode_steps + 1)
+
+def feedback_episodes(task_name: str, seeds: list[int], max_episode_steps: int, action_noise: float,
+                      tail_steps: int) -> list[Episode]:
+    """One job: the feedback expert from each of ``seeds`` (each episode depends on its seed alone)."""
+    from nodeil.experts.feedback import make_feedback_env, run_feedback_episode
+    from nodeil.tasks import get_task
+
+    task = get_task(task_name)
+    key = (task_name, max_episode_steps + tail_steps + 1)
+    if key not in _WORKER_ENVS:
+        _WORKER_ENVS[key] = make_feedback_env(task, key[1])
+    env = _WORKER_ENVS[key]
+    return [run_feedback_episode(task, env, seed, max_episode_steps, action_noise, tail_steps) for seed in seeds]
+
+
+def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_steps: int, seed_base: int,
+                      min_success_rate: float, action_noise: float = 0.0, tail_steps: int = 0, workers: int = 1,
+                      chunk: int = 8) -> tuple[list[Episode], dict[str, float]]:
+    """State-feedback expert episodes, recorded as they run (nothing to relabel or replay).
+
+    Seeds run in chunks of ``chunk`` on ``workers`` processes, but their results are taken in seed
+    order with the sequential rule (stop at n_demos successes, or when the success rate after 20
+    attempts is below ``min_success_rate``); episodes run past the stopping point are discarded.
+    Reruns with the same ``workers`` and ``chunk`` give identical demos. Another worker count gives
+    the same seeds but not bit-identical episodes: a reused env carries some simulator state from
+    one episode into the next (measured: seed 1008 on a fresh env vs after 8 episodes differ)."""
+    from nodeil.evaluate.run import JobPool
+    from nodeil.experts.feedback import action_lead_mm
+
     kept: list[Episode] = []
     attempts = 0
     leads: list[np.ndarray] = []
     t0 = time.perf_counter()
     pbar = bar(total=n_demos, desc=f"demos {task.name} (feedback)")
+    next_seed, done = 0, False
     try:
-        while len(kept) < n_demos and attempts < max_attempts:
-            seed = seed_base + attempts
-            attempts += 1
-            ep = run_feedback_episode(task, env, seed, max_episode_steps, action_noise)
-            if ep.success and len(ep.actions) >= 2:
-                kept.append(ep)
-                leads.append(action_lead_mm(task, ep.states, ep.actions))
-                pbar.update(1)
-            if attempts >= 20 and len(kept) / attempts < min_success_rate:
-                break
+        with JobPool(workers) as pool:
+            while not done and next_seed < max_attempts:
+                # one round: a chunk per worker, never past max_attempts
+                jobs = []
+                for _ in range(max(workers, 1)):
+                    seeds = [seed_base + i for i in range(next_seed, min(next_seed + chunk, max_attempts))]
+                    if seeds:
+                        jobs.append(pool.submit(feedback_episodes, task.name, seeds, max_episode_steps,
+                                                action_noise, tail_steps))
+                        next_seed += len(seeds)
+                for job in jobs:
+                    for ep in job.result():
+                        if done:
+                            break
+                        attempts += 1
+                        if ep.success and len(ep.actions) >= 2:
+                            kept.append(ep)
+                            leads.append(action_lead_mm(task, ep.states, ep.actions))
+                            pbar.update(1)
+                        if len(kept) >= n_demos or (attempts >= 20 and len(kept) / attempts < min_success_rate):
+                            done = True
     finally:
         pbar.close()
-        env.close()
+        if workers <= 1:  # the inline jobs ran in this process: close their env
+            for env in _WORKER_ENVS.values():
+                env.close()
+            _WORKER_ENVS.clear()
     lead = np.concatenate(leads) if leads else np.zeros(1)
     dt = time.perf_counter() - t0
     stats = {"attempts": attempts, "expert_successes": len(kept), "kept": len(kept),
@@ -88,10 +130,11 @@ def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_s
 
 def collect(task: Task, source: str, n_demos: int, max_attempts: int, max_episode_steps: int, seed_base: int,
             rl_model_path: Path | None = None, rl_control_mode: str = "pd_ee_delta_pose",
-            min_success_rate: float = 0.0, action_noise: float = 0.0) -> tuple[list[Episode], dict[str, float]]:
+            min_success_rate: float = 0.0, action_noise: float = 0.0, tail_steps: int = 0, workers: int = 1
+            ) -> tuple[list[Episode], dict[str, float]]:
     if source == "feedback":
         return _collect_feedback(task, n_demos, max_attempts, max_episode_steps, seed_base, min_success_rate,
-                                 action_noise)
+                                 action_noise, tail_steps, workers)
     rl_model = None
     if source == "planner":
         env = TcpRecorder(task.make_env(task.planner_control_mode, max_episode_steps), task)

@@ -39,9 +39,15 @@ def step_towards(task: Task, x: np.ndarray, p_target: np.ndarray, q_target: np.n
     return np.concatenate([task.normalize_pos(p), q, [1.0 if gripper >= 0 else -1.0]])
 
 
-def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action_noise: float = 0.0) -> Episode:
+def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action_noise: float = 0.0,
+                         tail_steps: int = 0) -> Episode:
     """One expert episode from ``seed`` on a pd_ee_pose ``env``; ends at the first success (as a
     rollout does) or after ``max_steps``.
+
+    ``tail_steps`` > 0: the expert acts on for that many steps past the first success, and the
+    episode counts as a success only if it still is at the end. Tasks whose last skill is a
+    release need this: the success comes one step after the gripper opens, so without a tail the
+    release skill would be a single step, too short to segment or to learn.
 
     ``action_noise`` > 0 (m): the *executed* TCP target is the expert's plus Gaussian noise of that
     std per axis, while the *recorded* action stays the expert's own (DART, Laskey et al. 2017):
@@ -52,7 +58,8 @@ def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action
     x = task.state(env)
     states, actions = [x], []
     m = task.metrics(env)
-    for _ in range(max_steps):
+    tail_left = None
+    for _ in range(max_steps + tail_steps):
         u = task.expert_action(x)
         executed = u
         if action_noise > 0:
@@ -63,7 +70,13 @@ def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action
         states.append(x)
         actions.append(u)
         m = task.metrics(env)
-        if m["success"]:
+        if tail_left is None and m["success"]:
+            tail_left = tail_steps
+        if tail_left is not None:
+            if tail_left == 0:
+                break
+            tail_left -= 1
+        elif len(actions) >= max_steps:
             break
     return Episode(seed=seed, states=np.stack(states), actions=np.stack(actions) if actions else np.zeros((0, 8)),
                    success=bool(m["success"]), metrics=m)

@@ -10,15 +10,18 @@ read (the learned policy does not see it):
   arm, i.e. along the piece's y axis, of its two signs the one nearer the TCP's closing axis),
   descend once aligned over it (fingers open), close once at it;
 * holding, piece still on the table and the fingers not yet settled on it: keep closing in place;
-* holding: carry the piece so that its frame sits HOVER_HEIGHT above the slot frame at the slot's
-  orientation (lift straight up first while it is low and far from the slot); the grasp transform
+* holding: carry the piece so that its frame sits PLACE_HOVER above the slot frame at the slot's
+  orientation, slowing down on the way in (step ~ remaining distance) (lift straight up first while it is low and far from the slot); the grasp transform
   is read from the state every step, so in-hand slip is corrected for, not assumed away;
 * above the slot: lower down a funnel (the height allowed above the slot grows with the X-Y and
-  yaw errors) onto the pocket floor, still steering the X-Y / yaw error to zero; at the floor and
-  aligned: release (open).
+  yaw errors) onto the pocket floor, still steering the X-Y / yaw error to zero; a piece low but
+  not fitting the pocket (a corner on the rim) is lifted back into the funnel, not pressed down;
+* resting in the pocket within the tolerances (``release_ready``): release (open, hold still);
+  then, not holding and placed: back off upwards. ``release_ready`` is also the skill tracker's
+  rule into the release skill (nodeil.data.segment).
 
 The gripper closes once, at the grasp point, and stays closed until the release: the reach /
-grasp / reach_target segmentation of the "gripper" rule (nodeil.data.segment) holds.
+grasp / reach_target / release segmentation of the "gripper" rule (nodeil.data.segment) holds.
 """
 
 from __future__ import annotations
@@ -35,10 +38,20 @@ from nodeil.tasks.geometry import (
     quat_rotate,
     quat_to_mat,
 )
-from nodeil.tasks.kits_assembling import PIECE_HALF_HEIGHT, PIECE_RECTS, XY_TOL, YAW_TOL_DEG
+from nodeil.tasks.kits_assembling import (
+    DEFAULT_CLEARANCE,
+    HEIGHT_TOL,
+    PIECE_HALF_HEIGHT,
+    PIECE_RECTS,
+    XY_TOL,
+    YAW_TOL_DEG,
+)
 
 MAX_POS_STEP = 0.015  # m per control step
 MAX_ROT_STEP = 0.12  # rad per control step
+#: carry: step = CARRY_GAIN x the remaining distance to the hover pose, within [CARRY_MIN_STEP, MAX_POS_STEP]
+CARRY_GAIN = 0.25
+CARRY_MIN_STEP = 0.004
 #: grasp this far below the piece's top face (as the planner expert): fingertips stay above the walls
 GRASP_BELOW_TOP = 0.015
 HOVER_HEIGHT = 0.06  # pre-grasp height above the grasp point
@@ -64,7 +77,10 @@ IN_POCKET_HEIGHT = 0.012  # piece frame this close above the slot frame: the pie
 PLACE_DEPTH = -0.001  # lower the piece frame to this height above the slot frame (the floor stops it)
 RELEASE_HEIGHT = 0.004
 RELEASE_XY_TOL = 0.006
-RELEASE_YAW_TOL_DEG = 4.0
+RELEASE_YAW_TOL_DEG = 0.75 * YAW_TOL_DEG  # in the pocket the walls keep the yaw far below this
+#: lever arm (m) of the yaw error in ``misfit``: the long arm's half length plus a margin
+FIT_ARM = 0.05
+FIT_LOWER = 0.75  # lower the last IN_POCKET_HEIGHT only when misfit is below this
 RETREAT = 0.05
 
 
@@ -125,6 +141,29 @@ def empty_grasp(task: Task, x: np.ndarray) -> bool:
     return float(x[task.part_slice("gripper_opening")][0]) <= EMPTY_OPENING
 
 
+def misfit(g: dict) -> float:
+    """How far the piece is from fitting the pocket: (X-Y error + the yaw error's sweep at the arm's
+    end) / the wall clearance; >= 1: a corner is over a wall."""
+    return (g["xy_err"] + FIT_ARM * abs(np.radians(g["yaw_err_deg"]))) / DEFAULT_CLEARANCE
+
+
+def in_pocket(g: dict) -> bool:
+    """The piece is down between the pocket walls, or low above the pocket and fitting it: lower it
+    to the floor. Low but not fitting (a corner on the rim): not in the pocket, the funnel lifts it
+    to where it may realign instead of pressing it onto the rim."""
+    if g["xy_err"] >= RELEASE_XY_TOL:  # beside the pocket (e.g. still on the table): not in it
+        return False
+    return g["height"] < HEIGHT_TOL or (g["height"] < IN_POCKET_HEIGHT and misfit(g) < FIT_LOWER)
+
+
+def release_ready(task: Task, x: np.ndarray) -> bool:
+    """The held piece rests in the pocket, within the success tolerances less a margin: let go.
+    This is also the state rule by which the skill tracker enters the release skill."""
+    g = kits_geometry(task, x)
+    return (g["height"] < RELEASE_HEIGHT and g["xy_err"] < RELEASE_XY_TOL
+            and abs(g["yaw_err_deg"]) < RELEASE_YAW_TOL_DEG)
+
+
 def placed(g: dict) -> bool:
     """The piece rests in the pocket within the success tolerances (less a margin)."""
     return (g["xy_err"] < XY_TOL * 0.75 and abs(g["yaw_err_deg"]) < YAW_TOL_DEG * 0.75
@@ -144,8 +183,8 @@ def _decide(task: Task, x: np.ndarray) -> tuple[str, np.ndarray]:
     g = kits_geometry(task, x)
     tcp_p, tcp_q = np.asarray(g["tcp_p"]), np.asarray(g["tcp_q"])
 
-    def go(p, q, grip):
-        return step_towards(task, x, p, q, grip, MAX_POS_STEP, MAX_ROT_STEP)
+    def go(p, q, grip, max_step=MAX_POS_STEP):
+        return step_towards(task, x, p, q, grip, max_step, MAX_ROT_STEP)
 
     is_holding = holding(task, x)
     if not is_holding and placed(g) and not empty_grasp(task, x):
@@ -166,11 +205,9 @@ def _decide(task: Task, x: np.ndarray) -> tuple[str, np.ndarray]:
     if g["piece_p"][2] < ON_TABLE_Z and g["opening"] > PIECE_WIDTH + SETTLED_WIDTH_MARGIN:
         gp, gq = grasp_pose(g)
         return "close", go(gp, gq, -1.0)
-    in_pocket = g["height"] < IN_POCKET_HEIGHT and g["xy_err"] < RELEASE_XY_TOL
-    if in_pocket and g["height"] < RELEASE_HEIGHT and g["xy_err"] < RELEASE_XY_TOL \
-            and abs(g["yaw_err_deg"]) < RELEASE_YAW_TOL_DEG:
+    if release_ready(task, x):
         return "release", go(tcp_p, tcp_q, +1.0)
-    if in_pocket:
+    if in_pocket(g):
         p, q = place_tcp_pose(g, PLACE_DEPTH)
         return "lower", go(p, q, -1.0)
     # above the slot: a funnel, the height allowed above the slot grows with the X-Y and yaw errors
@@ -183,4 +220,7 @@ def _decide(task: Task, x: np.ndarray) -> tuple[str, np.ndarray]:
     p, q = place_tcp_pose(g, PLACE_HOVER)
     if g["height"] < LIFT_Z and g["xy_err"] > LIFT_XY:
         return "lift", go(np.array([tcp_p[0], tcp_p[1], max(p[2], tcp_p[2])]), q, -1.0)
-    return "carry", go(p, q, -1.0)
+    # slow down on the way in (step ~ remaining distance): a policy that arrives at full speed
+    # overshoots the slot and lowers the piece onto the board beside the pocket (measured)
+    step = float(np.clip(CARRY_GAIN * np.linalg.norm(p - tcp_p), CARRY_MIN_STEP, MAX_POS_STEP))
+    return "carry", go(p, q, -1.0, step)

@@ -37,7 +37,7 @@ HOLD_AXIS_DIST = 0.02  # TCP within this of the peg's axis line while holding
 STANDOFF = 0.03  # head this far in front of the box face before pushing
 #: the advance towards the face ramps down from full speed (aligned) to none at this lateral error
 ALIGN_LATERAL_TOL = 0.004
-ALIGN_ROT_TOL_DEG = 3.0
+ALIGN_ROT_TOL_DEG = 6.0
 #: head this close to the hole axis counts as in the hole (hole half-width 17 mm, peg 12.5 mm)
 INSIDE_LATERAL_TOL = 0.004
 PUSH_STEP = 0.01
@@ -127,10 +127,11 @@ def expert_action(task: Task, x: np.ndarray) -> np.ndarray:
     if inside:
         target_x = min(h[0] + PUSH_STEP, PUSH_DEPTH)
     elif not jammed and h[0] > standoff_x - 0.01 and tilt < ALIGN_ROT_TOL_DEG:
-        # near the standoff: advance in proportion to how well the head is aligned (a smooth gate,
-        # not a threshold: an imitator reproduces a ramp, a step it blurs into hovering); the
-        # lateral error is steered to zero meanwhile
-        gate = float(np.clip(1.0 - lateral / ALIGN_LATERAL_TOL, 0.0, 1.0))
+        # near the standoff: advance in proportion to how well the head is aligned, laterally and
+        # in tilt (a smooth gate, not a threshold: an imitator reproduces a ramp, a step it blurs
+        # into hovering; a tilt threshold left learned policies parked at the standoff, 3-5 deg
+        # off); both errors are steered to zero meanwhile
+        gate = float(np.clip(1.0 - max(lateral / ALIGN_LATERAL_TOL, tilt / ALIGN_ROT_TOL_DEG), 0.0, 1.0))
         target_x = h[0] + PUSH_STEP * gate
     else:
         target_x = standoff_x

@@ -190,6 +190,7 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     ``dynamics_loader`` swaps in another dynamics model (default: load_dynamics, Dynamic-NODE).
     """
     torch.manual_seed(seed)
+    cfg = cfg.for_task(task.name)
     relative = cfg.action_frame == "relative"
     members = members_of(len(splits), len(task.skills))
     mask = input_mask(task, cfg.hidden_state_parts)

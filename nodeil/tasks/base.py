@@ -136,6 +136,15 @@ class Task(ABC):
         """Grasping tasks: True when the fingers are closed on nothing (finger opening ~ 0)."""
         return self.segmentation_rule == "gripper" and bool(self._feedback().empty_grasp(self, x))
 
+    #: grasping tasks whose last skill is ``release`` (the object must be let go to succeed): the
+    #: gripper rule enters it from reach_target once ``release_ready(x)`` holds, and the demos run
+    #: on ``demos.tail_steps`` past the first success so that the release skill has steps to learn
+    has_release_skill: bool = False
+
+    def release_ready(self, x: np.ndarray) -> bool:
+        """Tasks with a release skill: True once the held object sits where it must be let go (read from x)."""
+        return self.has_release_skill and bool(self._feedback().release_ready(self, x))
+
     @staticmethod
     def _cat(parts: list[Any]) -> Any:
         """Concatenate along the last axis, numpy or torch alike (goals must work on both)."""
