@@ -5,8 +5,8 @@
   fingers are still closing (opening changes by more than ``settle_tol`` per step); the rest is
   skill 2 (reach target). Tasks whose object must be let go (``task.has_release_skill``) have a
   skill 3 (release), entered from skill 2 once the object sits where it is released
-  (``task.release_ready(x)``, a state rule like the distance rule's). A closed gripper that holds nothing (``task.empty_grasp(x)``: finger
-  opening ~ 0) is not a grasp: from skill 1 or 2 the tracker goes back to skill 0, so the reach
+  (``task.release_ready(x)``, a state rule like the distance rule's). A closed gripper that
+  holds nothing (``task.empty_grasp(x)``: finger opening ~ 0) is not a grasp: from skill 1 or 2 the tracker goes back to skill 0, so the reach
   policy re-opens and tries again instead of "carrying" air.
 * ``distance`` rule (tasks without grasping): skill k ends once the TCP is within ``threshold``
   of skill k's target position (``task.goal(x, k)[:3]``).
@@ -56,7 +56,7 @@ class SkillTracker:
                 return 0
             if self.skill == 1 and self._prev_opening is not None and abs(opening - self._prev_opening) < self.settle_tol:
                 self.skill = 2
-            if self.skill == 2 and n > 3 and self.task.release_ready(x):
+            if self.skill == 2 and self.task.release_ready(x):  # False unless task.has_release_skill
                 self.skill = 3
             self._prev_opening = opening
         else:

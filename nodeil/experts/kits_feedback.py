@@ -11,8 +11,9 @@ read (the learned policy does not see it):
   descend once aligned over it (fingers open), close once at it;
 * holding, piece still on the table and the fingers not yet settled on it: keep closing in place;
 * holding: carry the piece so that its frame sits PLACE_HOVER above the slot frame at the slot's
-  orientation, slowing down on the way in (step ~ remaining distance) (lift straight up first while it is low and far from the slot); the grasp transform
-  is read from the state every step, so in-hand slip is corrected for, not assumed away;
+  orientation, slowing down on the way in (step ~ remaining distance; lift straight up first
+  while it is low and far from the slot); the grasp transform is read from the state every step,
+  so in-hand slip is corrected for, not assumed away;
 * above the slot: lower down a funnel (the height allowed above the slot grows with the X-Y and
   yaw errors) onto the pocket floor, still steering the X-Y / yaw error to zero; a piece low but
   not fitting the pocket (a corner on the rim) is lifted back into the funnel, not pressed down;
@@ -159,7 +160,10 @@ def in_pocket(g: dict) -> bool:
 def release_ready(task: Task, x: np.ndarray) -> bool:
     """The held piece rests in the pocket, within the success tolerances less a margin: let go.
     This is also the state rule by which the skill tracker enters the release skill."""
-    g = kits_geometry(task, x)
+    return _release_ready(kits_geometry(task, x))
+
+
+def _release_ready(g: dict) -> bool:
     return (g["height"] < RELEASE_HEIGHT and g["xy_err"] < RELEASE_XY_TOL
             and abs(g["yaw_err_deg"]) < RELEASE_YAW_TOL_DEG)
 
@@ -205,7 +209,7 @@ def _decide(task: Task, x: np.ndarray) -> tuple[str, np.ndarray]:
     if g["piece_p"][2] < ON_TABLE_Z and g["opening"] > PIECE_WIDTH + SETTLED_WIDTH_MARGIN:
         gp, gq = grasp_pose(g)
         return "close", go(gp, gq, -1.0)
-    if release_ready(task, x):
+    if _release_ready(g):  # the geometry is already at hand: not release_ready(task, x)
         return "release", go(tcp_p, tcp_q, +1.0)
     if in_pocket(g):
         p, q = place_tcp_pose(g, PLACE_DEPTH)
