@@ -49,7 +49,7 @@ control:
   action_frame: relative      # paper: absolute
   solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
-          weight_decay: 0.0001, batch_size: 16, iterations: 3000, grad_clip: 1.0, val_every: 50}  # paper: 10k
+          weight_decay: 0.0001, batch_size: 16, iterations: 2000, grad_clip: 1.0, val_every: 50}  # paper: 10k (3000 -> 2000: same validation success, Peg / Kits)
 evaluate:
   methods: [node_il, bc, gail, bco, gp_il]
   max_steps_factor: 1.5

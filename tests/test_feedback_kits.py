@@ -1,5 +1,5 @@
 """Kits Assembling state-feedback expert on the real simulator: success, determinism, lead, skills
-(the release skill and its state rule), grasp checks, and the reach_target goal (the TCP's place pose) on numpy and torch alike."""
+(the place and release skills and their state rules), grasp checks, and the reach_target goal (the TCP's place pose) on numpy and torch alike."""
 
 import numpy as np
 import pytest
@@ -57,22 +57,26 @@ def test_steps_are_bounded_and_command_lead_is_small(task, episodes):
         assert np.abs(ep.actions[:, :3]).max() <= 1.0  # inside the workspace box
 
 
-def test_four_skills_gripper_closes_once_and_the_release_starts_in_the_pocket(task, episodes):
-    assert task.skills == ("reach", "grasp", "reach_target", "release") and task.has_release_skill
+def test_five_skills_gripper_closes_once_and_the_release_starts_in_the_pocket(task, episodes):
+    assert task.skills == ("reach", "grasp", "reach_target", "place", "release") and task.has_release_skill
     for ep in episodes:
         bounds = segment_demo(task, ep.states, ep.actions, 2e-4, 0.02)
-        assert len(bounds) == 4 and all(e - s >= 2 for s, e in bounds), bounds
+        assert len(bounds) == 5 and all(e - s >= 2 for s, e in bounds), bounds
+        # the place skill begins at the first state within PLACE_RADIUS of the slot in X-Y
+        pl0 = bounds[3][0]
+        xy = [kf.kits_geometry(task, x)["xy_err"] for x in ep.states[pl0 - 1:pl0 + 1]]
+        assert xy[0] >= kf.PLACE_RADIUS > xy[1] and task.enters(3, ep.states[pl0]), xy
         psi = ep.actions[:, -1]
         closes = np.flatnonzero(psi < 0)
         # one closed stretch: from the first close (reach's last step) to the step before the release
         assert closes[0] == bounds[0][1] - 1 and np.all(psi[closes[0]:closes[-1] + 1] < 0)
-        rel0 = bounds[3][0]
+        rel0 = bounds[4][0]
         assert closes[-1] == rel0 - 1 and np.all(psi[rel0:] > 0)
         # the release skill begins at the first state the release rule accepts, which is where the
         # expert lets go, and it lasts past the success (the tail)
         assert task.release_ready(ep.states[rel0]) and not task.release_ready(ep.states[rel0 - 1])
         assert kf.phase(task, ep.states[rel0]) == "release"
-        assert bounds[3][1] - rel0 > TAIL
+        assert bounds[4][1] - rel0 > TAIL
 
 
 def test_a_piece_low_on_the_rim_is_lifted_not_pressed(task, episodes):
@@ -80,7 +84,7 @@ def test_a_piece_low_on_the_rim_is_lifted_not_pressed(task, episodes):
     raises the piece back into the funnel; fitting (0.5 mm off), it lowers the piece."""
     ep = episodes[0]
     bounds = segment_demo(task, ep.states, ep.actions, 2e-4, 0.02)
-    x = ep.states[bounds[3][0] - 1].copy()  # holding, just above the floor
+    x = ep.states[bounds[4][0] - 1].copy()  # holding, just above the floor
     piece, slot = task.part_slice("piece_pose"), task.part_slice("slot_pose")
     dz = {}
     for off in (0.0005, 0.0045):
@@ -115,7 +119,7 @@ def test_reach_target_goal_is_the_tcp_place_pose(task, episodes):
         np.testing.assert_allclose(task.goal(torch.as_tensor(ep.states), 2).numpy(), g, atol=1e-12)
         p, q = kf.place_tcp_pose(kf.kits_geometry(task, ep.states[-1]), 0.0)
         np.testing.assert_allclose(g[-1, :3], p, atol=1e-9)
-        rel0 = segment_demo(task, ep.states, ep.actions, 2e-4, 0.02)[3][0]
+        rel0 = segment_demo(task, ep.states, ep.actions, 2e-4, 0.02)[4][0]
         # where the release starts, the TCP is (about) at its place pose
         assert np.linalg.norm(ep.states[rel0, :3] - g[rel0, :3]) < 0.01
     assert task.goal(episodes[0].states[0], 0).shape == (task.goal_dim,) == (7,)

@@ -1,6 +1,6 @@
 """Peg Insertion state-feedback expert on the real simulator: success on fresh seeds (also with the
 DART execution noise the default demos use), same state -> same action, bounded steps and small
-command lead, the three gripper-rule skills, grasp checks, and the grasp goal on numpy and torch."""
+command lead, the four gripper-rule skills (the insert entered by its state rule), grasp checks, and the grasp goal on numpy and torch."""
 
 import numpy as np
 import pytest
@@ -56,10 +56,17 @@ def test_steps_are_bounded_and_command_lead_is_small(task, episodes):
         assert step.max() <= pf.MAX_POS_STEP + 1e-9  # below evaluate.max_tcp_step: the clamp costs nothing
 
 
-def test_three_skills_and_one_closed_stretch(task, episodes):
+def test_four_skills_the_insert_entered_by_its_state_rule_and_one_closed_stretch(task, episodes):
+    assert task.skills == ("reach", "grasp", "reach_target", "insert")
     for ep in episodes[0]:
         bounds = segment_demo(task, ep.states, ep.actions, 2e-4, 0.02)
-        assert len(bounds) == 3 and all(e - s >= 2 for s, e in bounds), bounds
+        assert len(bounds) == 4 and all(e - s >= 2 for s, e in bounds), bounds
+        # the insert begins at the first state the rule accepts: the head near the hole's axis,
+        # within INSERT_RADIUS of the standoff point or past it
+        ins0 = bounds[3][0]
+        assert task.enters(3, ep.states[ins0]) and not task.enters(3, ep.states[ins0 - 1])
+        g = pf.peg_geometry(task, ep.states[ins0])
+        assert np.linalg.norm(np.asarray(g["head_in_hole"])[1:]) < pf.INSERT_RADIUS
         closes = np.flatnonzero(ep.actions[:, -1] < 0)
         assert closes[0] == bounds[0][1] - 1 and np.all(ep.actions[closes[0]:, -1] < 0)
 
@@ -106,10 +113,11 @@ def test_skill_only_evaluation_scores_the_expert_one_on_every_skill(task):
     opts = RolloutOptions(max_steps=300, settle_tol=2e-4, threshold=0.02, max_tcp_step=0.02,
                           switch_signal="plan_majority", stall_steps=40)
     recs = evaluate_skills(task, _ExpertPolicy(task), [SEED0 + 50, SEED0 + 51], opts)
-    assert skill_success(recs, 3) == {"skill0_success": 1.0, "skill0_episodes": 2, "skill1_success": 1.0,
-                                      "skill1_episodes": 2, "skill2_success": 1.0, "skill2_episodes": 2}
+    assert skill_success(recs, 4) == {"skill0_success": 1.0, "skill0_episodes": 2, "skill1_success": 1.0,
+                                      "skill1_episodes": 2, "skill2_success": 1.0, "skill2_episodes": 2,
+                                      "skill3_success": 1.0, "skill3_episodes": 2}
     # and the chained rollout of the same oracle: success, held grasp, the whole skill chain
     env = make_feedback_env(task, 400)
     rec = rollout(task, env, _ExpertPolicy(task), SEED0 + 50, opts)
     env.close()
-    assert rec.success == 1.0 and rec.failure == "success" and rec.grasp_held == 1.0 and rec.max_skill == 2
+    assert rec.success == 1.0 and rec.failure == "success" and rec.grasp_held == 1.0 and rec.max_skill == 3

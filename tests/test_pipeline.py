@@ -53,7 +53,7 @@ def test_every_stage_wrote_its_outputs(repo):
     # every episode has an outcome label, and the labels add up to the episodes evaluated
     assert sum(v for k, v in ev.items() if k.startswith("outcome_")) == ev["n_splits"] * ev["episodes_per_split"]
     se = json.loads((root / "metrics/peg_insertion/skill_eval.json").read_text())
-    assert se["skills"] == ["reach", "grasp", "reach_target"] and 0 <= se["node_il"]["skill2_success"] <= 1
+    assert se["skills"] == ["reach", "grasp", "reach_target", "insert"] and 0 <= se["node_il"]["skill3_success"] <= 1
     ab = json.loads((root / "metrics/peg_insertion/ablate.json").read_text())
     assert set(ab) - {"wall_seconds"} == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
     t2 = (root / "reports/table2_success.md").read_text()

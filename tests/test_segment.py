@@ -4,12 +4,21 @@ import numpy as np
 import pytest
 
 from nodeil.data.segment import SkillTracker, make_splits, segment_demo
+from nodeil.experts import peg_feedback as pf
 
 
-def _trajectory(peg, opening, psi):
+def _trajectory(peg, opening, psi, insert_from=None):
+    """States with the given finger openings; the peg's head (at the origin) is 1 m from the hole
+    until step ``insert_from``, from then on at the standoff point on the hole's axis, where the
+    insert skill's state rule (peg_feedback.insert_ready) accepts it."""
     T = len(psi)
     states = np.zeros((T + 1, peg.state_dim))
     states[:, peg.part_slice("gripper_opening")] = np.asarray(opening)[:, None]
+    hole = peg.part_slice("hole_pose")
+    states[:, hole.start + 3] = 1.0  # identity orientation: hole frame = world frame
+    states[:, hole.start] = 1.0
+    if insert_from is not None:
+        states[insert_from:, hole.start] = pf.STANDOFF  # head (half-length 0) at x = -STANDOFF
     actions = np.zeros((T, 8))
     actions[:, -1] = psi
     return states, actions
@@ -17,12 +26,16 @@ def _trajectory(peg, opening, psi):
 
 def test_gripper_rule_on_a_constructed_trajectory(peg):
     # 5 open steps, then the command closes (step 5, the reach's last); the fingers close over
-    # steps 6-8 and rest from step 9 on
-    psi = [1] * 5 + [-1] * 7
-    opening = [0.08] * 6 + [0.06, 0.04, 0.0251, 0.025, 0.025, 0.025, 0.025]
-    states, actions = _trajectory(peg, opening, psi)
+    # steps 6-8 and rest from step 9 on; the head reaches the standoff at step 11 (insert)
+    psi = [1] * 5 + [-1] * 8
+    opening = [0.08] * 6 + [0.06, 0.04, 0.0251, 0.025, 0.025, 0.025, 0.025, 0.025]
+    states, actions = _trajectory(peg, opening, psi, insert_from=11)
     bounds = segment_demo(peg, states, actions, settle_tol=2e-4, threshold=0.02)
-    assert bounds == [(0, 6), (6, 9), (9, 12)]
+    assert bounds == [(0, 6), (6, 9), (9, 11), (11, 13)]
+    # the insert rule is the only way into the insert skill: without it, that skill is missing
+    states, actions = _trajectory(peg, opening, psi)
+    with pytest.raises(ValueError, match="skill 3 \\(insert\\) has 0 steps"):
+        segment_demo(peg, states, actions, 2e-4, 0.02)
 
 
 def test_missing_skill_is_an_error(peg):
@@ -32,9 +45,9 @@ def test_missing_skill_is_an_error(peg):
 
 
 def test_online_tracker_matches_offline_labels(peg):
-    psi = [1] * 4 + [-1] * 6
-    opening = [0.08] * 5 + [0.05, 0.03, 0.03, 0.03, 0.03, 0.03]
-    states, actions = _trajectory(peg, opening, psi)
+    psi = [1] * 4 + [-1] * 8
+    opening = [0.08] * 5 + [0.05, 0.03, 0.03, 0.03, 0.03, 0.03, 0.03, 0.03]
+    states, actions = _trajectory(peg, opening, psi, insert_from=10)
     tracker = SkillTracker(peg, 2e-4, 0.02)
     online = []
     for t in range(len(psi)):

@@ -118,7 +118,7 @@ def test_planner_expert_solves_seeds_replays_and_segments(kits, env):
             assert ep.states.shape == (len(actions) + 1, 28)
             assert np.abs(actions[:, :3]).max() <= 1.0  # the workspace box covers the expert's TCP
             bounds = segment_demo(kits, ep.states, ep.actions, settle_tol=2e-4, threshold=0.02)
-            assert len(bounds) == 4 and all(b - a >= 2 for a, b in bounds), bounds
+            assert len(bounds) == len(kits.skills) == 5 and all(b - a >= 2 for a, b in bounds), bounds
             assert bounds[-1][1] == len(actions) and actions[-1, -1] > 0  # ends released
     finally:
         rec.close()

@@ -3,9 +3,9 @@
 * ``gripper`` rule (tasks with grasping): skill 0 (reach) lasts up to and including the step
   whose gripper command first switches to closed (psi = -1); skill 1 (grasp) lasts while the
   fingers are still closing (opening changes by more than ``settle_tol`` per step); the rest is
-  skill 2 (reach target). Tasks whose object must be let go (``task.has_release_skill``) have a
-  skill 3 (release), entered from skill 2 once the object sits where it is released
-  (``task.release_ready(x)``, a state rule like the distance rule's). A closed gripper that
+  skill 2 (reach target). Later skills are entered by state rules (``task.entry_rules``, like the
+  distance rule): Kits Assembling's place (the piece near its pocket) and release (the piece
+  rests in it, ``task.release_ready(x)``). A closed gripper that
   holds nothing (``task.empty_grasp(x)``: finger opening ~ 0) is not a grasp: from skill 1 or 2 the tracker goes back to skill 0, so the reach
   policy re-opens and tries again instead of "carrying" air.
 * ``distance`` rule (tasks without grasping): skill k ends once the TCP is within ``threshold``
@@ -56,8 +56,10 @@ class SkillTracker:
                 return 0
             if self.skill == 1 and self._prev_opening is not None and abs(opening - self._prev_opening) < self.settle_tol:
                 self.skill = 2
-            if self.skill == 2 and self.task.release_ready(x):  # False unless task.has_release_skill
-                self.skill = 3
+            # later skills entered by a state rule (task.entry_rules: Kits' place, then release);
+            # a state may satisfy several at once (a piece already resting in the pocket)
+            while 2 <= self.skill < n - 1 and self.task.enters(self.skill + 1, x):
+                self.skill += 1
             self._prev_opening = opening
         else:
             while self.skill < n - 1:

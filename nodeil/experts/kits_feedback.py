@@ -15,14 +15,16 @@ read (the learned policy does not see it):
   while it is low and far from the slot); the grasp transform is read from the state every step,
   so in-hand slip is corrected for, not assumed away;
 * above the slot: lower down a funnel (the height allowed above the slot grows with the X-Y and
-  yaw errors) onto the pocket floor, still steering the X-Y / yaw error to zero; a piece low but
+  yaw errors) onto the pocket floor at most LOWER_MAX_STEP per step, still steering the X-Y / yaw
+  error to zero; a piece low but
   not fitting the pocket (a corner on the rim) is lifted back into the funnel, not pressed down;
 * resting in the pocket within the tolerances (``release_ready``): release (open, hold still);
   then, not holding and placed: back off upwards. ``release_ready`` is also the skill tracker's
   rule into the release skill (nodeil.data.segment).
 
 The gripper closes once, at the grasp point, and stays closed until the release: the reach /
-grasp / reach_target / release segmentation of the "gripper" rule (nodeil.data.segment) holds.
+grasp / reach_target / place / release segmentation of the "gripper" rule (nodeil.data.segment)
+holds; place and release are entered by the state rules ``place_ready`` and ``release_ready``.
 """
 
 from __future__ import annotations
@@ -69,6 +71,8 @@ SETTLED_WIDTH_MARGIN = 0.001  # closed this tight: the fingers are on the piece,
 HOLD_DIST = 0.02  # TCP within this of the grasp point (piece frame) while holding
 ON_TABLE_Z = PIECE_HALF_HEIGHT + 0.004  # piece frame below this: still (about) on the table
 PLACE_HOVER = 0.04  # piece frame this high above the slot frame before lowering
+PLACE_RADIUS = 0.05  # piece within this X-Y distance of the slot: the place skill (place_ready)
+LOWER_MAX_STEP = 0.008  # m per step while lowering: time for the X-Y / yaw correction before the walls
 LIFT_Z = 0.03  # piece frame below slot frame + this and far from the slot in X-Y: lift straight up first
 LIFT_XY = 0.03
 #: descent funnel above the slot: full descent below half these errors, hover at 1.5x
@@ -157,6 +161,13 @@ def in_pocket(g: dict) -> bool:
     return g["height"] < HEIGHT_TOL or (g["height"] < IN_POCKET_HEIGHT and misfit(g) < FIT_LOWER)
 
 
+def place_ready(task: Task, x: np.ndarray) -> bool:
+    """The piece is within PLACE_RADIUS of its slot in X-Y: the skill tracker's rule into the place
+    skill (the final approach, alignment and lowering). Its own Control-NODE is fitted to these
+    few steps alone, at their scale, instead of being the tail of a 60-step carry."""
+    return kits_geometry(task, x)["xy_err"] < PLACE_RADIUS
+
+
 def release_ready(task: Task, x: np.ndarray) -> bool:
     """The held piece rests in the pocket, within the success tolerances less a margin: let go.
     This is also the state rule by which the skill tracker enters the release skill."""
@@ -213,14 +224,14 @@ def _decide(task: Task, x: np.ndarray) -> tuple[str, np.ndarray]:
         return "release", go(tcp_p, tcp_q, +1.0)
     if in_pocket(g):
         p, q = place_tcp_pose(g, PLACE_DEPTH)
-        return "lower", go(p, q, -1.0)
+        return "lower", go(p, q, -1.0, LOWER_MAX_STEP)
     # above the slot: a funnel, the height allowed above the slot grows with the X-Y and yaw errors
     # (a smooth function of the state; an imitator blurs a hard "aligned" threshold into hovering)
     misalign = max(g["xy_err"] / FUNNEL_XY, abs(g["yaw_err_deg"]) / FUNNEL_YAW_DEG)
     allowed = float(np.clip(PLACE_HOVER * (misalign - 0.5), PLACE_DEPTH, PLACE_HOVER))
     if allowed < PLACE_HOVER and g["height"] < PLACE_HOVER + 0.01:
         p, q = place_tcp_pose(g, allowed)
-        return "lower", go(p, q, -1.0)
+        return "lower", go(p, q, -1.0, LOWER_MAX_STEP)
     p, q = place_tcp_pose(g, PLACE_HOVER)
     if g["height"] < LIFT_Z and g["xy_err"] > LIFT_XY:
         return "lift", go(np.array([tcp_p[0], tcp_p[1], max(p[2], tcp_p[2])]), q, -1.0)

@@ -11,6 +11,9 @@ steps towards by at most MAX_POS_STEP / MAX_ROT_STEP per control step:
   step, so in-hand slip is corrected for, not assumed away;
 * on the axis and aligned (or already inside the box): push the head 10 mm further along the
   axis per step, still steering the lateral error to zero.
+
+Skills (nodeil.data.segment's gripper rule): reach, grasp, reach_target (the carry), insert
+(entered by the state rule ``insert_ready``: the head near the hole's axis from the standoff on).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ ALIGN_ROT_TOL_DEG = 6.0
 INSIDE_LATERAL_TOL = 0.004
 PUSH_STEP = 0.01
 PUSH_DEPTH = 0.01  # final head depth past the hole centre
+INSERT_RADIUS = 0.04  # head within this of the hole axis from the standoff on: the insert skill
 
 
 def peg_geometry(task: Task, x: np.ndarray) -> dict[str, np.ndarray | float]:
@@ -92,6 +96,16 @@ def holding(task: Task, x: np.ndarray) -> bool:
 
 def empty_grasp(task: Task, x: np.ndarray) -> bool:
     return float(x[task.part_slice("gripper_opening")][0]) <= EMPTY_OPENING
+
+
+def insert_ready(task: Task, x: np.ndarray) -> bool:
+    """The peg's head is within INSERT_RADIUS of the hole's axis at or past the standoff point: the
+    skill tracker's rule into the insert skill (align at the standoff, then push). Its own
+    Control-NODE is fitted to these steps alone, at their scale, not as the tail of the carry."""
+    g = peg_geometry(task, x)
+    h = np.asarray(g["head_in_hole"])
+    before_standoff = max(0.0, (-float(g["half_length"]) - STANDOFF) - float(h[0]))
+    return float(np.hypot(before_standoff, np.linalg.norm(h[1:]))) < INSERT_RADIUS
 
 
 def expert_action(task: Task, x: np.ndarray) -> np.ndarray:

@@ -101,7 +101,8 @@ class Task(ABC):
 
     @property
     def goal_dim(self) -> int:
-        return int(self.goal(np.zeros(self.state_dim), 0).shape[-1])
+        with np.errstate(all="ignore"):  # only the shape matters; an all-zero state divides by zero
+            return int(self.goal(np.zeros(self.state_dim), 0).shape[-1])
 
     @abstractmethod
     def metrics(self, env: gym.Env) -> dict[str, float]:
@@ -137,13 +138,24 @@ class Task(ABC):
         return self.segmentation_rule == "gripper" and bool(self._feedback().empty_grasp(self, x))
 
     #: grasping tasks whose last skill is ``release`` (the object must be let go to succeed): the
-    #: gripper rule enters it from reach_target once ``release_ready(x)`` holds, and the demos run
-    #: on ``demos.tail_steps`` past the first success so that the release skill has steps to learn
+    #: demos run on ``demos.tail_steps`` past the first success so that the release skill has steps
+    #: to learn. Its entry rule is ``entry_rules["release"]``.
     has_release_skill: bool = False
+
+    #: grasping tasks: skills after reach_target that a *state* rule enters, by skill name -> the
+    #: name of a predicate ``f(task, x) -> bool`` in the feedback module. The skill tracker moves
+    #: from the skill before into that skill once the predicate holds (offline and online alike),
+    #: e.g. Kits Assembling's place (the piece near the pocket) and release (it rests in the pocket).
+    entry_rules: dict[str, str] = {}
+
+    def enters(self, skill: int, x: np.ndarray) -> bool:
+        """True when the state rule of skill ``skill`` (see ``entry_rules``) holds at x."""
+        rule = self.entry_rules.get(self.skills[skill]) if 0 <= skill < len(self.skills) else None
+        return rule is not None and bool(getattr(self._feedback(), rule)(self, x))
 
     def release_ready(self, x: np.ndarray) -> bool:
         """Tasks with a release skill: True once the held object sits where it must be let go (read from x)."""
-        return self.has_release_skill and bool(self._feedback().release_ready(self, x))
+        return self.has_release_skill and self.enters(len(self.skills) - 1, x)
 
     @staticmethod
     def _cat(parts: list[Any]) -> Any:

@@ -16,10 +16,12 @@ pocket (frame height within 5 mm of the slot frame, tilt < 10 deg) and released 
 
 State x (28,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_velocity (linear 3
 m/s + angular 3 rad/s, world frame), gripper_opening (1, m), piece_pose (7), slot_pose (7).
-Skills: reach, grasp, reach_target (carry the piece and lower it into the pocket), release (open
-and back off; entered once the piece rests in the pocket, kits_feedback.release_ready).
-Goal g: the piece pose for reach / grasp; for reach_target and release the TCP pose that puts the piece (as it
-sits in the hand) onto the slot frame, slot * piece^-1 * tcp.
+Skills: reach, grasp, reach_target (carry the piece towards the pocket), place (the final
+approach, alignment and lowering into the pocket; entered once the piece is within 50 mm of the
+slot in X-Y, kits_feedback.place_ready), release (open and back off; entered once the piece rests
+in the pocket, kits_feedback.release_ready).
+Goal g: the piece pose for reach / grasp; for the later skills the TCP pose that puts the piece (as
+it sits in the hand) onto the slot frame, slot * piece^-1 * tcp.
 
 State-feedback expert (``expert_action``, ``holding``, ``empty_grasp``): nodeil.experts.kits_feedback.
 """
@@ -281,8 +283,9 @@ def _yaw_ref(yaw: float) -> np.ndarray:
 class KitsAssembling(Task):
     name = "kits_assembling"
     env_id = "NodeilKitsAssembling-v1"
-    skills = ("reach", "grasp", "reach_target", "release")
+    skills = ("reach", "grasp", "reach_target", "place", "release")
     has_release_skill = True
+    entry_rules = {"place": "place_ready", "release": "release_ready"}
     segmentation_rule = "gripper"
     feedback_module = "kits_feedback"
     high_precision = True

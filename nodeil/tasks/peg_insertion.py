@@ -8,7 +8,10 @@ ManiSkill's task. ``peg_half_width=None`` reproduces ManiSkill's randomised widt
 
 State x (31,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_velocity (linear
 3 m/s + angular 3 rad/s, world frame), gripper_opening (1, m), peg_pose (7), peg_head_pos (3), hole_pose (7).
-Goal g: the grasp pose for reach/grasp; for insertion, where the TCP must go for the head to reach the hole centre. The TCP velocity makes the state Markov:
+Skills: reach, grasp, reach_target (carry the peg to the standoff in front of the hole), insert
+(align on the hole's axis and push; entered once the head is near the axis from the standoff on,
+peg_feedback.insert_ready).
+Goal g: the grasp pose for reach/grasp; for the carry and the insert, where the TCP must go for the head to reach the hole centre. The TCP velocity makes the state Markov:
 without it the expert's next displacement (accelerating or braking) is not a function of x.
 """
 
@@ -100,7 +103,8 @@ def _np(t: Any) -> np.ndarray:
 class PegInsertion(Task):
     name = "peg_insertion"
     env_id = "NodeilPegInsertionSide-v1"
-    skills = ("reach", "grasp", "reach_target")
+    skills = ("reach", "grasp", "reach_target", "insert")
+    entry_rules = {"insert": "insert_ready"}
     segmentation_rule = "gripper"
     feedback_module = "peg_feedback"
     high_precision = True
@@ -143,7 +147,7 @@ class PegInsertion(Task):
         ]).astype(np.float64)
 
     def goal(self, x: Any, skill: int) -> Any:
-        """reach / grasp: the peg's pose. reach_target: where the TCP must go for the peg's head to
+        """reach / grasp: the peg's pose. reach_target and insert: where the TCP must go for the peg's head to
         sit at the hole centre with today's grasp (hole + TCP - head; relative to the TCP that is the
         head-to-hole vector, which carries the peg's length and any in-hand slip), and the hole's
         orientation."""
