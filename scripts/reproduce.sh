@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# The paper's data protocol (profiles/reproduction.yaml: 100 demos, 5 random 70/30 splits, every
+# test episode; the default's budgets) beside the default run, one task at a time so that each
+# piece is a few tens of minutes and stands on its own:
+#
+#   bash scripts/reproduce.sh [task ...]      (no task: all five, one after another)
+#
+# Each task runs `dvc repro` in its own copy of this checkout, .reproduction/<task>/ (ignored by
+# git; the default run's artifacts, metrics and reports here are not touched), with base.tasks set
+# to that task. Its reports, metrics and wall time are copied to reports/reproduction/<task>/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+export PATH="$PWD/.venv/bin:$PATH" MLFLOW_DISABLE_TELEMETRY=true
+root=$PWD
+tasks=("$@")
+if [ ${#tasks[@]} -eq 0 ]; then
+  tasks=(peg_insertion kits_assembling beaker_filling excavating hanging)
+fi
+for task in "${tasks[@]}"; do
+  python -c "import sys; from nodeil.tasks import task_names; t = sys.argv[1]; \
+assert t in task_names(), f'unknown task {t!r}; allowed: {\", \".join(task_names())}'" "$task"
+  work="$root/.reproduction/$task"
+  mkdir -p "$work"
+  # this checkout's tracked files (and untracked ones git does not ignore); the copy keeps its
+  # own dvc.lock, cache, artifacts and metrics from an earlier run of the same task
+  git ls-files -co --exclude-standard | grep -v -e '^dvc.lock$' -e '^metrics/' -e '^reports/' \
+    | tar -cf - -T - | tar -xf - -C "$work"
+  (
+    cd "$work"
+    [ -d .git ] || git init -q
+    python - "$task" <<'EOF'
+import sys
+
+import yaml
+
+params = yaml.safe_load(open("profiles/reproduction.yaml"))
+params["base"]["tasks"] = [sys.argv[1]]
+params["ablate"]["tasks"] = [t for t in params["ablate"]["tasks"] if t == sys.argv[1]]
+with open("params.yaml", "w") as f:
+    f.write("# written by scripts/reproduce.sh from profiles/reproduction.yaml\n")
+    yaml.safe_dump(params, f, sort_keys=False)
+EOF
+    python -c "from nodeil.config import load_params; load_params('params.yaml')"
+    start=$(date +%s)
+    dvc repro
+    end=$(date +%s)
+    out="$root/reports/reproduction/$task"
+    rm -rf "$out.tmp" && mkdir -p "$out.tmp"
+    cp -r reports/. "$out.tmp/"
+    mkdir -p "$out.tmp/metrics" && cp metrics/"$task"/*.json metrics/"$task"/*.csv "$out.tmp/metrics/"
+    printf 'task %s, profile reproduction: dvc repro %d s wall (%s -> %s, %s cores)\n' "$task" $((end - start)) \
+      "$(date -u -d @"$start" +%H:%M)" "$(date -u -d @"$end" +%H:%M)" "$(nproc)" | tee "$out.tmp/wall_time.txt"
+    rm -rf "$out" && mv "$out.tmp" "$out"
+  )
+done
