@@ -134,16 +134,20 @@ class ControlConfig:
     input_noise: float = _f(0.0, "std of Gaussian noise added to the planning state x_0 during training (standardised units; targets unchanged); 0 = paper", lo=0)
     action_weight: float = _f(0.0, "weight of an MSE between the plan's pose targets and the demonstrated ones (standardised); 0 = paper", lo=0)
     action_weight_per_task: dict[str, float] = _f({}, "action_weight for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
+    iterations_per_task: dict[str, int] = _f({}, "optim.iterations for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
     gripper_weight: float = _f(0.0, "weight of an MSE on the predicted gripper command psi against the demos' (0 = paper: states only)", lo=0)
     action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning state's TCP, goal relative to the TCP")
     solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
     optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
 
     def for_task(self, task_name: str) -> ControlConfig:
-        """This config with the task's own entries (action_weight_per_task) applied."""
+        """This config with the task's own entries (action_weight_per_task, iterations_per_task) applied."""
+        cfg = self
         if task_name in self.action_weight_per_task:
-            return dataclasses.replace(self, action_weight=self.action_weight_per_task[task_name])
-        return self
+            cfg = dataclasses.replace(cfg, action_weight=self.action_weight_per_task[task_name])
+        if task_name in self.iterations_per_task:
+            cfg = dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim, iterations=self.iterations_per_task[task_name]))
+        return cfg
 
 
 @dataclass(frozen=True)
@@ -373,6 +377,11 @@ def _validate_semantics(p: Params) -> None:
             raise ParamsError(f"control.action_weight_per_task: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
         if w < 0:
             raise ParamsError(f"control.action_weight_per_task.{t}: {w!r} is out of range; allowed: [0, inf)")
+    for t, n in p.control.iterations_per_task.items():
+        if t not in task_names():
+            raise ParamsError(f"control.iterations_per_task: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
+        if n < 1:
+            raise ParamsError(f"control.iterations_per_task.{t}: {n!r} is out of range; allowed: [1, inf)")
     for key, n in (("ablate.splits", p.ablate.splits), ("sweep.splits", p.sweep.splits)):
         if n > p.base.n_splits:
             raise ParamsError(f"{key}: {n} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")

@@ -47,6 +47,7 @@ control:
   input_noise: 0.3            # paper: 0
   action_weight: 1000.0       # paper: 0 (states only); chosen on validation demos
   action_weight_per_task: {hanging: 100.0}  # 1000 dropped Hanging to 0.33 on validation demos (ours)
+  iterations_per_task: {hanging: 3000}      # Hanging on validation demos: 0.87 at 2000, 0.97 at 3000 (ours)
   gripper_weight: 50.0        # paper: 0 (states only)
   action_frame: relative      # paper: absolute
   solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}

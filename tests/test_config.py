@@ -68,6 +68,9 @@ def _mutate(d, path, value):
     ("control.action_weight_per_task", {"hanging": "big"}, "control.action_weight_per_task.hanging: expected a number, got 'big'"),
     ("control.action_weight_per_task", {"hanging": -1.0}, "control.action_weight_per_task.hanging: -1.0 is out of range"),
     ("control.action_weight_per_task", [1.0], "control.action_weight_per_task: expected a mapping of str to float"),
+    ("control.iterations_per_task", {"juggling": 5}, "control.iterations_per_task: unknown task 'juggling'; allowed tasks: "),
+    ("control.iterations_per_task", {"hanging": 2.5}, "control.iterations_per_task.hanging: expected an integer, got 2.5"),
+    ("control.iterations_per_task", {"hanging": 0}, "control.iterations_per_task.hanging: 0 is out of range; allowed: [1, inf)"),
 ])
 def test_bad_params_name_the_key_and_the_allowed_values(base, path, value, message):
     with pytest.raises(ParamsError) as e:
@@ -80,6 +83,13 @@ def test_per_task_action_weight_applies_to_the_named_task_only(base):
     assert p.control.for_task("beaker_filling").action_weight == 7.0
     assert p.control.for_task("hanging").action_weight == p.control.action_weight
     assert p.control.for_task("hanging") is p.control
+
+
+def test_per_task_iterations_apply_to_the_named_task_only(base):
+    p = params_from_dict(_mutate(base, "control.iterations_per_task", {"hanging": 77}))
+    assert p.control.for_task("hanging").optim.iterations == 77
+    assert p.control.for_task("hanging").optim.lr == p.control.optim.lr  # the rest of optim unchanged
+    assert p.control.for_task("beaker_filling") is p.control
 
 
 def test_missing_keys_take_documented_defaults(base):

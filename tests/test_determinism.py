@@ -11,7 +11,7 @@ from nodeil.methods.node_il import NodeILPolicy, fit_control, fit_dynamics
 
 
 def _demos(peg, n=6, T=12):
-    return random_walk_demos(peg, n, T, (4, 6))
+    return random_walk_demos(peg, n, T, (4, 6, 9))
 
 
 def _fit(peg, tmp_path, seed):
@@ -40,7 +40,7 @@ def test_policy_single_member_view_equals_the_ensemble(tmp_path, peg):
     *_, sd = _fit(peg, tmp_path, 0)
     pol = NodeILPolicy(peg, tmp_path / "c0.pt", split=1)
     x = _demos(peg)[0][2].states[3]
-    for skill in range(3):
+    for skill in range(len(peg.skills)):
         e = pol.index[skill]
         xt = torch.tensor(x, dtype=torch.float32).expand(pol.model.encode.weight.shape[0], 1, -1).contiguous()
         g = torch.stack([peg.goal(xt[i], skill) for i in range(xt.shape[0])])

@@ -14,7 +14,7 @@ def _tiny(peg, tmp_path):
     rng = np.random.default_rng(0)
     demos = [Demo(i, np.cumsum(rng.normal(scale=0.01, size=(13, peg.state_dim)), 0), rng.normal(size=(12, 8)))
              for i in range(6)]
-    bounds = [[(0, 4), (4, 6), (6, 12)] for _ in demos]
+    bounds = [[(0, 4), (4, 6), (6, 9), (9, 12)] for _ in demos]  # peg: four skills
     splits = make_splits(6, 2, 0.67, 0.25, 0)
     cfg = DynamicsConfig(hidden=16, augment_dim=2, rollout_horizon=2, optim=OptimConfig(iterations=2, val_every=1, batch_size=4))
     fit_dynamics(peg, demos, bounds, splits, cfg, True, 0, tmp_path / "d.pt")
@@ -43,7 +43,7 @@ def test_control_refuses_dynamics_trained_on_other_data(tmp_path, peg):
     path = _tiny(peg, tmp_path)
     rng = np.random.default_rng(5)
     other = [Demo(i, rng.normal(size=(13, peg.state_dim)), rng.normal(size=(12, 8))) for i in range(6)]
-    bounds = [[(0, 4), (4, 6), (6, 12)] for _ in other]
+    bounds = [[(0, 4), (4, 6), (6, 9), (9, 12)] for _ in other]
     with pytest.raises(CheckpointError, match="trained on other demos"):
         fit_control(peg, other, bounds, make_splits(6, 2, 0.67, 0.25, 0),
                     ControlConfig(hidden=8, horizon=2, optim=OptimConfig(iterations=1)), path, 0, tmp_path / "c.pt")

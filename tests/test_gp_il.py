@@ -2,6 +2,7 @@
 determinism, checkpoints, Table IV's error metric on constructed rollouts, and a Peg Insertion
 train -> evaluate round trip."""
 
+import dataclasses
 from pathlib import Path
 
 import gpytorch
@@ -115,7 +116,7 @@ def test_padding_rows_do_not_change_a_member():
 
 # ------------------------------------------------------------------------------------ GP-IL
 def _demos(peg, n=6, T=14):
-    return random_walk_demos(peg, n, T, (5, 8))
+    return random_walk_demos(peg, n, T, (5, 8, 11))
 
 
 OPT = OptimConfig(iterations=6, val_every=3, batch_size=4, lr_schedule="cosine", grad_clip=1.0)
@@ -157,13 +158,23 @@ def test_gp_il_is_deterministic_and_round_trips(peg, tmp_path):
         load_policy("gp_il", {"gp_il": tmp_path / "nowhere"}, peg, 0)
 
 
+def test_gp_il_budget_wins_over_the_control_nodes_per_task_iterations(peg, tmp_path):
+    """control.iterations_per_task is NODE-IL's budget; GP-IL trains gp_il.control_iterations."""
+    demos, bounds, splits = _demos(peg)
+    ccfg = dataclasses.replace(CCFG, iterations_per_task={"peg_insertion": 9}, action_weight_per_task={"peg_insertion": 3.0})
+    _, chist, metrics = fit_gp_il(peg, demos, bounds, splits, GCFG, ccfg, 0, tmp_path)
+    assert metrics["control_iterations"] == 4 and chist.iteration[-1] == 4
+    cfg = torch.load(tmp_path / CONTROL_FILE, weights_only=False)["config"]
+    assert cfg["optim"]["iterations"] == 4 and cfg["action_weight"] == 3.0  # the per-task weight still applies
+
+
 def test_gp_il_uses_only_the_given_train_demos(peg, tmp_path):
     demos, bounds, splits = _demos(peg)
     short = [{**s, "train": s["train"][:2]} for s in splits]
     fit_gp_il(peg, demos, bounds, short, GCFG, CCFG, 0, tmp_path)
     ck = torch.load(tmp_path / GP_FILE, weights_only=False)
     # 2 demos x skill 0's 5 steps = 10 transitions for the (split, reach) members
-    assert ck["counts"][0] == 10 and ck["counts"][3] == 10
+    assert ck["counts"][0] == 10 and ck["counts"][len(peg.skills)] == 10  # members: (split, skill) in order
 
 
 def test_open_loop_errors_on_constructed_rollouts(peg):

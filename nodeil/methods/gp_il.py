@@ -133,8 +133,12 @@ def fit_gp_il(task: Task, demos: list[Demo], bounds, splits, gcfg: GPILConfig, c
     """GP fit, then the Control-NODE through the GP's mean; writes both checkpoints into ``out_dir``."""
     relative = ccfg.action_frame == "relative"
     gp_hist, metrics = fit_gp(task, demos, bounds, splits, gcfg, relative, seed, out_dir / GP_FILE)
+    ccfg = ccfg.for_task(task.name)
     if gcfg.control_iterations:
-        ccfg = dataclasses.replace(ccfg, optim=dataclasses.replace(ccfg.optim, iterations=gcfg.control_iterations))
+        # GP-IL's own budget wins over the Control-NODE's per-task iterations (for_task is applied
+        # again inside fit_control: clear the override so it cannot put NODE-IL's budget back)
+        ccfg = dataclasses.replace(ccfg, iterations_per_task={},
+                                   optim=dataclasses.replace(ccfg.optim, iterations=gcfg.control_iterations))
     chist, cmetrics = fit_control(task, demos, bounds, splits, ccfg, out_dir / GP_FILE, seed, out_dir / CONTROL_FILE,
                                   resume_ckpt, dynamics_loader=load_gp)
     metrics.update({f"control_{k}": v for k, v in cmetrics.items()})
