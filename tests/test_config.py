@@ -82,7 +82,7 @@ def test_per_task_action_weight_applies_to_the_named_task_only(base):
     p = params_from_dict(_mutate(base, "control.action_weight_per_task", {"beaker_filling": 7.0}))
     assert p.control.for_task("beaker_filling").action_weight == 7.0
     assert p.control.for_task("hanging").action_weight == p.control.action_weight
-    assert p.control.for_task("hanging") is p.control
+    assert p.control.for_task("excavating") is p.control  # no entry of its own: the common config
 
 
 def test_per_task_iterations_apply_to_the_named_task_only(base):
