@@ -1,7 +1,7 @@
 # Reproduction profile: the paper's *data protocol* (100 demos per task, 5 random 70/30 splits,
 # every test episode) at the default profile's laptop budgets (iterations, widths, baselines), a
 # few hours on 2 CPU cores. Run it beside the default with `bash scripts/reproduce.sh [tasks]`
-# (its reports land in reports/reproduction/). Each departure from the paper's Table I is the
+# (its reports land in reproduction/). Each departure from the paper's Table I is the
 # default's, commented below. Schema: `python -m nodeil.config`.
 base:
   profile: reproduction

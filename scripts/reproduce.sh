@@ -7,7 +7,7 @@
 #
 # Each task runs `dvc repro` in its own copy of this checkout, .reproduction/<task>/ (ignored by
 # git; the default run's artifacts, metrics and reports here are not touched), with base.tasks set
-# to that task. Its reports, metrics and wall time are copied to reports/reproduction/<task>/.
+# to that task. Its reports, metrics and wall time are copied to reproduction/<task>/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -45,7 +45,7 @@ EOF
     start=$(date +%s)
     dvc repro
     end=$(date +%s)
-    out="$root/reports/reproduction/$task"
+    out="$root/reproduction/$task"
     rm -rf "$out.tmp" && mkdir -p "$out.tmp"
     cp -r reports/. "$out.tmp/"
     mkdir -p "$out.tmp/metrics" && cp metrics/"$task"/*.json metrics/"$task"/*.csv "$out.tmp/metrics/"
