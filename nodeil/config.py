@@ -372,16 +372,13 @@ def _validate_semantics(p: Params) -> None:
     for i, t in enumerate(p.ablate.tasks):
         if t not in p.base.tasks:
             raise ParamsError(f"ablate.tasks[{i}]: {t!r} is not in base.tasks; allowed: {', '.join(p.base.tasks)}")
-    for t, w in p.control.action_weight_per_task.items():
-        if t not in task_names():
-            raise ParamsError(f"control.action_weight_per_task: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
-        if w < 0:
-            raise ParamsError(f"control.action_weight_per_task.{t}: {w!r} is out of range; allowed: [0, inf)")
-    for t, n in p.control.iterations_per_task.items():
-        if t not in task_names():
-            raise ParamsError(f"control.iterations_per_task: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
-        if n < 1:
-            raise ParamsError(f"control.iterations_per_task.{t}: {n!r} is out of range; allowed: [1, inf)")
+    for key, per_task, low in (("action_weight_per_task", p.control.action_weight_per_task, 0),
+                               ("iterations_per_task", p.control.iterations_per_task, 1)):
+        for t, v in per_task.items():
+            if t not in task_names():
+                raise ParamsError(f"control.{key}: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
+            if v < low:
+                raise ParamsError(f"control.{key}.{t}: {v!r} is out of range; allowed: [{low}, inf)")
     for key, n in (("ablate.splits", p.ablate.splits), ("sweep.splits", p.sweep.splits)):
         if n > p.base.n_splits:
             raise ParamsError(f"{key}: {n} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")
