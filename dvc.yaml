@@ -51,6 +51,8 @@ stages:
       deps:
       - stages/segment.py
       - nodeil/data
+      - nodeil/tasks    # skills and goals (Task)
+      - nodeil/experts  # the skill entry rules (Task.entry_rules name feedback-module predicates)
       - artifacts/${item}/demos
       params:
       - base
@@ -66,6 +68,7 @@ stages:
       cmd: python -m stages.dynamics --task ${item}
       deps:
       - stages/dynamics.py
+      - nodeil/tasks
       - nodeil/models
       - nodeil/train
       - nodeil/methods/node_il.py
@@ -87,6 +90,7 @@ stages:
       cmd: python -m stages.control --task ${item}
       deps:
       - stages/control.py
+      - nodeil/tasks
       - nodeil/models
       - nodeil/train
       - nodeil/methods/node_il.py
@@ -110,6 +114,7 @@ stages:
       cmd: python -m stages.baseline --task ${item} --method bc
       deps:
       - stages/baseline.py
+      - nodeil/tasks
       - nodeil/methods/bc.py
       - nodeil/methods/regress.py
       - nodeil/train
@@ -177,6 +182,7 @@ stages:
       cmd: python -m stages.gp_il --task ${item}
       deps:
       - stages/gp_il.py
+      - nodeil/tasks
       - nodeil/models
       - nodeil/train
       - nodeil/methods/node_il.py

@@ -67,6 +67,8 @@ def test_four_skills_the_insert_entered_by_its_state_rule_and_one_closed_stretch
         assert task.enters(3, ep.states[ins0]) and not task.enters(3, ep.states[ins0 - 1])
         g = pf.peg_geometry(task, ep.states[ins0])
         assert np.linalg.norm(np.asarray(g["head_in_hole"])[1:]) < pf.INSERT_RADIUS
+        # the exit rule (back to the carry) never holds on a demo: segment_demo would refuse it
+        assert not any(task.leaves(3, x) for x in ep.states[ins0:])
         closes = np.flatnonzero(ep.actions[:, -1] < 0)
         assert closes[0] == bounds[0][1] - 1 and np.all(ep.actions[closes[0]:, -1] < 0)
 

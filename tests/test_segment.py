@@ -44,6 +44,38 @@ def test_missing_skill_is_an_error(peg):
         segment_demo(peg, states, actions, 2e-4, 0.02)
 
 
+def test_insert_exit_rule_sends_the_tracker_back_to_the_carry_with_hysteresis(peg):
+    psi = [1] * 4 + [-1] * 8
+    opening = [0.08] * 5 + [0.05, 0.03, 0.03, 0.03, 0.03, 0.03, 0.03, 0.03]
+    states, _ = _trajectory(peg, opening, psi, insert_from=10)
+    hole_x = peg.part_slice("hole_pose").start
+    tracker = SkillTracker(peg, 2e-4, 0.02)
+    for t in range(len(psi)):
+        tracker.observe(states[t])
+        tracker.commanded(psi[t])
+    assert tracker.skill == 3 and tracker.exits == 0
+    x = states[-1].copy()
+    # 50 mm before the standoff: outside the entry radius (40 mm), inside the exit radius (60 mm): stays
+    x[hole_x] = pf.STANDOFF + 0.05
+    assert tracker.observe(x) == 3 and tracker.exits == 0
+    # 70 mm: the head has left the standoff region; back to the carry, which does not re-enter at once
+    x[hole_x] = pf.STANDOFF + 0.07
+    assert tracker.observe(x) == 2 and tracker.exits == 1
+    x[hole_x] = pf.STANDOFF + 0.05
+    assert tracker.observe(x) == 2
+    x[hole_x] = pf.STANDOFF + 0.01
+    assert tracker.observe(x) == 3
+
+
+def test_a_demo_on_which_an_exit_rule_fires_is_refused(peg):
+    psi = [1] * 4 + [-1] * 10
+    opening = [0.08] * 5 + [0.05] + [0.03] * 9
+    states, actions = _trajectory(peg, opening, psi, insert_from=10)
+    states[13:, peg.part_slice("hole_pose").start] = pf.STANDOFF + 0.07  # the head backs away, in a demo
+    with pytest.raises(ValueError, match="exit rule of skill 3 \\(insert\\) holds on a demo"):
+        segment_demo(peg, states, actions, 2e-4, 0.02)
+
+
 def test_online_tracker_matches_offline_labels(peg):
     psi = [1] * 4 + [-1] * 8
     opening = [0.08] * 5 + [0.05, 0.03, 0.03, 0.03, 0.03, 0.03, 0.03, 0.03]

@@ -43,6 +43,8 @@ class SkillTracker:
     skill: int = 0
     #: how often an empty grasp sent the tracker back to skill 0
     regrasps: int = 0
+    #: how often an exit rule (Task.exit_rules) sent the tracker back one skill
+    exits: int = 0
     _prev_opening: float | None = None
     _closed_count: int = 0
 
@@ -56,6 +58,9 @@ class SkillTracker:
                 return 0
             if self.skill == 1 and self._prev_opening is not None and abs(opening - self._prev_opening) < self.settle_tol:
                 self.skill = 2
+            if self.skill >= 3 and self.task.leaves(self.skill, x):
+                self.skill -= 1  # the precondition is lost: back to the skill that leads into it
+                self.exits += 1
             # later skills entered by a state rule (task.entry_rules: Kits' place, then release);
             # a state may satisfy several at once (a piece already resting in the pocket)
             while 2 <= self.skill < n - 1 and self.task.enters(self.skill + 1, x):
@@ -86,6 +91,10 @@ def segment_demo(task: Task, states: np.ndarray, actions: np.ndarray, settle_tol
     for t in range(len(actions)):
         labels.append(tracker.observe(states[t]))
         tracker.commanded(float(actions[t, -1]))
+        if tracker.exits:
+            # skills must be contiguous stretches of the demo; an exit rule is an online recovery
+            raise ValueError(f"step {t}: the exit rule of skill {labels[-1] + 1} ({task.skills[labels[-1] + 1]}) holds on "
+                             f"a demo; widen the task's exit rule (Task.exit_rules) or check the expert")
     labels_arr = np.asarray(labels)
     bounds = []
     for k in range(len(task.skills)):

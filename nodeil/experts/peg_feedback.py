@@ -46,6 +46,9 @@ INSIDE_LATERAL_TOL = 0.004
 PUSH_STEP = 0.01
 PUSH_DEPTH = 0.01  # final head depth past the hole centre
 INSERT_RADIUS = 0.04  # head within this of the hole axis from the standoff on: the insert skill
+#: ... and once it is this far off again, the insert skill is left for the carry (the demos never
+#: come back out past 40 mm once in; 20 mm of hysteresis keeps the tracker from chattering)
+INSERT_EXIT_RADIUS = 0.06
 
 
 def peg_geometry(task: Task, x: np.ndarray) -> dict[str, np.ndarray | float]:
@@ -98,14 +101,27 @@ def empty_grasp(task: Task, x: np.ndarray) -> bool:
     return float(x[task.part_slice("gripper_opening")][0]) <= EMPTY_OPENING
 
 
+def _standoff_distance(task: Task, x: np.ndarray) -> float:
+    """How far (m) the peg's head is from the hole's axis at or past the standoff point."""
+    g = peg_geometry(task, x)
+    h = np.asarray(g["head_in_hole"])
+    before_standoff = max(0.0, (-float(g["half_length"]) - STANDOFF) - float(h[0]))
+    return float(np.hypot(before_standoff, np.linalg.norm(h[1:])))
+
+
 def insert_ready(task: Task, x: np.ndarray) -> bool:
     """The peg's head is within INSERT_RADIUS of the hole's axis at or past the standoff point: the
     skill tracker's rule into the insert skill (align at the standoff, then push). Its own
     Control-NODE is fitted to these steps alone, at their scale, not as the tail of the carry."""
-    g = peg_geometry(task, x)
-    h = np.asarray(g["head_in_hole"])
-    before_standoff = max(0.0, (-float(g["half_length"]) - STANDOFF) - float(h[0]))
-    return float(np.hypot(before_standoff, np.linalg.norm(h[1:]))) < INSERT_RADIUS
+    return _standoff_distance(task, x) < INSERT_RADIUS
+
+
+def insert_lost(task: Task, x: np.ndarray) -> bool:
+    """The head has moved more than INSERT_EXIT_RADIUS away from the standoff region: the rule
+    out of the insert skill, back to the carry. Seen on fresh seeds (not the test split): an insert
+    policy entered 30-40 mm before the standoff drifted backwards for 0.4 m and never returned,
+    since nothing but the carry has learnt to bring the peg to the hole."""
+    return _standoff_distance(task, x) > INSERT_EXIT_RADIUS
 
 
 def expert_action(task: Task, x: np.ndarray) -> np.ndarray:

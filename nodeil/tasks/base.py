@@ -147,10 +147,21 @@ class Task(ABC):
     #: from the skill before into that skill once the predicate holds (offline and online alike),
     #: e.g. Kits Assembling's place (the piece near the pocket) and release (it rests in the pocket).
     entry_rules: dict[str, str] = {}
+    #: skills (entered by a state rule) that the tracker leaves again, back to the skill before,
+    #: once the named predicate holds: the skill's precondition is lost (e.g. Peg Insertion's
+    #: insert, once the head has moved well away from the hole's axis). The predicate must never
+    #: hold on a demo (the segment stage refuses a demo where it does): it is a recovery online,
+    #: with a margin (hysteresis) beyond the entry rule so that the tracker does not chatter.
+    exit_rules: dict[str, str] = {}
 
     def enters(self, skill: int, x: np.ndarray) -> bool:
         """True when the state rule of skill ``skill`` (see ``entry_rules``) holds at x."""
         rule = self.entry_rules.get(self.skills[skill]) if 0 <= skill < len(self.skills) else None
+        return rule is not None and bool(getattr(self._feedback(), rule)(self, x))
+
+    def leaves(self, skill: int, x: np.ndarray) -> bool:
+        """True when the exit rule of skill ``skill`` (see ``exit_rules``) holds at x."""
+        rule = self.exit_rules.get(self.skills[skill]) if 0 <= skill < len(self.skills) else None
         return rule is not None and bool(getattr(self._feedback(), rule)(self, x))
 
     def release_ready(self, x: np.ndarray) -> bool:

@@ -105,6 +105,7 @@ class PegInsertion(Task):
     env_id = "NodeilPegInsertionSide-v1"
     skills = ("reach", "grasp", "reach_target", "insert")
     entry_rules = {"insert": "insert_ready"}
+    exit_rules = {"insert": "insert_lost"}
     segmentation_rule = "gripper"
     feedback_module = "peg_feedback"
     high_precision = True
