@@ -156,12 +156,15 @@ class Task(ABC):
 
     def enters(self, skill: int, x: np.ndarray) -> bool:
         """True when the state rule of skill ``skill`` (see ``entry_rules``) holds at x."""
-        rule = self.entry_rules.get(self.skills[skill]) if 0 <= skill < len(self.skills) else None
-        return rule is not None and bool(getattr(self._feedback(), rule)(self, x))
+        return self._rule_holds(self.entry_rules, skill, x)
 
     def leaves(self, skill: int, x: np.ndarray) -> bool:
         """True when the exit rule of skill ``skill`` (see ``exit_rules``) holds at x."""
-        rule = self.exit_rules.get(self.skills[skill]) if 0 <= skill < len(self.skills) else None
+        return self._rule_holds(self.exit_rules, skill, x)
+
+    def _rule_holds(self, rules: dict[str, str], skill: int, x: np.ndarray) -> bool:
+        """The feedback-module predicate ``rules`` names for skill ``skill``, at x (False if none)."""
+        rule = rules.get(self.skills[skill]) if 0 <= skill < len(self.skills) else None
         return rule is not None and bool(getattr(self._feedback(), rule)(self, x))
 
     def release_ready(self, x: np.ndarray) -> bool:
