@@ -11,6 +11,7 @@ stages:
       - stages/expert.py
       - nodeil/experts
       - nodeil/tasks
+      - nodeil/envs
       params:
       - base
       - expert
@@ -28,6 +29,7 @@ stages:
       - stages/demos.py
       - nodeil/experts
       - nodeil/tasks
+      - nodeil/envs
       - nodeil/data/demos.py
       - nodeil/report/snapshots.py
       - artifacts/${item}/expert
@@ -107,7 +109,7 @@ stages:
       - metrics/${item}/control.json:
           cache: false
   # Baselines (python -m stages.baseline --method M): each fits one model per split on the
-  # segment stage's train splits; bco and gail interact with the simulator (nodeil/tasks).
+  # segment stage's train splits; bco and gail interact with the simulator (nodeil/tasks, nodeil/envs).
   bc:
     foreach: ${base.tasks}
     do:
@@ -142,6 +144,7 @@ stages:
       - nodeil/train
       - nodeil/data
       - nodeil/tasks
+      - nodeil/envs
       - artifacts/${item}/demos
       - artifacts/${item}/segment
       params:
@@ -165,6 +168,7 @@ stages:
       - nodeil/methods/policy_env.py
       - nodeil/data
       - nodeil/tasks
+      - nodeil/envs
       - artifacts/${item}/demos
       - artifacts/${item}/segment
       params:
@@ -211,6 +215,7 @@ stages:
       - nodeil/evaluate
       - nodeil/methods
       - nodeil/tasks
+      - nodeil/envs
       - artifacts/${item}/segment
       - artifacts/${item}/control
       - artifacts/${item}/dynamics
@@ -238,6 +243,7 @@ stages:
       - nodeil/evaluate
       - nodeil/methods
       - nodeil/tasks
+      - nodeil/envs
       - artifacts/${item}/segment
       - artifacts/${item}/control
       params:
@@ -263,6 +269,7 @@ stages:
       - nodeil/methods
       - nodeil/experts
       - nodeil/tasks
+      - nodeil/envs
       - artifacts/${item}/segment
       - artifacts/${item}/control
       - artifacts/${item}/dynamics
@@ -286,6 +293,7 @@ stages:
       - nodeil/train
       - nodeil/data
       - nodeil/tasks
+      - nodeil/envs
       - artifacts/${item}/demos
       - artifacts/${item}/segment
       params:

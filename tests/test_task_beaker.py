@@ -7,9 +7,10 @@ import sapien
 import torch
 
 from nodeil.data.segment import segment_demo
+from nodeil.envs import beaker_filling as bfe
 from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
 from nodeil.tasks import beaker_filling as bf
-from nodeil.tasks.geometry import quat_angle_deg
+from nodeil.tasks.geometry import normalize_quat, quat_angle_deg
 
 
 @pytest.fixture(scope="module")
@@ -47,12 +48,24 @@ def _floor_grid(center_xy, n, z):
 def test_collision_geometry_matches_the_glb():
     import trimesh
 
-    v = trimesh.load(str(bf.BEAKER_GLB)).to_geometry().vertices
+    v = trimesh.load(str(bfe.BEAKER_GLB)).to_geometry().vertices
     r = np.hypot(v[:, 0], v[:, 1])
     below_spout, rim = v[:, 2] < 1.8, v[:, 2] > 1.95  # the spout flares out above 1.8
     assert r[below_spout].max() * bf.BEAKER_SCALE == pytest.approx(bf.BEAKER_R_OUT, abs=1e-4)
     assert r[rim].min() * bf.BEAKER_SCALE == pytest.approx(bf.BEAKER_R_IN, abs=1e-4)
     assert v[:, 2].max() * bf.BEAKER_SCALE == pytest.approx(bf.BEAKER_HEIGHT, abs=1e-4)
+
+
+def test_tcp_quat_at_tilt_is_sapiens_pose_product_bit_for_bit():
+    """The numpy tcp_quat_at_tilt (the task module imports no SAPIEN) equals the SAPIEN float32 Pose
+    product it replaced exactly: TCP_CARRY feeds the start IK and CUP_IN_TCP, i.e. every episode."""
+    angles = np.concatenate([np.radians(np.linspace(-360.0, 360.0, 1441)), [0.0, np.radians(bf.POUR_ANGLE_DEG / 2)],
+                             np.random.default_rng(0).uniform(-7.0, 7.0, 500)])
+    for a in angles:
+        q = sapien.Pose(q=bf._quat_about_x(a - np.radians(bf.CUP_PRETILT_DEG))) * sapien.Pose(q=bf.TCP_DOWN)
+        ref = normalize_quat(np.asarray(q.q))
+        np.testing.assert_array_equal(bf.tcp_quat_at_tilt(a), ref, err_msg=f"tilt {a} rad")
+    np.testing.assert_array_equal(bf.TCP_CARRY, bf.tcp_quat_at_tilt(0.0))
 
 
 def test_all_in_at_rest_succeeds_with_the_centroid_offset_as_error(env, task):
@@ -121,7 +134,7 @@ def test_cup_stays_fixed_to_the_hand_through_fast_motion(env, task):
         q = sapien.Pose(q=bf._quat_about_x(np.radians(20 * sign))) * sapien.Pose(q=start.q)
         u = np.concatenate([task.normalize_pos(np.asarray(start.p) + [0.0, 0.04 * sign, 0.0]), q.q, [-1.0]])
         env.step(task.env_action(env, u))
-        rel = bf.CUP_IN_TCP.inv() * base.agent.tcp.pose.sp.inv() * base.cup.pose.sp
+        rel = bfe.CUP_IN_TCP.inv() * base.agent.tcp.pose.sp.inv() * base.cup.pose.sp
         worst_p = max(worst_p, float(np.linalg.norm(rel.p)))
         worst_q = max(worst_q, float(quat_angle_deg(rel.q, np.array([1.0, 0, 0, 0]))))
     assert worst_p < 2e-3 and worst_q < 1.0, (worst_p, worst_q)

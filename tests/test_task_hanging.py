@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from nodeil.data.segment import segment_demo
+from nodeil.envs import hanging as HE
 from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
 from nodeil.tasks import get_task
 from nodeil.tasks import hanging as H
@@ -73,8 +74,8 @@ def test_held_strip_off_centre_has_known_error_and_fails(env, task):
 
 def test_rest_bend_is_the_simulated_droop():
     """REST_BEND (the strip's start shape) must match what the simulator settles to; if the strip's
-    constants change, regenerate it with ``python -m nodeil.tasks.hanging``."""
-    np.testing.assert_allclose(H.measure_rest_bend(), H.REST_BEND, atol=0.01)
+    constants change, regenerate it with ``python -m nodeil.envs.hanging``."""
+    np.testing.assert_allclose(HE.measure_rest_bend(), HE.REST_BEND, atol=0.01)
 
 
 def test_success_waits_for_release_and_settling(env, task):

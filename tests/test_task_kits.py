@@ -6,8 +6,9 @@ import pytest
 import sapien
 
 from nodeil.data.segment import segment_demo
+from nodeil.envs.kits_assembling import complement_rects
 from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
-from nodeil.tasks.kits_assembling import BOARD_HALF, PIECE_RECTS, complement_rects
+from nodeil.tasks.kits_assembling import BOARD_HALF, PIECE_RECTS
 
 
 @pytest.fixture(scope="module")

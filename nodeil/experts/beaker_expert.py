@@ -55,7 +55,8 @@ def _step(task: Task, env: Any, pose: sapien.Pose) -> None:
 
 def pour_into_beaker(task: Task, env: Any, seed: int) -> bool:
     """Run one expert episode from ``seed`` on ``env`` (pd_ee_pose); True if the task succeeded."""
-    from nodeil.tasks.beaker_filling import POUR_ANGLE_DEG, prepour_and_pour_tcp, tilt_about_lip
+    from nodeil.envs.beaker_filling import prepour_and_pour_tcp, tilt_about_lip
+    from nodeil.tasks.beaker_filling import POUR_ANGLE_DEG
 
     env.reset(seed=seed)
     base = env.unwrapped

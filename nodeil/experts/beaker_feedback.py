@@ -63,7 +63,8 @@ def _lip_in_tcp() -> np.ndarray:
     """The cup's pour lip in the TCP frame (a constant of the mount)."""
     import sapien
 
-    from nodeil.tasks.beaker_filling import CUP_IN_TCP, LIP_IN_CUP
+    from nodeil.envs.beaker_filling import CUP_IN_TCP
+    from nodeil.tasks.beaker_filling import LIP_IN_CUP
 
     return np.asarray((CUP_IN_TCP * sapien.Pose(p=LIP_IN_CUP)).p, dtype=float)
 

@@ -22,7 +22,7 @@ def make_rl_env(task: Task, control_mode: str, max_episode_steps: int) -> gym.En
     import mani_skill.envs  # noqa: F401
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
-    import nodeil.tasks  # noqa: F401
+    import nodeil.envs  # noqa: F401  (registers our env ids)
 
     env = gym.make(task.env_id, obs_mode="state", control_mode=control_mode, reward_mode="normalized_dense",
                    sim_backend="cpu", render_backend="none", max_episode_steps=max_episode_steps, **task.env_kwargs())

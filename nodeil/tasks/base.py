@@ -1,9 +1,11 @@
 """The task interface every task adapter implements, and the registry the stages use.
 
-A task adapter owns everything task-specific: building the ManiSkill3 env, the state vector x
+A task adapter owns everything task-specific: making its ManiSkill3 env, the state vector x
 (named parts in a fixed order), the goal g of each skill, the action u = (p, q, psi) and its
 conversion to the env's controller, the success / error metrics, and the privileged expert.
-Stages never contain task-specific code; they look a task up here by name.
+Stages never contain task-specific code; they look a task up here by name. The env classes
+themselves are in nodeil.envs, imported only when an env is made (``make_env``): a task is
+usable without the simulator, which most stages never start.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ class Task(ABC):
         reward is half of a step's CPU time (10.8 against 5.1 ms per pd_ee_pose step, measured)."""
         import mani_skill.envs  # noqa: F401  (registers ManiSkill's envs)
 
-        import nodeil.tasks  # noqa: F401  (registers ours)
+        import nodeil.envs  # noqa: F401  (registers ours; imported here, not at the top: see its docstring)
 
         return gym.make(
             self.env_id,

@@ -1,13 +1,16 @@
-"""Small quaternion / frame helpers shared by the task adapters (numpy, wxyz quaternions)."""
+"""Small quaternion / frame helpers shared by the task adapters (numpy, wxyz quaternions).
+
+Pure numpy on purpose: the task adapters import this module, and most pipeline stages (segment,
+dynamics, control, ...) use a task without a simulator; importing mani_skill for its rotation
+conversions cost each of them ~3 s. The conversions below reproduce
+``mani_skill.utils.geometry.rotation_conversions`` (PyTorch3D's) formula for formula, clipping and
+sign choices included, to an ulp or two (torch's sqrt and asin are not libm's; tests/test_geometry.py
+checks them against ManiSkill's).
+"""
 
 from __future__ import annotations
 
 import numpy as np
-import torch
-from mani_skill.utils.geometry.rotation_conversions import (
-    matrix_to_euler_angles,
-    quaternion_to_matrix,
-)
 
 
 def align_quat_sign(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -34,8 +37,18 @@ def quat_angle_deg(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
 
 def quat_to_euler_xyz(q: np.ndarray) -> np.ndarray:
     """wxyz quaternion (4,) -> Euler angles in the convention ManiSkill's pd_ee_pose expects ("XYZ")."""
-    m = quaternion_to_matrix(torch.as_tensor(normalize_quat(q), dtype=torch.float64))
-    return matrix_to_euler_angles(m, "XYZ").numpy()
+    return matrix_to_euler_xyz(quat_to_mat(q))
+
+
+def matrix_to_euler_xyz(m: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) -> intrinsic Euler angles "XYZ" (..., 3), R = Rx(a) Ry(b) Rz(c).
+
+    As ``matrix_to_euler_angles(m, "XYZ")``: b = asin(m02 clipped to +-(1 - 1e-8)), so |b| stays
+    1.4e-4 rad short of 90 deg; a = atan2(-m12, m22) and c = atan2(-m01, m00), with no special case
+    at gimbal lock."""
+    m = np.asarray(m, dtype=np.float64)
+    pitch = np.arcsin(np.clip(m[..., 0, 2], -1.0 + 1e-8, 1.0 - 1e-8))
+    return np.stack([np.arctan2(-m[..., 1, 2], m[..., 2, 2]), pitch, np.arctan2(-m[..., 0, 1], m[..., 0, 0])], -1)
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
@@ -70,11 +83,34 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def quat_from_matrix(m: np.ndarray) -> np.ndarray:
-    """3x3 rotation matrix -> unit wxyz quaternion."""
-    from mani_skill.utils.geometry.rotation_conversions import matrix_to_quaternion
+    """Rotation matrices (..., 3, 3) -> unit wxyz quaternions (..., 4).
 
-    return matrix_to_quaternion(torch.as_tensor(np.asarray(m, float))).numpy()
+    As ``matrix_to_quaternion``: 2|w|, 2|x|, 2|y|, 2|z| are the square roots of 1 +- the diagonal
+    entries; of the four candidates, each derived from one of them, the one whose component is the
+    largest is taken (the first on ties), then negated where w < 0 (w = 0 is left as it is)."""
+    m = np.asarray(m, dtype=np.float64)
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = np.moveaxis(m.reshape(m.shape[:-2] + (9,)), -1, 0)
+    s = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22,
+                  1.0 - m00 - m11 + m22], -1)
+    q_abs = np.where(s > 0, np.sqrt(np.maximum(s, 0.0)), 0.0)
+    by_rijk = np.stack([
+        np.stack([q_abs[..., 0] ** 2, m21 - m12, m02 - m20, m10 - m01], -1),
+        np.stack([m21 - m12, q_abs[..., 1] ** 2, m10 + m01, m02 + m20], -1),
+        np.stack([m02 - m20, m10 + m01, q_abs[..., 2] ** 2, m12 + m21], -1),
+        np.stack([m10 - m01, m20 + m02, m21 + m12, q_abs[..., 3] ** 2], -1),
+    ], -2)
+    candidates = by_rijk / (2.0 * np.maximum(q_abs[..., None], 0.1))
+    best = np.argmax(q_abs, axis=-1)
+    q = np.take_along_axis(candidates, best[..., None, None], axis=-2)[..., 0, :]
+    return np.where(q[..., 0:1] < 0, -q, q)
 
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
-    return quaternion_to_matrix(torch.as_tensor(normalize_quat(q), dtype=torch.float64)).numpy()
+    """wxyz quaternions (..., 4) (normalised first) -> rotation matrices (..., 3, 3)."""
+    q = normalize_quat(q)
+    r, i, j, k = np.moveaxis(q, -1, 0)
+    two_s = 2.0 / (q * q).sum(-1)
+    o = np.stack([1 - two_s * (j * j + k * k), two_s * (i * j - k * r), two_s * (i * k + j * r),
+                  two_s * (i * j + k * r), 1 - two_s * (i * i + k * k), two_s * (j * k - i * r),
+                  two_s * (i * k - j * r), two_s * (j * k + i * r), 1 - two_s * (i * i + j * j)], -1)
+    return o.reshape(q.shape[:-1] + (3, 3))

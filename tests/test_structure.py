@@ -1,0 +1,48 @@
+"""Package structure: the task adapters (and what the simulator-free stages import with them) must
+not import mani_skill or SAPIEN; only nodeil.envs (imported by ``Task.make_env``) does.
+
+Why: importing ManiSkill costs each stage ~3 s, and most stages (segment, dynamics, control, the
+baselines that do not simulate, report) never make an env. A top-level import in a task module, in
+nodeil.tasks.geometry or in a state-feedback expert would bring that cost back silently."""
+
+import subprocess
+import sys
+
+_WITHOUT_SIMULATOR = """
+import sys
+import nodeil.tasks as t
+tasks = [t.get_task(n) for n in t.task_names()]
+for task in tasks:
+    task.state_dim, task.goal_dim  # goal() on a state, no env
+    if task.feedback_module is not None:
+        task._feedback()  # the state-feedback expert's module (segment reads its grasp / entry rules)
+import nodeil.data.demos, nodeil.data.features, nodeil.data.segment, nodeil.data.windows
+import nodeil.experts.collect, nodeil.experts.feedback, nodeil.experts.recording
+bad = sorted(m for m in sys.modules if m.split(".")[0] in ("mani_skill", "sapien") or m.startswith("nodeil.envs"))
+def origin(v):
+    name = v.__name__ if isinstance(v, type(sys)) else getattr(v, "__module__", None)
+    return name.split(".")[0] if isinstance(name, str) else ""
+# the likely culprits: nodeil modules holding a simulator module, class, function or object at top level
+holders = sorted(name for name, mod in list(sys.modules.items()) if name.startswith("nodeil")
+                 and any(origin(v) in ("mani_skill", "sapien") for v in vars(mod).values()))
+assert not bad, (f"nodeil modules holding simulator names at top level: {holders}; imported without "
+                 f"making an env ({len(bad)} modules): {', '.join(bad[:20])}{' ...' if len(bad) > 20 else ''}")
+"""
+
+
+def test_tasks_and_data_import_without_the_simulator():
+    r = subprocess.run([sys.executable, "-c", _WITHOUT_SIMULATOR], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+
+
+def test_envs_register_every_tasks_env_id():
+    """nodeil.envs registers the env id of every task (what make_env passes to gym.make)."""
+    code = """
+import gymnasium as gym
+import nodeil.envs
+from nodeil.tasks import get_task, task_names
+missing = [get_task(n).env_id for n in task_names() if get_task(n).env_id not in gym.registry]
+assert not missing, missing
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
