@@ -136,15 +136,20 @@ class ControlConfig:
     action_weight_per_task: dict[str, float] = _f({}, "action_weight for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
     iterations_per_task: dict[str, int] = _f({}, "optim.iterations for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
     gripper_weight: float = _f(0.0, "weight of an MSE on the predicted gripper command psi against the demos' (0 = paper: states only)", lo=0)
+    switch_oversample: int = _f(1, "repeat each training window whose first gripper command switches (the demo's one-step open / close) this many times (1 = paper)", lo=1)
+    switch_oversample_per_task: dict[str, int] = _f({}, "switch_oversample for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
     action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning state's TCP, goal relative to the TCP")
     solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
     optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
 
     def for_task(self, task_name: str) -> ControlConfig:
-        """This config with the task's own entries (action_weight_per_task, iterations_per_task) applied."""
+        """This config with the task's own entries (action_weight_per_task, switch_oversample_per_task,
+        iterations_per_task) applied."""
         cfg = self
         if task_name in self.action_weight_per_task:
             cfg = dataclasses.replace(cfg, action_weight=self.action_weight_per_task[task_name])
+        if task_name in self.switch_oversample_per_task:
+            cfg = dataclasses.replace(cfg, switch_oversample=self.switch_oversample_per_task[task_name])
         if task_name in self.iterations_per_task:
             cfg = dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim, iterations=self.iterations_per_task[task_name]))
         return cfg
@@ -373,7 +378,8 @@ def _validate_semantics(p: Params) -> None:
         if t not in p.base.tasks:
             raise ParamsError(f"ablate.tasks[{i}]: {t!r} is not in base.tasks; allowed: {', '.join(p.base.tasks)}")
     for key, per_task, low in (("action_weight_per_task", p.control.action_weight_per_task, 0),
-                               ("iterations_per_task", p.control.iterations_per_task, 1)):
+                               ("iterations_per_task", p.control.iterations_per_task, 1),
+                               ("switch_oversample_per_task", p.control.switch_oversample_per_task, 1)):
         for t, v in per_task.items():
             if t not in task_names():
                 raise ParamsError(f"control.{key}: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")

@@ -71,6 +71,9 @@ def _mutate(d, path, value):
     ("control.iterations_per_task", {"juggling": 5}, "control.iterations_per_task: unknown task 'juggling'; allowed tasks: "),
     ("control.iterations_per_task", {"hanging": 2.5}, "control.iterations_per_task.hanging: expected an integer, got 2.5"),
     ("control.iterations_per_task", {"hanging": 0}, "control.iterations_per_task.hanging: 0 is out of range; allowed: [1, inf)"),
+    ("control.switch_oversample_per_task", {"juggling": 5}, "control.switch_oversample_per_task: unknown task 'juggling'; allowed tasks: "),
+    ("control.switch_oversample_per_task", {"hanging": 0}, "control.switch_oversample_per_task.hanging: 0 is out of range; allowed: [1, inf)"),
+    ("control.switch_oversample", 0, "control.switch_oversample: 0 is out of range"),
 ])
 def test_bad_params_name_the_key_and_the_allowed_values(base, path, value, message):
     with pytest.raises(ParamsError) as e:
@@ -90,6 +93,12 @@ def test_per_task_iterations_apply_to_the_named_task_only(base):
     assert p.control.for_task("hanging").optim.iterations == 77
     assert p.control.for_task("hanging").optim.lr == p.control.optim.lr  # the rest of optim unchanged
     assert p.control.for_task("beaker_filling") is p.control
+
+
+def test_per_task_switch_oversample_applies_to_the_named_task_only(base):
+    p = params_from_dict(_mutate(base, "control.switch_oversample_per_task", {"hanging": 20}))
+    assert p.control.for_task("hanging").switch_oversample == 20
+    assert p.control.for_task("peg_insertion") is p.control and p.control.switch_oversample == 1
 
 
 def test_missing_keys_take_documented_defaults(base):

@@ -98,3 +98,27 @@ def test_feature_maps_invert(peg):
     cf = feat.action_to_control(at_tcp, xt)
     expect = -feat.mean_d[..., :3].unsqueeze(2) / feat.std_d[..., :3].unsqueeze(2)
     assert torch.allclose(cf[..., :3], expect.expand_as(cf[..., :3]), atol=1e-5)
+
+
+def test_switch_oversample_repeats_exactly_the_switch_windows():
+    """The window starting at the demo's gripper switch (and only it) is repeated k times; every
+    other window stays once and keeps its content, so k = 1 is the plain window set."""
+    from nodeil.data.demos import Demo
+    from nodeil.data.windows import member_windows
+
+    T, D = 12, 3
+    states = np.arange((T + 1) * D, dtype=float).reshape(T + 1, D)
+    actions = np.zeros((T, 8))
+    actions[:, -1] = -1.0
+    actions[7:, -1] = 1.0  # one switch, at step 7 ("open")
+    demo = Demo(seed=0, states=states, actions=actions)
+    bounds = [[(0, 5), (5, T)]]
+    plain = member_windows([demo], bounds, [0], 1, 4, "hold")
+    over = member_windows([demo], bounds, [0], 1, 4, "hold", switch_oversample=5)
+    assert len(plain[0]) == T - 5 and len(over[0]) == T - 5 + 4
+    starts = over[0][:, 0, 0] / D  # each window's first state index
+    assert (starts == 7).sum() == 5 and sorted(set(starts)) == list(range(5, T))
+    np.testing.assert_array_equal(over[0][starts == 7][0], plain[0][2])
+    # a skill without a switch in its windows' first steps is unchanged
+    reach = member_windows([demo], bounds, [0], 0, 4, "hold", switch_oversample=5)
+    np.testing.assert_array_equal(reach[0], member_windows([demo], bounds, [0], 0, 4, "hold")[0])

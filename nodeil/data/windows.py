@@ -35,7 +35,7 @@ class Windows:
 
 
 def member_windows(demos: list[Demo], bounds: list[list[tuple[int, int]]], demo_ids: list[int], skill: int,
-                   horizon: int, pad: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   horizon: int, pad: str, switch_oversample: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Windows of ``horizon`` steps starting at every step of skill ``skill`` in the given demos.
 
     Windows run on past the skill's end into the demo's own future (the next skill's first
@@ -43,18 +43,26 @@ def member_windows(demos: list[Demo], bounds: list[list[tuple[int, int]]], demo_
     hands over to the grasp skill. Past the demo's end, pad="mask" masks steps out (dynamics:
     no fake transitions) and pad="hold" repeats the final state and action with mask 1
     (control: the plan should come to rest).
+
+    ``switch_oversample``: a window whose first action's gripper command differs from the step
+    before it (the demo's one-step "open" or "close" event) is repeated this many times in all, so
+    that the command the MPC applies (u_0) is learnt at the state where the expert switched rather
+    than averaged away by the many same-looking steps around it (1 = every window once).
     """
     xs, us, ms = [], [], []
     for i in demo_ids:
         d = demos[i]
         T = len(d.actions)
         start, end = bounds[i][skill]
+        psi_sign = np.sign(d.actions[:, -1])
         for t in range(start, end):
             idx = np.arange(t, t + horizon + 1)
             valid = idx[1:] <= T
-            xs.append(d.states[np.minimum(idx, T)])
-            us.append(d.actions[np.minimum(idx[:-1], T - 1)])
-            ms.append(valid.astype(np.float32) if pad == "mask" else np.ones(horizon, np.float32))
+            switch = t > 0 and psi_sign[t] != psi_sign[t - 1]
+            for _ in range(switch_oversample if switch else 1):
+                xs.append(d.states[np.minimum(idx, T)])
+                us.append(d.actions[np.minimum(idx[:-1], T - 1)])
+                ms.append(valid.astype(np.float32) if pad == "mask" else np.ones(horizon, np.float32))
     if not xs:
         raise ValueError(f"skill {skill}: no training windows (empty segments in demos {demo_ids})")
     return np.stack(xs), np.stack(us), np.stack(ms)

@@ -53,9 +53,9 @@ def _member_stats(task: Task, demos: list[Demo], bounds, splits, members, relati
     return out
 
 
-def _windows(demos, bounds, splits, members, horizon, pad, part):
-    return stack_members([member_windows(demos, bounds, splits[s][part] or splits[s]["train"], k, horizon, pad)
-                          for s, k in members])
+def _windows(demos, bounds, splits, members, horizon, pad, part, switch_oversample: int = 1):
+    return stack_members([member_windows(demos, bounds, splits[s][part] or splits[s]["train"], k, horizon, pad,
+                                         switch_oversample) for s, k in members])
 
 
 def save_checkpoint(path: Path, kind: str, model: torch.nn.Module, meta: dict[str, Any]) -> None:
@@ -208,7 +208,8 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
                 p.requires_grad_(False)
     model = build_control(task, len(members), cfg)
     N = cfg.horizon
-    train = _windows(demos, bounds, splits, members, N, "hold", "train")
+    # oversampled in training only: validation and the first-action errors weigh every window once
+    train = _windows(demos, bounds, splits, members, N, "hold", "train", cfg.switch_oversample)
     val = _windows(demos, bounds, splits, members, N, "hold", "val")
     val_batch = val.subset(128, torch.Generator().manual_seed(seed + 1))
     skills = torch.tensor([k for _, k in members])
