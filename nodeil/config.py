@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -65,7 +66,7 @@ class OptimConfig:
 @dataclass(frozen=True)
 class BaseConfig:
     profile: str = _f("default", "name of the params profile (reported beside every number)")
-    seed: int = _f(0, "master seed: splits, training, evaluation noise", lo=0)
+    seed: int = _f(0, "master seed: splits, training, evaluation noise", lo=0, hi=2**31 - 1)  # numpy and torch both take it
     tasks: list[str] = _f(["peg_insertion"], "tasks to run (see nodeil.tasks.task_names())")
     n_splits: int = _f(5, "random train/test splits (paper: 5)", lo=1)
     train_fraction: float = _f(0.7, "train share of the demos in each split (paper: 0.7)", lo=0, hi=1, lo_open=True, hi_open=True)
@@ -311,6 +312,8 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParamsError(f"{path}: expected a number, got {value!r}")
+        if not math.isfinite(value):  # NaN passes every range check (all comparisons are false)
+            raise ParamsError(f"{path}: expected a finite number, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
@@ -374,6 +377,11 @@ def _validate_semantics(p: Params) -> None:
     if n_train < 2 or n_train >= p.demos.n_demos:
         raise ParamsError(f"demos.n_demos={p.demos.n_demos} with base.train_fraction={p.base.train_fraction} leaves "
                           f"{n_train} train / {p.demos.n_demos - n_train} test demos; need >= 2 train and >= 1 test")
+    n_val = int(round(n_train * p.base.val_fraction))  # as nodeil.data.segment.make_splits cuts them
+    if n_train - n_val < 1:
+        raise ParamsError(f"base.val_fraction={p.base.val_fraction} holds out {n_val} of the {n_train} train demos "
+                          f"(demos.n_demos={p.demos.n_demos} x base.train_fraction={p.base.train_fraction}), leaving none "
+                          f"to fit on; lower base.val_fraction or raise demos.n_demos")
     for i, t in enumerate(p.ablate.tasks):
         if t not in p.base.tasks:
             raise ParamsError(f"ablate.tasks[{i}]: {t!r} is not in base.tasks; allowed: {', '.join(p.base.tasks)}")

@@ -47,3 +47,39 @@ def read_json(path: str | Path, what: str = "file") -> Any:
         return json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{what} {path} is not valid JSON ({e}); delete it and rerun its stage") from e
+
+
+class UnsafeCheckpointError(ValueError):
+    """A checkpoint that would need arbitrary code (a pickled global outside the allowlist) to load."""
+
+
+def _numpy_globals() -> list[Any]:
+    """The numpy objects a pickled ndarray / dtype / scalar refers to (and nothing callable beyond them)."""
+    import numpy as np
+
+    try:  # numpy >= 2 moved the pickling helpers to numpy._core
+        from numpy._core import multiarray
+    except ImportError:  # pragma: no cover (numpy 1.x)
+        from numpy.core import multiarray  # type: ignore[no-redef]
+    kinds = (np.float16, np.float32, np.float64, np.int8, np.int16, np.int32, np.int64, np.uint8, np.bool_)
+    return [multiarray._reconstruct, multiarray.scalar, np.ndarray, np.dtype, *(type(np.dtype(k)) for k in kinds)]
+
+
+def load_torch(path: str | Path) -> Any:
+    """``torch.load`` that cannot run code: ``weights_only=True`` (tensors, plain containers, numbers,
+    strings) plus numpy arrays. Why: a ``.pt`` is a pickle, and ``weights_only=False`` executes any
+    callable it names (a crafted checkpoint ran ``os.system``). Raises UnsafeCheckpointError naming
+    the file and the global it wanted; other failures (truncated, not a torch file) propagate."""
+    import pickle
+
+    import torch
+
+    try:
+        with torch.serialization.safe_globals(_numpy_globals()):
+            return torch.load(path, weights_only=True, map_location="cpu")
+    except pickle.UnpicklingError as e:
+        if "weights_only" in str(e) or "global" in str(e).lower():
+            raise UnsafeCheckpointError(f"{path} is not a plain-data checkpoint (it refers to code the loader will "
+                                        f"not run: {str(e).splitlines()[0][:200]}); delete it and rerun the stage "
+                                        f"that writes it") from e
+        raise

@@ -74,6 +74,13 @@ def _mutate(d, path, value):
     ("control.switch_oversample_per_task", {"juggling": 5}, "control.switch_oversample_per_task: unknown task 'juggling'; allowed tasks: "),
     ("control.switch_oversample_per_task", {"hanging": 0}, "control.switch_oversample_per_task.hanging: 0 is out of range; allowed: [1, inf)"),
     ("control.switch_oversample", 0, "control.switch_oversample: 0 is out of range"),
+    ("control.optim.lr", float("nan"), "control.optim.lr: expected a finite number, got nan"),
+    ("control.alpha", float("inf"), "control.alpha: expected a finite number, got inf"),
+    ("evaluate.max_tcp_step", float("nan"), "evaluate.max_tcp_step: expected a finite number"),
+    ("base.train_fraction", float("nan"), "base.train_fraction: expected a finite number"),
+    ("ablate.noise_sigmas", [0.1, float("inf")], "ablate.noise_sigmas[1]: expected a finite number"),
+    ("base.val_fraction", 0.995, "base.val_fraction=0.995 holds out 70 of the 70 train demos"),
+    ("base.seed", 2**32, "base.seed: 4294967296 is out of range; allowed: [0, 2147483647]"),
 ])
 def test_bad_params_name_the_key_and_the_allowed_values(base, path, value, message):
     with pytest.raises(ParamsError) as e:

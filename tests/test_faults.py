@@ -58,3 +58,52 @@ def test_unwritable_mlflow_store_is_a_clear_error(tmp_path, monkeypatch):
     with pytest.raises(TrackingError, match="not writable"):
         with start_run("t", "s", {}, "h"):
             pass
+
+
+class _RunsCode:
+    """Unpickling this calls os.system: what a crafted .pt does under weights_only=False."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return os.system, (f"touch {self.marker}",)
+
+
+@pytest.mark.parametrize("loader", ["node_il", "baseline", "resume"])
+def test_a_checkpoint_that_runs_code_is_refused_without_running_it(tmp_path, loader):
+    from nodeil.methods import regress
+    from nodeil.methods.node_il import load_checkpoint
+    from nodeil.train.loop import fit
+
+    marker = tmp_path / "pwned"
+    ck = tmp_path / "evil.pt"
+    torch.save({"kind": "control_node", "task": "peg_insertion", "state_dim": 1, "state_dict": {},
+                "payload": _RunsCode(marker)}, ck)
+    if loader == "node_il":
+        with pytest.raises(CheckpointError, match="evil.pt"):
+            load_checkpoint(ck, "control_node")
+    elif loader == "baseline":
+        with pytest.raises(regress.CheckpointError, match="evil.pt"):
+            regress.load_checkpoint(ck, "control_node", "peg_insertion", 1)
+    else:  # an untracked resume file is loaded before its fingerprint is checked: it must start afresh
+        model = torch.nn.Linear(2, 1)
+        cfg = OptimConfig(iterations=2, val_every=1, batch_size=1)
+        fit("t", model, lambda g: model(torch.ones(1, 2)).pow(2).sum().reshape(1),
+            lambda: model(torch.ones(1, 2)).pow(2).sum().reshape(1), cfg, 0, ck)
+    assert not marker.exists()
+
+
+def test_checkpoint_with_numpy_arrays_round_trips(tmp_path):
+    from nodeil.methods import regress
+
+    payload = {"task": "peg_insertion", "state_dim": 3, "state_std": np.array([1.0, 2.0, 3.0]),
+               "counts": np.arange(4, dtype=np.int64), "flag": np.bool_(True), "scale": np.float32(0.5),
+               "state_dict": {"w": torch.ones(2)}, "members": [(0, 1)], "config": {"lr": 1e-3, "frame": "relative"}}
+    regress.save_checkpoint(tmp_path / "ok.pt", "bc_policy", payload)
+    ck = regress.load_checkpoint(tmp_path / "ok.pt", "bc_policy", "peg_insertion", 3)
+    np.testing.assert_array_equal(ck["state_std"], payload["state_std"])
+    assert ck["counts"].dtype == np.int64 and ck["flag"] and ck["scale"] == np.float32(0.5)
+    assert torch.equal(ck["state_dict"]["w"], torch.ones(2)) and ck["members"] == [(0, 1)]

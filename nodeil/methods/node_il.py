@@ -20,7 +20,7 @@ from nodeil.config import ControlConfig, DynamicsConfig, SolverConfig
 from nodeil.data.demos import Demo
 from nodeil.data.features import EnsembleFeatures, MemberStats
 from nodeil.data.windows import Windows, member_windows, stack_members
-from nodeil.io import atomic_path
+from nodeil.io import atomic_path, load_torch
 from nodeil.models.nodes import ControlNODE, DynamicNODE
 from nodeil.tasks.base import ACTION_DIM, Task
 from nodeil.train.loop import History, fit
@@ -67,7 +67,7 @@ def load_checkpoint(path: Path, kind: str) -> dict[str, Any]:
     if not Path(path).exists():
         raise CheckpointError(f"checkpoint {path} is missing: run the stage that writes it (dvc repro)")
     try:
-        ck = torch.load(path, weights_only=False)
+        ck = load_torch(path)
     except Exception as e:
         raise CheckpointError(f"checkpoint {path} is unreadable ({type(e).__name__}: {e}); delete it and rerun its stage") from e
     if not isinstance(ck, dict) or ck.get("kind") != kind:

@@ -19,7 +19,7 @@ from torch import nn
 
 from nodeil.config import OptimConfig
 from nodeil.data.features import STD_FLOOR
-from nodeil.io import atomic_path
+from nodeil.io import atomic_path, load_torch
 from nodeil.models.ode import EnsembleLinear
 from nodeil.train.loop import History, fit
 
@@ -168,7 +168,7 @@ def load_checkpoint(path: Path, kind: str, task_name: str, state_dim: int) -> di
     if not path.exists():
         raise CheckpointError(f"checkpoint {path} is missing: run the stage that writes it (dvc repro)")
     try:
-        ck = torch.load(path, weights_only=False)
+        ck = load_torch(path)
     except Exception as e:
         raise CheckpointError(f"checkpoint {path} is unreadable ({type(e).__name__}: {e}); delete it and rerun "
                               f"its stage") from e

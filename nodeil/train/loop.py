@@ -6,13 +6,13 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import torch
 
 from nodeil.config import OptimConfig
-from nodeil.io import atomic_path
+from nodeil.io import atomic_path, load_torch
 from nodeil.models.ode import WeightGradTape
 from nodeil.progress import bar as progress_bar
 
@@ -58,14 +58,14 @@ def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], 
     start = 0
     if ckpt is not None and ckpt.exists():
         try:
-            state = torch.load(ckpt, weights_only=False)
+            state = load_torch(ckpt)
         except Exception:  # a checkpoint from a killed run that is unreadable: start afresh
             state = None
         if state is not None and state.get("fingerprint") == fingerprint:
             model.load_state_dict(state["model"])
             opt.load_state_dict(state["opt"])
             gen.set_state(state["gen"])
-            hist, best_val, best_state, start = state["hist"], state["best_val"], state["best_state"], state["it"]
+            hist, best_val, best_state, start = History(**state["hist"]), state["best_val"], state["best_state"], state["it"]
             print(f"[{name}] resuming from iteration {start} ({ckpt})")
 
     def member_mask_update(val: torch.Tensor) -> None:
@@ -112,7 +112,7 @@ def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], 
             if ckpt is not None and not last:
                 with atomic_path(ckpt) as tmp:
                     torch.save({"fingerprint": fingerprint, "model": model.state_dict(), "opt": opt.state_dict(),
-                                "gen": gen.get_state(), "hist": hist, "best_val": best_val,
+                                "gen": gen.get_state(), "hist": asdict(hist), "best_val": best_val,
                                 "best_state": best_state, "it": it + 1}, tmp)
     model.load_state_dict(best_state)
     if ckpt is not None and ckpt.exists():
