@@ -1,6 +1,7 @@
 # expert -> demos -> segment -> dynamics -> control -> evaluate -> ablate -> report, per task in
-# base.tasks. Each stage declares exactly the params sections it reads (nodeil.stage.begin logs
-# the same sections to MLflow), so editing control.* re-runs control, evaluate, ablate, report.
+# base.tasks. Each stage declares the params keys it reads (nodeil.stage.begin reads this list and
+# logs / hashes the same keys to MLflow), so editing control.* re-runs control, evaluate, ablate,
+# report; per-task stages declare base.seed (never base.tasks / torch_threads / profile).
 # Generated layout; edit freely.
 stages:
   expert:
@@ -13,7 +14,7 @@ stages:
       - nodeil/tasks
       - nodeil/envs
       params:
-      - base
+      - base.seed
       - expert
       - demos
       outs:
@@ -34,7 +35,7 @@ stages:
       - nodeil/report/snapshots.py
       - artifacts/${item}/expert
       params:
-      - base
+      - base.seed
       - expert
       - demos
       outs:
@@ -57,7 +58,10 @@ stages:
       - nodeil/experts  # the skill entry rules (Task.entry_rules name feedback-module predicates)
       - artifacts/${item}/demos
       params:
-      - base
+      - base.seed
+      - base.n_splits
+      - base.train_fraction
+      - base.val_fraction
       - segment
       outs:
       - artifacts/${item}/segment
@@ -78,7 +82,7 @@ stages:
       - artifacts/${item}/demos
       - artifacts/${item}/segment
       params:
-      - base
+      - base.seed
       - dynamics
       - control.action_frame
       outs:
@@ -101,7 +105,7 @@ stages:
       - artifacts/${item}/segment
       - artifacts/${item}/dynamics
       params:
-      - base
+      - base.seed
       - control
       outs:
       - artifacts/${item}/control
@@ -124,7 +128,7 @@ stages:
       - artifacts/${item}/demos
       - artifacts/${item}/segment
       params:
-      - base
+      - base.seed
       - bc
       outs:
       - artifacts/${item}/bc
@@ -148,7 +152,7 @@ stages:
       - artifacts/${item}/demos
       - artifacts/${item}/segment
       params:
-      - base
+      - base.seed
       - segment
       - bco
       outs:
@@ -172,7 +176,7 @@ stages:
       - artifacts/${item}/demos
       - artifacts/${item}/segment
       params:
-      - base
+      - base.seed
       - segment
       - gail
       outs:
@@ -196,7 +200,7 @@ stages:
       - artifacts/${item}/segment
       - artifacts/${item}/dynamics
       params:
-      - base
+      - base.seed
       - control
       - gp_il
       outs:
@@ -224,7 +228,7 @@ stages:
       - artifacts/${item}/gail
       - artifacts/${item}/gp_il
       params:
-      - base
+      - base.seed
       - segment
       - evaluate
       outs:
@@ -247,7 +251,7 @@ stages:
       - artifacts/${item}/segment
       - artifacts/${item}/control
       params:
-      - base
+      - base.seed
       - segment
       - control
       - evaluate
@@ -274,7 +278,7 @@ stages:
       - artifacts/${item}/control
       - artifacts/${item}/dynamics
       params:
-      - base
+      - base.seed
       - segment
       - evaluate
       metrics:
@@ -297,7 +301,7 @@ stages:
       - artifacts/${item}/demos
       - artifacts/${item}/segment
       params:
-      - base
+      - base.seed
       - segment
       - evaluate
       - sweep

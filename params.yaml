@@ -29,7 +29,7 @@ dynamics:
   hidden: 320            # Table I
   layers: 3              # Table I
   augment_dim: 8
-  rollout_horizon: 8     # paper: 1 (one-step MSE); multi-step rollouts cut open-loop error (DESIGN.md)
+  rollout_horizon: 8     # paper: 1 (one-step MSE); multi-step rollouts cut open-loop error (README: one-step training gave 2x worse 10-step error)
   solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 16, iterations: 500, grad_clip: 1.0, val_every: 50}  # paper: 10k

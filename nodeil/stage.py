@@ -9,6 +9,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,11 +43,41 @@ class StageContext:
         print(f"[{self.name}:{self.task_name}] wrote {', '.join(map(str, wrote))} in {time.time() - self.t0:.1f}s")
 
 
-def begin(stage: str, sections: list[str], argv: list[str] | None = None) -> StageContext:
+DVC_YAML = Path(__file__).resolve().parents[1] / "dvc.yaml"
+
+
+def declared_params(stage: str, dvc_yaml: Path | None = None) -> list[str]:
+    """The params keys (sections or dotted keys) that dvc.yaml declares for ``stage``.
+
+    One list, read from the file DVC reads, so the MLflow ``params_hash`` tag describes exactly
+    what DVC tracks (the stages used to keep their own copy, and two of them disagreed).
+    """
+    import yaml
+
+    path = dvc_yaml or (Path("dvc.yaml") if Path("dvc.yaml").exists() else DVC_YAML)
+    stages = yaml.safe_load(path.read_text())["stages"]
+    if stage not in stages:
+        raise KeyError(f"{path} has no stage {stage!r}; stages: {', '.join(stages)}")
+    body = stages[stage].get("do", stages[stage])
+    return [k if isinstance(k, str) else next(iter(k)) for k in body.get("params", [])]
+
+
+def select_params(p: Params, keys: list[str]) -> dict[str, Any]:
+    """{key: value} for sections ("control") and dotted keys ("control.solver") of ``p``."""
+    out = {}
+    for key in keys:
+        v: Any = p
+        for part in key.split("."):
+            v = getattr(v, part)
+        out[key] = to_dict(v)
+    return out
+
+
+def begin(stage: str, argv: list[str] | None = None) -> StageContext:
     """Parse --task, load + validate params.yaml (failing before any work), seed everything.
 
-    ``sections`` are the params sections the stage reads (what dvc.yaml declares): they are
-    logged to MLflow and hashed into the run's ``params_hash`` tag.
+    The params keys dvc.yaml declares for the stage (``declared_params``) are logged to MLflow and
+    hashed into the run's ``params_hash`` tag; base.profile is logged beside them as a label.
     """
     ap = argparse.ArgumentParser(prog=f"python -m stages.{stage}")
     ap.add_argument("--task", required=stage != "report")
@@ -68,8 +99,8 @@ def begin(stage: str, sections: list[str], argv: list[str] | None = None) -> Sta
     np.random.seed(p.base.seed)
     torch.manual_seed(p.base.seed)
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
-    chosen = {s: getattr(p, s) for s in sections}
-    flat = flatten({s: to_dict(v) for s, v in chosen.items()})
+    chosen = select_params(p, declared_params(stage))
+    flat = {**flatten(chosen), "base.profile": p.base.profile}
     return StageContext(stage, args.task or "all", p, flat, params_hash(chosen), time.time())
 
 

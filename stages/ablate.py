@@ -16,7 +16,7 @@ from nodeil.tracking import start_run
 
 
 def main() -> None:
-    ctx = begin("ablate", ["base", "segment", "control", "evaluate", "ablate"])
+    ctx = begin("ablate")
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("ablate")

@@ -12,16 +12,15 @@ from nodeil.stage import begin, log_history, plot_history, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
-#: params sections each method reads (dvc.yaml declares the same)
-SECTIONS = {"bc": ["base", "bc"], "bco": ["base", "segment", "bco"], "gail": ["base", "segment", "gail"]}
+METHODS = ("bc", "bco", "gail")  # their params keys: dvc.yaml (nodeil.stage.declared_params)
 TITLES = {"bc": "BC", "bco": "BCO", "gail": "GAIL (train: discriminator loss, val: action MSE)"}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(add_help=False)
-    ap.add_argument("--method", required=True, choices=sorted(SECTIONS))
+    ap.add_argument("--method", required=True, choices=METHODS)
     args, rest = ap.parse_known_args()
-    ctx = begin(args.method, SECTIONS[args.method], rest)
+    ctx = begin(args.method, rest)
     import torch
 
     # one thread whatever base.torch_threads says: these MLPs are tiny, and with 2 threads on a

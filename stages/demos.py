@@ -10,7 +10,7 @@ from nodeil.tracking import start_run
 
 
 def main() -> None:
-    ctx = begin("demos", ["base", "expert", "demos"])
+    ctx = begin("demos")
     p, task = ctx.params, get_task(ctx.task_name)
     expert = read_json(ctx.art("expert") / "expert.json", "expert summary")
     out = ctx.art("demos")

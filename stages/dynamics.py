@@ -8,7 +8,7 @@ from nodeil.tracking import start_run
 
 
 def main() -> None:
-    ctx = begin("dynamics", ["base", "dynamics", "control"])
+    ctx = begin("dynamics")
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("dynamics")

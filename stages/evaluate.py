@@ -12,7 +12,7 @@ from nodeil.tracking import start_run
 
 
 def main() -> None:
-    ctx = begin("evaluate", ["base", "segment", "evaluate"])
+    ctx = begin("evaluate")
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("evaluate")

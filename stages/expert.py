@@ -8,7 +8,7 @@ from nodeil.tracking import start_run
 
 
 def main() -> None:
-    ctx = begin("expert", ["base", "expert", "demos"])
+    ctx = begin("expert")
     task = get_task(ctx.task_name)
     out = ctx.art("expert")
     with start_run(ctx.task_name, "expert", ctx.flat, ctx.hash) as run:

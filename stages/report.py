@@ -29,7 +29,7 @@ from nodeil.tracking import start_run
 
 
 def main() -> None:
-    ctx = begin("report", ["base"])
+    ctx = begin("report")
     p = ctx.params
     out = Path("reports")
     out.mkdir(exist_ok=True)

@@ -11,7 +11,7 @@ from nodeil.tracking import start_run
 
 
 def main() -> None:
-    ctx = begin("segment", ["base", "segment"])
+    ctx = begin("segment")
     p, task = ctx.params, get_task(ctx.task_name)
     demos = load_demos(ctx.art("demos"), task)
     out = ctx.art("segment")

@@ -10,7 +10,7 @@ from nodeil.tracking import start_run
 
 
 def main() -> None:
-    ctx = begin("skill_eval", ["base", "segment", "evaluate"])
+    ctx = begin("skill_eval")
     p, task = ctx.params, get_task(ctx.task_name)
     demos, _, splits = training_data(ctx, task)
     artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt"}

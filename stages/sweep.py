@@ -10,12 +10,9 @@ from nodeil.sweep import points, subsample_train, train_and_evaluate
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
-#: every section a swept method's trainer may read (what dvc.yaml declares for this stage)
-SECTIONS = ["base", "segment", "evaluate", "sweep", "dynamics", "control", "bc", "bco", "gail", "gp_il"]
-
 
 def main() -> None:
-    ctx = begin("sweep", SECTIONS)
+    ctx = begin("sweep")
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("sweep")

@@ -46,7 +46,7 @@ def test_adjoint_gradients_match_direct_backprop():
     torch.manual_seed(1)
     grads = _grads(smooth=True, tol=1e-10)
     assert (grads[0] - grads[1]).norm() / grads[1].norm() < 1e-6
-    # the paper's ReLU field is only piecewise smooth: agreement to ~0.3 % (DESIGN.md measured 0.2 %)
+    # the paper's ReLU field is only piecewise smooth: agreement to ~0.3 % (measured 0.2 % when the project was set up)
     grads = _grads(smooth=False, tol=1e-7)
     assert (grads[0] - grads[1]).norm() / grads[1].norm() < 1e-2
 

@@ -46,3 +46,23 @@ assert not missing, missing
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
+
+
+def test_every_stage_declares_params_by_key_and_they_resolve():
+    """A per-task stage never declares the whole base section (nor base.tasks / torch_threads /
+    profile): adding a task or changing the thread count must not rerun the other tasks' stages.
+    Every declared key exists in the schema, so begin() logs and hashes exactly what DVC tracks."""
+    import yaml
+
+    from nodeil.config import load_params
+    from nodeil.stage import declared_params, select_params
+
+    stages = yaml.safe_load(open("dvc.yaml"))["stages"]
+    p = load_params("params.yaml")
+    for name, body in stages.items():
+        keys = declared_params(name)
+        assert keys, name
+        values = select_params(p, keys)  # raises AttributeError on a key the schema lacks
+        assert set(values) == set(keys)
+        if "foreach" in body:  # per-task
+            assert not {"base", "base.tasks", "base.torch_threads", "base.profile"} & set(keys), (name, keys)
