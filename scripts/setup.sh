@@ -29,8 +29,10 @@ STAMP=.venv/.nodeil-installed
 if [ ! -f "$STAMP" ] || ! cmp -s requirements.lock "$STAMP"; then
   echo "[setup] installing Python packages (torch first, pinned; ~2 min)"
   # (pip warns about optional local index folders that this machine may lack: filtered out)
-  .venv/bin/python -m pip install -q "torch==2.13.0" 2>&1 | grep -v "is ignored: it is neither" || true
-  .venv/bin/python -m pip install -q -r requirements.lock 2>&1 | grep -v "is ignored: it is neither" || true
+  # a failing pip fails the set-up (pipefail; only grep's "nothing left to print" is tolerated)
+  pip_install() { .venv/bin/python -m pip install -q "$@" 2>&1 | { grep -v "is ignored: it is neither" || true; }; }
+  pip_install "torch==2.13.0"
+  pip_install -r requirements.lock
   .venv/bin/python -c "import torch, mani_skill, sapien, torchdiffeq, stable_baselines3, mlflow, dvc" 
   cp requirements.lock "$STAMP"
 fi
