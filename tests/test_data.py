@@ -122,3 +122,28 @@ def test_switch_oversample_repeats_exactly_the_switch_windows():
     # a skill without a switch in its windows' first steps is unchanged
     reach = member_windows([demo], bounds, [0], 0, 4, "hold", switch_oversample=5)
     np.testing.assert_array_equal(reach[0], member_windows([demo], bounds, [0], 0, 4, "hold")[0])
+
+
+def test_h5_checked_against_its_json_record(tmp_path, peg):
+    """A stale or swapped trajectory.h5 (another recording, another task) fails naming both files."""
+    save_demos(tmp_path / "a", peg, _episodes(peg), peg.env_id, 100, "planner")
+    save_demos(tmp_path / "b", peg, _episodes(peg)[:2], peg.env_id, 100, "planner")
+    (tmp_path / "a" / "trajectory.h5").replace(tmp_path / "b" / "trajectory.h5")  # 3 episodes under a 2-episode json
+    with pytest.raises(DemoFileError, match=r"holds 3 episodes .*lists 2"):
+        load_demos(tmp_path / "b", peg)
+    save_demos(tmp_path / "c", peg, _episodes(peg), peg.env_id, 100, "planner")
+    with h5py.File(tmp_path / "c" / "trajectory.h5", "a") as f:
+        f.attrs["nodeil_task"] = "kits_assembling"
+    with pytest.raises(DemoFileError, match=r"holds task 'kits_assembling'.*trajectory.json"):
+        load_demos(tmp_path / "c", peg)
+    save_demos(tmp_path / "e", peg, _episodes(peg), peg.env_id, 100, "planner")
+    jp = tmp_path / "e" / "trajectory.json"
+    meta = json.loads(jp.read_text())
+    meta["episodes"][0]["elapsed_steps"] += 1
+    jp.write_text(json.dumps(meta))
+    with pytest.raises(DemoFileError, match=r"traj_0 has \d+ steps, trajectory.json records"):
+        load_demos(tmp_path / "e", peg)
+    with h5py.File(tmp_path / "e" / "trajectory.h5", "a") as f:
+        del f.attrs["nodeil_task"]
+    with pytest.raises(DemoFileError, match="carries no record of its task"):
+        load_demos(tmp_path / "e", peg)

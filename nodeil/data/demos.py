@@ -10,6 +10,7 @@ json: ``env_info`` (env_id, env_kwargs incl. control_mode, max_episode_steps) an
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +41,10 @@ def save_demos(out_dir: Path, task: Task, episodes: list[Episode], env_id: str, 
     with atomic_path(out_dir) as tmp:
         tmp.mkdir()
         with h5py.File(tmp / "trajectory.h5", "w") as f:
+            # the .h5's own record of what it holds, checked against the .json sidecar on load: a
+            # swapped or stale file fails naming both instead of training on another task's demos
+            f.attrs.update({"nodeil_task": task.name, "env_id": env_id, "n_episodes": len(episodes),
+                            "state_layout": json.dumps(task.state_layout())})
             for i, ep in enumerate(episodes):
                 g = f.create_group(f"traj_{i}")
                 T = len(ep.actions)
@@ -65,6 +70,26 @@ def save_demos(out_dir: Path, task: Task, episodes: list[Episode], env_id: str, 
         write_json(tmp / "trajectory.json", meta)
 
 
+def _check_record(f: h5py.File, meta: dict, task: Task, h5_path: Path, json_path: Path) -> None:
+    """The .h5's attributes and episode list against the .json sidecar's and the task's."""
+    rerun = "the two files are not one recording; rerun the demos stage (dvc repro demos)"
+    attrs = dict(f.attrs)
+    if "nodeil_task" not in attrs:
+        raise DemoFileError(f"{h5_path} carries no record of its task (written by another tool or an older nodeil); "
+                            f"rerun the demos stage (dvc repro demos)")
+    recorded = {"task": (attrs["nodeil_task"], task.name),
+                "env_id": (attrs.get("env_id"), meta.get("env_info", {}).get("env_id")),
+                "state layout": (attrs.get("state_layout"), json.dumps(task.state_layout()))}
+    for what, (in_h5, expected) in recorded.items():
+        if in_h5 != expected:
+            raise DemoFileError(f"{h5_path} holds {what} {in_h5!r}, {json_path} / task {task.name!r} say {expected!r}: {rerun}")
+    listed = {f"traj_{ep['episode_id']}" for ep in meta["episodes"]}
+    stored = {k for k in f.keys() if k.startswith("traj_")}
+    if stored != listed or attrs.get("n_episodes") != len(listed):
+        raise DemoFileError(f"{h5_path} holds {len(stored)} episodes (record: {attrs.get('n_episodes')}), {json_path} "
+                            f"lists {len(listed)}: {rerun}")
+
+
 def load_demos(demo_dir: str | Path, task: Task) -> list[Demo]:
     """Load and validate demos; any problem raises DemoFileError naming the file and the fault."""
     demo_dir = Path(demo_dir)
@@ -88,6 +113,7 @@ def load_demos(demo_dir: str | Path, task: Task) -> list[Demo]:
     demos = []
     try:
         with h5py.File(h5_path, "r") as f:
+            _check_record(f, meta, task, h5_path, json_path)
             for ep in meta["episodes"]:
                 key = f"traj_{ep['episode_id']}"
                 if key not in f:
@@ -99,6 +125,9 @@ def load_demos(demo_dir: str | Path, task: Task) -> list[Demo]:
                                         f"state_dim={task.state_dim}, action_dim={ACTION_DIM}, T+1 states")
                 if not (np.isfinite(obs).all() and np.isfinite(act).all()):
                     raise DemoFileError(f"{h5_path}:{key}: contains NaN/Inf")
+                if len(act) != ep.get("elapsed_steps", len(act)):
+                    raise DemoFileError(f"{h5_path}:{key} has {len(act)} steps, {json_path.name} records "
+                                        f"{ep['elapsed_steps']}: the two files are not one recording; rerun the demos stage")
                 demos.append(Demo(seed=int(ep["episode_seed"]), states=obs, actions=act))
     except OSError as e:  # h5py's error for truncated / corrupt files
         raise DemoFileError(f"demo file {h5_path} is unreadable (truncated or corrupt: {e}); "
