@@ -91,6 +91,9 @@ def begin(stage: str, argv: list[str] | None = None) -> StageContext:
     if args.task is not None and args.task not in p.base.tasks:
         print(f"params error: --task {args.task!r} is not in base.tasks {p.base.tasks}", file=sys.stderr)
         raise SystemExit(2)
+    from nodeil.signals import install_stop_handlers
+
+    install_stop_handlers()  # SIGTERM = Ctrl-C (outputs discarded, MLflow run KILLED); dies with dvc
     import torch
 
     torch.set_num_threads(p.base.torch_threads)

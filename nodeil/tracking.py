@@ -136,5 +136,8 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
     try:
         yield r
         status = "FINISHED"
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (nodeil.signals)
+        status = "KILLED"
+        raise
     finally:
         client.set_terminated(r.run_id, status=status)

@@ -107,3 +107,76 @@ def test_checkpoint_with_numpy_arrays_round_trips(tmp_path):
     np.testing.assert_array_equal(ck["state_std"], payload["state_std"])
     assert ck["counts"].dtype == np.int64 and ck["flag"] and ck["scale"] == np.float32(0.5)
     assert torch.equal(ck["state_dict"]["w"], torch.ones(2)) and ck["members"] == [(0, 1)]
+
+
+_STOPPABLE_STAGE = """
+import sys, time
+from pathlib import Path
+from nodeil.evaluate.run import JobPool
+from nodeil.io import atomic_path
+from nodeil.signals import install_stop_handlers
+from nodeil.tracking import start_run
+
+install_stop_handlers()
+out = Path(sys.argv[1])
+with start_run("peg_insertion", "stoptest", {}, "h") as run:
+    print("RUN", run.run_id, flush=True)
+    with JobPool(2) as pool:
+        job = pool.submit(time.sleep, 600)
+        with atomic_path(out) as tmp:
+            tmp.write_text("half-written")
+            print("READY", flush=True)
+            job.result()
+"""
+
+
+def _children(pid: int) -> set[int]:
+    from pathlib import Path
+
+    kids: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        kids |= {int(c) for c in (task / "children").read_text().split()}
+    return kids
+
+
+@pytest.mark.parametrize("how", ["sigterm_to_stage", "parent_killed"])
+def test_a_stopped_stage_ends_its_workers_and_mlflow_run_and_writes_nothing(tmp_path, monkeypatch, how):
+    """SIGTERM to a stage (or SIGKILL to the process that started it, as when dvc dies): the worker
+    processes end, the MLflow run is KILLED, the half-written output never appears."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from mlflow.tracking import MlflowClient
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    env = {**os.environ, "MLFLOW_TRACKING_URI": uri, "MLFLOW_DISABLE_TELEMETRY": "true"}
+    (tmp_path / "stage.py").write_text(_STOPPABLE_STAGE)
+    out = tmp_path / "out.txt"
+    cmd = [sys.executable, str(tmp_path / "stage.py"), str(out)]
+    if how == "parent_killed":  # a shell that does not exec its child stands in for dvc
+        cmd = ["bash", "-c", " ".join(cmd) + "; true"]
+    parent = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, env=env)
+    run_id = parent.stdout.readline().split()[1]
+    assert parent.stdout.readline().strip() == "READY"
+    stage = parent.pid if how == "sigterm_to_stage" else next(iter(_children(parent.pid)))
+    deadline = time.time() + 60
+    while not _children(stage) and time.time() < deadline:  # the pool's worker processes
+        time.sleep(0.2)
+    workers = _children(stage)
+    assert workers
+    if how == "sigterm_to_stage":
+        parent.send_signal(signal.SIGTERM)
+    else:
+        parent.kill()
+    deadline = time.time() + 60
+    while time.time() < deadline and any(os.path.exists(f"/proc/{p}") and
+                                         "Z" not in open(f"/proc/{p}/stat").read().split()[2] for p in {stage, *workers}):
+        time.sleep(0.2)
+    parent.wait(timeout=10)
+    alive = [p for p in {stage, *workers} if os.path.exists(f"/proc/{p}") and "Z" not in open(f"/proc/{p}/stat").read().split()[2]]
+    assert not alive, f"still running: {alive}"
+    assert not out.exists() and not list(tmp_path.glob(".out.txt.*"))
+    assert MlflowClient(uri).get_run(run_id).info.status == "KILLED"

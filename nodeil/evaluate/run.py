@@ -26,7 +26,16 @@ from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, evaluate_poli
 
 
 def _worker_init() -> None:
+    import signal
+
     import torch
+
+    from nodeil.signals import die_with_parent
+
+    # a worker stops with its stage, whatever killed the stage (SIGKILL included); Ctrl-C in a
+    # terminal reaches the whole process group, and the stage alone decides what to do about it
+    die_with_parent(signal.SIGKILL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     # one thread per worker process: two 1-thread processes beat one 2-thread process here, and
     # 2 threads per process under contention were catastrophically slow (measured: a 2-thread torch job beside any other load ran 20-50x slower)
@@ -74,6 +83,11 @@ class JobPool:
 
     def __exit__(self, exc_type, *exc) -> None:
         if self.ex is not None:
+            if exc_type is not None:
+                # an error or a stop: the running jobs' results are unwanted, end their processes now
+                # (shutdown alone cancels only the queued jobs and would wait for the running ones)
+                for proc in list(getattr(self.ex, "_processes", {}).values()):
+                    proc.terminate()
             self.ex.shutdown(wait=exc_type is None, cancel_futures=exc_type is not None)
 
 
