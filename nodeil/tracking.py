@@ -93,6 +93,21 @@ class Run:
         self.client.log_artifact(self.run_id, str(path), artifact_path)
 
 
+def _check_reachable(uri: str, timeout_s: float = 3.0) -> None:
+    """Fail in seconds, not after MLflow's ~260 s of HTTP retries, when no server listens at ``uri``."""
+    import socket
+    from urllib.parse import urlsplit
+
+    u = urlsplit(uri)
+    port = u.port or (443 if u.scheme == "https" else 80)
+    try:
+        socket.create_connection((u.hostname or "127.0.0.1", port), timeout=timeout_s).close()
+    except OSError as e:
+        raise TrackingError(f"no MLflow server answers at {uri} ({e.strerror or e}); start one "
+                            f"(mlflow server --host 127.0.0.1 --port {port}) or unset MLFLOW_TRACKING_URI "
+                            f"to use the project's mlflow.db") from None
+
+
 @contextlib.contextmanager
 def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, method: str | None = None,
               split: int | None = None, extra_tags: dict[str, str] | None = None) -> Iterator[Run]:
@@ -106,6 +121,12 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
         if not db.parent.is_dir() or not os.access(db.parent, os.W_OK) or (db.exists() and not os.access(db, os.W_OK)):
             raise TrackingError(f"MLflow store {db} is not writable (its folder is missing or read-only); "
                                 f"fix its permissions or set MLFLOW_TRACKING_URI")
+        if db.exists() and db.stat().st_size == 0:
+            # MLflow would silently create fresh tables in it: every earlier run's record would be gone
+            raise TrackingError(f"MLflow store {db} is empty (0 bytes): its tracking history is lost (truncated?). "
+                                f"Restore it from a backup, or delete it to start a new store")
+    elif uri.startswith(("http://", "https://")):
+        _check_reachable(uri)
     mlflow.set_tracking_uri(uri)
     client = MlflowClient(uri)
     name = f"{task}__{stage}" + (f"__{method}__split{split}" if method is not None else "")

@@ -6,6 +6,7 @@ from nodeil.evaluate.rollout import RolloutOptions, aggregate
 from nodeil.evaluate.run import JobPool, submit_evaluation, summarize
 from nodeil.evaluate.video import render_rollout_video
 from nodeil.io import atomic_path, write_json
+from nodeil.methods import load_policy
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
@@ -21,6 +22,8 @@ def main() -> None:
                  **{m: ctx.art(m) for m in p.evaluate.methods if m != "node_il"}}
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][: p.evaluate.episodes_per_split or None] for s in splits}
     opts = RolloutOptions.from_params(p, demos)
+    for method in p.evaluate.methods:  # a broken checkpoint fails here, not after the other methods' episodes
+        load_policy(method, artifacts, task, splits[0]["split"])
     rows, summary = [], {}
     with JobPool(p.evaluate.workers) as pool:  # every (method, split) job queued at once on one pool
         pending = {m: submit_evaluation(pool, task.name, m, artifacts, test_seeds, opts, seed=p.base.seed)

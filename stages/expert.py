@@ -6,6 +6,9 @@ from nodeil.stage import begin
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
+#: the summary entries that are the same on every rerun (the timings go to metrics/ only)
+DETERMINISTIC = ("source", "success_rate", "check_episodes")
+
 
 def main() -> None:
     ctx = begin("expert")
@@ -16,7 +19,9 @@ def main() -> None:
         run.log_metrics({k: v for k, v in summary.items() if isinstance(v, (int, float))})
         if curve:
             run.log_curve("rl_episode_return", curve["steps"], curve["returns"])
-        write_json(out / "expert.json", summary)
+        # the tracked output holds only what the next stage may depend on: with the timings in it,
+        # its hash changed on every run and the demos stage always reran after this one
+        write_json(out / "expert.json", {k: v for k, v in summary.items() if k in DETERMINISTIC})
         write_json(ctx.metrics_path("expert"), summary)
         run.log_artifact(out / "expert.json")
     ctx.done([out / "expert.json", ctx.metrics_path("expert")])

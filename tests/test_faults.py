@@ -60,6 +60,22 @@ def test_unwritable_mlflow_store_is_a_clear_error(tmp_path, monkeypatch):
             pass
 
 
+def test_empty_mlflow_db_and_absent_server_are_clear_errors(tmp_path, monkeypatch):
+    from nodeil.tracking import TrackingError, start_run
+
+    (tmp_path / "mlflow.db").write_bytes(b"")
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    with pytest.raises(TrackingError, match="is empty"):
+        with start_run("t", "s", {}, "h"):
+            pass
+    assert (tmp_path / "mlflow.db").stat().st_size == 0  # left as it was
+    # discard port, nothing listens: our check answers before MLflow's own HTTP retries (~260 s) start
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:9")
+    with pytest.raises(TrackingError, match="no MLflow server answers at http://127.0.0.1:9"):
+        with start_run("t", "s", {}, "h"):
+            pass
+
+
 class _RunsCode:
     """Unpickling this calls os.system: what a crafted .pt does under weights_only=False."""
 
