@@ -55,12 +55,14 @@ class UnsafeCheckpointError(ValueError):
 
 def _numpy_globals() -> list[Any]:
     """The numpy objects a pickled ndarray / dtype / scalar refers to (and nothing callable beyond them)."""
+    import importlib
+
     import numpy as np
 
     try:  # numpy >= 2 moved the pickling helpers to numpy._core
-        from numpy._core import multiarray
-    except ImportError:  # pragma: no cover (numpy 1.x)
-        from numpy.core import multiarray  # type: ignore[no-redef]
+        multiarray: Any = importlib.import_module("numpy._core.multiarray")
+    except ImportError:  # pragma: no cover (numpy < 1.26)
+        multiarray = importlib.import_module("numpy.core.multiarray")
     kinds = (np.float16, np.float32, np.float64, np.int8, np.int16, np.int32, np.int64, np.uint8, np.bool_)
     return [multiarray._reconstruct, multiarray.scalar, np.ndarray, np.dtype, *(type(np.dtype(k)) for k in kinds)]
 
