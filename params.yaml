@@ -47,6 +47,7 @@ control:
   action_weight_per_task: {hanging: 100.0}  # 1000 dropped Hanging to 0.33 on validation demos (ours)
   iterations_per_task: {hanging: 3000}      # Hanging on validation demos: 0.87 at 2000, 0.97 at 3000 (ours)
   gripper_weight: 50.0        # paper: 0 (states only)
+  switch_oversample: 1        # paper: 1
   switch_oversample_per_task: {hanging: 20}  # paper: 1; Hanging on validation demos (5 splits x 10): 0.60 -> 1.00 (ours)
   action_frame: relative      # paper: absolute
   solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}

@@ -344,6 +344,16 @@ def _build(cls: type, data: dict, path: str) -> Any:
     if unknown:
         where = f"{path}." if path else ""
         raise ParamsError(f"unknown key {where}{unknown[0]!r}; allowed keys{' in ' + path if path else ''}: {', '.join(fields)}")
+    # every key must be given: a key deleted from params.yaml used to take the schema's default
+    # silently (often the paper's value, not the profile's), so the run was not what the file said
+    missing = [n for n, f in fields.items() if n not in data and not f.metadata.get("optional")]
+    if missing:
+        where = f"{path}." if path else ""
+        f = fields[missing[0]]
+        default = f.default if f.default is not dataclasses.MISSING else "see the schema"
+        raise ParamsError(f"missing key {where + missing[0]!r} ({f.metadata.get('help', 'a section')}; schema default: "
+                          f"{default!r}); every key must be set, the profiles in profiles/ are complete files "
+                          f"(the schema: python -m nodeil.config)")
     kwargs = {}
     for name, value in data.items():
         sub = f"{path}.{name}" if path else name

@@ -17,6 +17,9 @@ demos:
   n_demos: 100
   max_attempts: 400
   max_episode_steps: 600
+  action_noise: 0.0
+  tail_steps: 8          # Kits Assembling's release skill (the paper does not say)
+  workers: 1
 segment:
   gripper_settle_tol: 0.0002
   distance_threshold: 0.02
@@ -41,6 +44,10 @@ control:
   input_noise: 0.0
   action_weight: 0.0
   gripper_weight: 0.0
+  switch_oversample: 1
+  action_weight_per_task: {}
+  iterations_per_task: {}
+  switch_oversample_per_task: {}
   action_frame: absolute
   solver: {method: dopri5, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: true, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: step, lr_decay_every: 2500, lr_decay_factor: 0.1,
@@ -54,6 +61,7 @@ evaluate:
   switch_patience: 1
   stall_steps: 0
   max_tcp_step: 0.0
+  episodes_per_split: 0   # every test episode
 ablate:
   tasks: [peg_insertion, kits_assembling]   # paper Table V
   noise_sigmas: [0.1, 0.2, 0.3, 0.4, 0.5]
@@ -92,6 +100,7 @@ bco:                     # Torabi et al. 2018; the NODE-IL paper states no BCO b
     action_frame: absolute
     hidden_state_parts: []
     input_noise: 0.0
+    switch_oversample: 1
     optim: {optimizer: adam, lr: 0.0003, lr_schedule: constant, lr_decay_every: 1000, lr_decay_factor: 0.1,
             weight_decay: 0.0, batch_size: 1024, iterations: 10000, grad_clip: 0.0, val_every: 500}
 gail:                    # paper: ManiSkill2's GAIL with SAC; its budget is not stated (1M steps per split: ours)

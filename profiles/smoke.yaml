@@ -6,7 +6,7 @@ expert:
   check_episodes: 1
   min_success_rate: 0.3
   rl: {algo: sac, total_timesteps: 200, control_mode: pd_ee_delta_pose, max_episode_steps: 20, learning_starts: 50}
-demos: {n_demos: 4, max_attempts: 12, max_episode_steps: 600}
+demos: {n_demos: 4, max_attempts: 12, max_episode_steps: 600, action_noise: 0.0, tail_steps: 8, workers: 1}
 segment: {gripper_settle_tol: 0.0002, distance_threshold: 0.02, min_segment_steps: 2}
 dynamics:
   hidden: 16
@@ -28,11 +28,15 @@ control:
   input_noise: 0.3
   action_weight: 100.0
   gripper_weight: 50.0
+  switch_oversample: 1
+  action_weight_per_task: {}
+  iterations_per_task: {}
+  switch_oversample_per_task: {}
   action_frame: relative
   solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.0003, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
           weight_decay: 0.0001, batch_size: 4, iterations: 6, grad_clip: 1.0, val_every: 3}
-evaluate: {methods: [node_il, bc, gail, bco, gp_il], max_steps_factor: 1.0, video_episodes: 1, workers: 2, max_tcp_step: 0.02, switch_signal: plan_majority, stall_steps: 40}
+evaluate: {methods: [node_il, bc, gail, bco, gp_il], max_steps_factor: 1.0, video_episodes: 1, workers: 2, max_tcp_step: 0.02, switch_signal: plan_majority, switch_patience: 1, stall_steps: 40, episodes_per_split: 0}
 ablate: {tasks: [peg_insertion], noise_sigmas: [0.2], splits: 2, without_dynamics: true}
 sweep: {train_demos: [1], methods: [node_il, bc, gail, bco, gp_il], splits: 1, episodes_per_split: 1}
 bc:
@@ -41,6 +45,7 @@ bc:
   action_frame: relative
   hidden_state_parts: [tcp_velocity]
   input_noise: 0.1
+  switch_oversample: 1
   optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
           weight_decay: 0.0, batch_size: 16, iterations: 20, grad_clip: 1.0, val_every: 10}
 bco:
@@ -62,6 +67,7 @@ bco:
     action_frame: relative
     hidden_state_parts: [tcp_velocity]
     input_noise: 0.1
+    switch_oversample: 1
     optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
             weight_decay: 0.0, batch_size: 16, iterations: 20, grad_clip: 1.0, val_every: 10}
 gail: {algo: ppo, total_timesteps: 32, gen_train_timesteps: 16, batch_size: 16, learning_rate: 0.0003, demo_batch_size: 32,

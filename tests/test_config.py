@@ -108,9 +108,18 @@ def test_per_task_switch_oversample_applies_to_the_named_task_only(base):
     assert p.control.for_task("peg_insertion") is p.control and p.control.switch_oversample == 1
 
 
-def test_missing_keys_take_documented_defaults(base):
-    p = params_from_dict(_mutate(base, "control.first_state_weight", KeyError))
-    assert p.control.first_state_weight == 0.0
+@pytest.mark.parametrize("path", ["control.first_state_weight", "base.seed", "control.optim.iterations", "evaluate"])
+def test_a_missing_key_is_an_error_naming_it(base, path):
+    """A key deleted from params.yaml used to take the schema's default silently (often the paper's
+    value, not the profile's): the run was not what the file said."""
+    with pytest.raises(ParamsError, match=f"missing key '{path}'"):
+        params_from_dict(_mutate(base, path, KeyError))
+
+
+@pytest.mark.parametrize("profile", ["params.yaml", "profiles/default.yaml", "profiles/reproduction.yaml",
+                                     "profiles/paper.yaml", "profiles/smoke.yaml"])
+def test_every_profile_is_a_complete_file(profile):
+    load_params(profile)  # raises on any missing key
 
 
 def test_missing_or_invalid_params_file(tmp_path):
