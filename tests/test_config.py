@@ -116,6 +116,13 @@ def test_a_missing_key_is_an_error_naming_it(base, path):
         params_from_dict(_mutate(base, path, KeyError))
 
 
+def test_val_fraction_that_empties_the_train_split_is_refused():
+    """The reported case: 4 demos, val_fraction 0.8 wrote "train": [] for every split and exited 0."""
+    smoke = yaml.safe_load(open("profiles/smoke.yaml"))
+    with pytest.raises(ParamsError, match=r"base.val_fraction=0.8 holds out 2 of the 2 train demos"):
+        params_from_dict(_mutate(smoke, "base.val_fraction", 0.8))
+
+
 @pytest.mark.parametrize("profile", ["params.yaml", "profiles/default.yaml", "profiles/reproduction.yaml",
                                      "profiles/paper.yaml", "profiles/smoke.yaml"])
 def test_every_profile_is_a_complete_file(profile):

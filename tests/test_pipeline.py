@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-IGNORE = shutil.ignore_patterns(".venv", "artifacts", "metrics", "mlflow.db", ".git", "cache", "tmp", "reports",
+IGNORE = shutil.ignore_patterns(".venv", ".reproduction", "artifacts", "metrics", "mlflow.db", ".git", "cache", "tmp", "reports",
                                 "__pycache__", "*.egg-info", ".pytest_cache", ".mypy_cache", ".ruff_cache", "dvc.lock")
 
 
@@ -112,6 +112,28 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
     finally:
         (root / "params.yaml").write_text(params)
         _run("dvc repro", root, env)  # back to the original params (restored from DVC's run cache)
+
+
+def test_forced_expert_rerun_leaves_everything_downstream_cached(repo):
+    """The expert stage's tracked output holds no timings: rerunning it changes nothing downstream."""
+    root, env, _ = repo
+    _run("dvc repro -f -s expert@peg_insertion", root, env)
+    status = _run("dvc status", root, env)
+    assert "demos@peg_insertion" not in status, status
+
+
+def test_a_broken_checkpoint_fails_evaluate_before_any_episode(repo):
+    root, env, _ = repo
+    ck = root / "artifacts/peg_insertion/control/control_node.pt"
+    good = ck.read_bytes()
+    ck.write_bytes(b"\0" * len(good))
+    try:
+        r = subprocess.run([sys.executable, "-m", "stages.evaluate", "--task", "peg_insertion"], cwd=root, env=env,
+                           capture_output=True, text=True)
+    finally:
+        ck.write_bytes(good)
+    assert r.returncode != 0 and "control_node.pt" in r.stderr
+    assert "node_il split" not in r.stderr and "bc split" not in r.stderr  # no progress bar of any episode started
 
 
 def test_rerun_of_evaluate_gives_identical_metrics(repo):
