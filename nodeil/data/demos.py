@@ -35,6 +35,15 @@ class Demo:
     actions: np.ndarray  # (T, 8)
 
 
+def gripper_switches(actions: np.ndarray) -> np.ndarray:
+    """(T,) bool: step t's gripper command has the other sign than step t-1's (never at t = 0).
+
+    The one-step "open" / "close" events that regression averages away; BC and the Control-NODE
+    windows oversample exactly these steps (``switch_oversample``)."""
+    sign = np.sign(np.asarray(actions)[:, -1])
+    return np.diff(sign, prepend=sign[:1]) != 0
+
+
 def save_demos(out_dir: Path, task: Task, episodes: list[Episode], env_id: str, max_episode_steps: int,
                expert_source: str) -> None:
     """Write ``out_dir/trajectory.{h5,json}`` atomically (the whole directory is renamed in)."""

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from nodeil.data.demos import Demo
+from nodeil.data.demos import Demo, gripper_switches
 
 
 @dataclass
@@ -54,15 +54,14 @@ def member_windows(demos: list[Demo], bounds: list[list[tuple[int, int]]], demo_
         d = demos[i]
         T = len(d.actions)
         start, end = bounds[i][skill]
-        psi_sign = np.sign(d.actions[:, -1])
+        switch = gripper_switches(d.actions)
         for t in range(start, end):
             idx = np.arange(t, t + horizon + 1)
             valid = idx[1:] <= T
-            switch = t > 0 and psi_sign[t] != psi_sign[t - 1]
-            for _ in range(switch_oversample if switch else 1):
-                xs.append(d.states[np.minimum(idx, T)])
-                us.append(d.actions[np.minimum(idx[:-1], T - 1)])
-                ms.append(valid.astype(np.float32) if pad == "mask" else np.ones(horizon, np.float32))
+            reps = switch_oversample if switch[t] else 1
+            xs += [d.states[np.minimum(idx, T)]] * reps
+            us += [d.actions[np.minimum(idx[:-1], T - 1)]] * reps
+            ms += [valid.astype(np.float32) if pad == "mask" else np.ones(horizon, np.float32)] * reps
     if not xs:
         raise ValueError(f"skill {skill}: no training windows (empty segments in demos {demo_ids})")
     return np.stack(xs), np.stack(us), np.stack(ms)

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from nodeil.config import BCConfig
-from nodeil.data.demos import Demo
+from nodeil.data.demos import Demo, gripper_switches
 from nodeil.data.features import STD_FLOOR, action_offset
 from nodeil.methods.regress import (
     EnsembleRegressor,
@@ -88,7 +88,7 @@ def member_data(task: Task, demos: list[Demo], bounds, indices: list[int], dims:
         x = d.states[:-1]
         inp, tgt = policy_inputs(task, x, step_skills(bounds[i], len(u)), dims), to_target(task, x, u, relative)
         if switch_oversample > 1:
-            switch = np.flatnonzero(np.diff(np.sign(u[:, -1]), prepend=np.sign(u[0, -1])) != 0)
+            switch = np.flatnonzero(gripper_switches(u))
             extra = np.repeat(switch, switch_oversample - 1)
             inp, tgt = np.concatenate([inp, inp[extra]]), np.concatenate([tgt, tgt[extra]])
         xs.append(inp)
