@@ -120,6 +120,7 @@ stages:
       cmd: python -m stages.baseline --task ${item} --method bc
       deps:
       - stages/baseline.py
+      - nodeil/methods/__init__.py  # the method registry (fit_method)
       - nodeil/tasks
       - nodeil/methods/bc.py
       - nodeil/methods/regress.py
@@ -141,6 +142,7 @@ stages:
       cmd: python -m stages.baseline --task ${item} --method bco
       deps:
       - stages/baseline.py
+      - nodeil/methods/__init__.py  # the method registry (fit_method)
       - nodeil/methods/bco.py
       - nodeil/methods/bc.py
       - nodeil/methods/regress.py
@@ -166,6 +168,7 @@ stages:
       cmd: python -m stages.baseline --task ${item} --method gail
       deps:
       - stages/baseline.py
+      - nodeil/methods/__init__.py  # the method registry (fit_method)
       - nodeil/methods/gail.py
       - nodeil/methods/bc.py
       - nodeil/methods/regress.py
@@ -284,6 +287,42 @@ stages:
       metrics:
       - metrics/${item}/skill_eval.json:
           cache: false
+  curves:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.curves --task ${item}
+      deps:
+      - stages/curves.py
+      - nodeil/curves.py
+      - nodeil/evaluate
+      - nodeil/methods
+      - nodeil/models
+      - nodeil/train
+      - nodeil/data
+      - nodeil/tasks
+      - nodeil/envs
+      - nodeil/experts  # the feedback expert picks the validation seeds it solves
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      params:
+      - base.seed
+      - demos.max_episode_steps
+      - demos.tail_steps
+      - segment
+      - evaluate
+      - curves
+      - control
+      - bc
+      - bco
+      - gail
+      - gp_il
+      outs:
+      - artifacts/${item}/curves
+      - metrics/${item}/curves.csv:
+          cache: false
+      metrics:
+      - metrics/${item}/curves.json:
+          cache: false
   sweep:
     foreach: ${base.tasks}
     do:
@@ -323,6 +362,7 @@ stages:
     deps:
     - stages/report.py
     - nodeil/report
+    - nodeil/methods/__init__.py  # the methods' labels
     - metrics
     params:
     - base

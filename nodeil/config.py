@@ -2,7 +2,9 @@
 
 Every section is a frozen dataclass. ``load_params`` rejects unknown keys, wrong types and
 out-of-range values *before any work starts*, naming the dotted key, the bad value and what is
-allowed. Field docstrings live in ``metadata["help"]`` so the schema documents itself
+allowed; ``nodeil.registries.check_names`` then checks the task and method names against the
+registries (every stage runs both in ``nodeil.stage.begin``). This module imports nothing else
+of nodeil: every other module may import it. Field docstrings live in ``metadata["help"]`` so the schema documents itself
 (``python -m nodeil.config`` prints it).
 """
 
@@ -189,6 +191,18 @@ class SweepConfig:
 
 
 @dataclass(frozen=True)
+class CurvesConfig:
+    """The baselines' learning curves (nodeil.curves): success on validation episodes that no split
+    tests on, against each method's budget scaled by ``factors``."""
+
+    methods: list[str] = _f(["bc", "bco", "gail", "gp_il"], "methods whose budget curve is measured (those with a budget in nodeil.curves.BUDGET_KEYS)")
+    factors: list[float] = _f([0.5, 1.0, 2.0], "budgets as multiples of each method's profile budget; must hold 1.0 (the profile's own) and one above it, which tells whether the curve flattened there")
+    split: int = _f(0, "the split whose train demos every point fits on (its test demos are never used)", lo=0)
+    episodes: int = _f(6, "validation episodes per point: fresh seeds, kept where the task's feedback expert succeeds", lo=1)
+    rise_tolerance: float = _f(0.1, "a profile budget is budget-limited when a larger budget gains more success than this on the validation episodes", lo=0)
+
+
+@dataclass(frozen=True)
 class GPILConfig:
     """GP-IL: NODE-IL's Control-NODE trained through a Gaussian-process dynamics model (the paper
     states no GP details: kernel, subsample and budgets here are ours)."""
@@ -262,6 +276,7 @@ class Params:
     gail: GAILConfig = field(default_factory=GAILConfig)
     gp_il: GPILConfig = field(default_factory=GPILConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
+    curves: CurvesConfig = field(default_factory=CurvesConfig)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -363,20 +378,9 @@ def _build(cls: type, data: dict, path: str) -> Any:
 
 
 def _validate_semantics(p: Params) -> None:
-    from nodeil.methods import method_names
-    from nodeil.tasks import task_names
-
-    if not p.base.tasks:
-        raise ParamsError("base.tasks: the task list is empty; allowed tasks: " + ", ".join(task_names()))
-    for i, t in enumerate(p.base.tasks):
-        if t not in task_names():
-            raise ParamsError(f"base.tasks[{i}]: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
-    for key, methods in (("evaluate.methods", p.evaluate.methods), ("sweep.methods", p.sweep.methods)):
-        if not methods:
-            raise ParamsError(f"{key}: the method list is empty; allowed: " + ", ".join(method_names()))
-        for i, m in enumerate(methods):
-            if m not in method_names():
-                raise ParamsError(f"{key}[{i}]: unknown method {m!r}; allowed: {', '.join(method_names())}")
+    """Cross-key checks that need no registry. Names (tasks, methods) are checked against the
+    registries by ``nodeil.registries.check_names``, which every stage runs at its start: the
+    registries import this module's sections, so importing them here would be an import circle."""
     for i, n in enumerate(p.sweep.train_demos):
         if n < 1:
             raise ParamsError(f"sweep.train_demos[{i}]: {n!r} is out of range; allowed: [1, inf)")
@@ -392,17 +396,20 @@ def _validate_semantics(p: Params) -> None:
         raise ParamsError(f"base.val_fraction={p.base.val_fraction} holds out {n_val} of the {n_train} train demos "
                           f"(demos.n_demos={p.demos.n_demos} x base.train_fraction={p.base.train_fraction}), leaving none "
                           f"to fit on; lower base.val_fraction or raise demos.n_demos")
-    for i, t in enumerate(p.ablate.tasks):
-        if t not in p.base.tasks:
-            raise ParamsError(f"ablate.tasks[{i}]: {t!r} is not in base.tasks; allowed: {', '.join(p.base.tasks)}")
     for key, per_task, low in (("action_weight_per_task", p.control.action_weight_per_task, 0),
                                ("iterations_per_task", p.control.iterations_per_task, 1),
                                ("switch_oversample_per_task", p.control.switch_oversample_per_task, 1)):
         for t, v in per_task.items():
-            if t not in task_names():
-                raise ParamsError(f"control.{key}: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
             if v < low:
                 raise ParamsError(f"control.{key}.{t}: {v!r} is out of range; allowed: [{low}, inf)")
+    for i, f in enumerate(p.curves.factors):
+        if f <= 0:
+            raise ParamsError(f"curves.factors[{i}]: {f!r} is out of range; allowed: (0, inf)")
+    if not any(math.isclose(f, 1.0) for f in p.curves.factors) or not any(f > 1.0 for f in p.curves.factors):
+        raise ParamsError(f"curves.factors: {p.curves.factors} must hold 1.0 (the profile's own budget) and a factor "
+                          f"above 1 (without one nothing tells whether the curve flattened), e.g. [0.5, 1.0, 2.0]")
+    if p.curves.split >= p.base.n_splits:
+        raise ParamsError(f"curves.split: {p.curves.split} is not a split; allowed: [0, {p.base.n_splits - 1}]")
     for key, n in (("ablate.splits", p.ablate.splits), ("sweep.splits", p.sweep.splits)):
         if n > p.base.n_splits:
             raise ParamsError(f"{key}: {n} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")

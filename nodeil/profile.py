@@ -4,12 +4,12 @@ import shutil
 import sys
 from pathlib import Path
 
-from nodeil.config import load_params
+from nodeil.registries import load_checked
 
 profiles = sorted(p.stem for p in Path("profiles").glob("*.yaml"))
 if len(sys.argv) != 2 or sys.argv[1] not in profiles:
     raise SystemExit(f"usage: python -m nodeil.profile NAME; NAME one of: {', '.join(profiles)}")
 src = Path("profiles") / f"{sys.argv[1]}.yaml"
-load_params(src)  # validate before touching params.yaml
+load_checked(src)  # validate before touching params.yaml
 shutil.copyfile(src, "params.yaml")
 print(f"params.yaml <- {src}")

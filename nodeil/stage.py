@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from nodeil.config import Params, ParamsError, flatten, load_params, params_hash, to_dict
+from nodeil.config import Params, ParamsError, flatten, params_hash, to_dict
 
 
 @dataclass
@@ -84,7 +84,9 @@ def begin(stage: str, argv: list[str] | None = None) -> StageContext:
     ap.add_argument("--params", default="params.yaml")
     args = ap.parse_args(argv)
     try:
-        p = load_params(args.params)
+        from nodeil.registries import load_checked
+
+        p = load_checked(args.params)
     except ParamsError as e:
         print(f"params error: {e}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -30,8 +30,8 @@ def train_and_evaluate(method: str, task_name: str, demos: list, bounds: list, s
     """One sweep point of one method, as one job: retrain on ``splits``, then evaluate every split in
     this process (EpisodeRecords per split). The sweep runs these jobs side by side, one per worker."""
     from nodeil.evaluate.run import evaluate_splits
-    from nodeil.methods.training import train_method
+    from nodeil.methods import fit_method
     from nodeil.tasks import get_task
 
-    artifacts = train_method(method, get_task(task_name), demos, bounds, splits, p, seed, out)
+    artifacts = fit_method(method, get_task(task_name), demos, bounds, splits, p, seed, out).artifacts
     return evaluate_splits(task_name, method, artifacts, test_seeds, opts, workers=1, seed=eval_seed)

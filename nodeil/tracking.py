@@ -3,6 +3,11 @@
 Default store: SQLite at an *absolute* path inside the repo (``<repo>/mlflow.db``) so that
 ``dvc exp run --queue`` runs, which execute in temporary copies of the repo, land in the same
 store as workspace runs. ``MLFLOW_TRACKING_URI`` overrides it.
+
+Stage runs are nested under one parent run per pipeline run, so MLflow's UI groups what one
+``dvc repro`` or one experiment produced: ``scripts/run.sh`` opens a parent (``python -m
+nodeil.tracking open-parent``) and exports its id as ``NODEIL_PARENT_RUN``; a ``dvc exp run``
+experiment (``DVC_EXP_NAME``) gets a parent named after it, made by its first stage.
 """
 
 from __future__ import annotations
@@ -58,6 +63,42 @@ def _git() -> tuple[str, bool]:
 
 class TrackingError(RuntimeError):
     pass
+
+
+EXPERIMENT = "nodeil"
+
+
+def _experiment_id(client: Any) -> str:
+    exp = client.get_experiment_by_name(EXPERIMENT)
+    return exp.experiment_id if exp else client.create_experiment(EXPERIMENT)
+
+
+def _source_tags(stage: str) -> dict[str, str]:
+    """The tags MLflow's UI reads for a run's source and commit (beside our own git_commit)."""
+    sha, _ = _git()
+    tags = {"mlflow.source.type": "LOCAL", "mlflow.source.name": f"stages/{stage}.py"}
+    if sha != "unknown":
+        tags["mlflow.source.git.commit"] = sha
+    return tags
+
+
+def open_parent(client: Any, name: str, tags: dict[str, str] | None = None) -> str:
+    """Create a parent run (RUNNING until ``close_parent``) and return its id."""
+    run = client.create_run(_experiment_id(client), run_name=name,
+                            tags={"nodeil_parent": name, **_source_tags("pipeline"), **(tags or {})})
+    return run.info.run_id
+
+
+def _parent_id(client: Any) -> str | None:
+    """The parent run of this stage's run: NODEIL_PARENT_RUN, or the experiment's (made on first use)."""
+    if os.environ.get("NODEIL_PARENT_RUN"):
+        return os.environ["NODEIL_PARENT_RUN"]
+    exp_name = os.environ.get("DVC_EXP_NAME")
+    if not exp_name:
+        return None
+    name = f"dvc exp {exp_name}"
+    found = client.search_runs([_experiment_id(client)], f"tags.nodeil_parent = '{name}'", max_results=1)
+    return found[0].info.run_id if found else open_parent(client, name, {"dvc_exp_name": exp_name})
 
 
 class Run:
@@ -129,20 +170,23 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
         _check_reachable(uri)
     mlflow.set_tracking_uri(uri)
     client = MlflowClient(uri)
-    name = f"{task}__{stage}" + (f"__{method}__split{split}" if method is not None else "")
+    name = (f"{task}__{stage}" + (f"__{method}" if method is not None else "")
+            + (f"__split{split}" if split is not None else ""))
     sha, dirty = _git()
     tags = {"dvc_stage": os.environ.get("DVC_STAGE", stage), "task": task, "stage": stage,
             "git_commit": sha, "git_dirty": str(dirty), "params_hash": params_hash,
             "dvc_exp_name": os.environ.get("DVC_EXP_NAME", ""), "profile": str(params.get("base.profile", ""))}
     if method is not None:
-        tags.update(method=method, split=str(split))
+        tags["method"] = method
+    if split is not None:
+        tags["split"] = str(split)
+    tags.update(_source_tags(stage))
     tags.update(extra_tags or {})
-    exp_name = "nodeil"
     for attempt in range(8):  # SQLite under concurrent queue workers: retry on "database is locked"
         try:
-            exp = client.get_experiment_by_name(exp_name)
-            exp_id = exp.experiment_id if exp else client.create_experiment(exp_name)
-            run = client.create_run(exp_id, tags=tags, run_name=name)
+            parent = _parent_id(client)
+            run = client.create_run(_experiment_id(client), run_name=name,
+                                    tags={**tags, **({"mlflow.parentRunId": parent} if parent else {})})
             break
         except Exception as e:  # noqa: BLE001
             if "locked" in str(e) and attempt < 7:
@@ -162,3 +206,22 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
         raise
     finally:
         client.set_terminated(r.run_id, status=status)
+
+
+def _cli(argv: list[str]) -> None:
+    """``open-parent NAME`` prints a new parent run's id; ``close-parent RUN_ID EXIT_STATUS`` ends it."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri())
+    if len(argv) == 2 and argv[0] == "open-parent":
+        print(open_parent(client, argv[1]))
+    elif len(argv) == 3 and argv[0] == "close-parent":
+        client.set_terminated(argv[1], status="FINISHED" if argv[2] == "0" else "FAILED")
+    else:
+        raise SystemExit("usage: python -m nodeil.tracking open-parent NAME | close-parent RUN_ID EXIT_STATUS")
+
+
+if __name__ == "__main__":
+    import sys
+
+    _cli(sys.argv[1:])

@@ -126,3 +126,9 @@ gp_il:                   # GP-IL: Control-NODE through a GP dynamics model (pape
   table4_horizon: 10     # = control.horizon
   table4_windows: 0      # all held-out windows
   timing_iterations: 20
+curves:                  # baselines' learning curves (ours; the paper reports none)
+  methods: [bc, bco, gail, gp_il]
+  factors: [0.25, 0.5, 1.0, 2.0]
+  split: 0
+  episodes: 30
+  rise_tolerance: 0.05

@@ -129,3 +129,9 @@ gp_il:                   # GP-IL: Control-NODE through a GP dynamics model (pape
   table4_horizon: 8      # open-loop window of Table IV's E_T / E_R (= control.horizon)
   table4_windows: 256    # held-out windows per (split, skill)
   timing_iterations: 10  # Dynamic-NODE iterations timed beside the GP fit
+curves:                  # baselines' learning curves (issue 12; the paper reports none): success vs budget
+  methods: [bc, bco, gail, gp_il]
+  factors: [0.25, 0.5, 1.0, 2.0, 4.0]   # x each method's budget above
+  split: 0
+  episodes: 10           # validation episodes per point (fresh seeds the expert solves; never a test seed)
+  rise_tolerance: 0.1    # budget-limited: a larger budget gains more than this

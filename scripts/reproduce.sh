@@ -41,7 +41,7 @@ with open("params.yaml", "w") as f:
     f.write("# written by scripts/reproduce.sh from profiles/reproduction.yaml\n")
     yaml.safe_dump(params, f, sort_keys=False)
 EOF
-    python -c "from nodeil.config import load_params; load_params('params.yaml')"
+    python -c "from nodeil.registries import load_checked; load_checked('params.yaml')"
     start=$(date +%s)
     dvc repro
     end=$(date +%s)

@@ -5,4 +5,10 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export PATH="$PWD/.venv/bin:$PATH" MLFLOW_DISABLE_TELEMETRY=true
 [ -d .git ] || git init -q
-dvc repro "$@"
+# one MLflow parent run groups this repro's stage runs (nodeil.tracking)
+NODEIL_PARENT_RUN=$(python -m nodeil.tracking open-parent "dvc repro $(date -u +%Y-%m-%dT%H:%MZ)")
+export NODEIL_PARENT_RUN
+rc=0
+dvc repro "$@" || rc=$?
+python -m nodeil.tracking close-parent "$NODEIL_PARENT_RUN" "$rc"
+exit "$rc"

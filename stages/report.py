@@ -5,15 +5,19 @@ from pathlib import Path
 import pandas as pd
 
 from nodeil.io import atomic_path
-from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise
+from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise, fig_curves
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
+    CURVES_NOTE,
     FAILURE_NOTE,
+    METHOD_LABELS,
     PM,
     SKILL_NOTE,
     TASK_LABELS,
     _write,
     ablation_rows,
+    budget_note,
+    curve_rows,
     failure_rows,
     load_metrics,
     paper_tables,
@@ -37,12 +41,16 @@ def main() -> None:
     tasks = p.base.tasks
     hp = [t for t in tasks if get_task(t).high_precision]
     md = []
-    md.append(_write(table_rows(metrics, "success_rate", "table2_success", tasks, 2), out, "table2_success",
-                     "Table II — success rate", PM))
+    md.append(_write(table_rows(metrics, "success_rate", "table2_success", tasks, 2, mark_budget=True), out,
+                     "table2_success", "Table II — success rate", PM + ". " + budget_note(metrics, tasks)))
     notes = ranking_notes(metrics, tasks)
     md.append("Where our success ranking differs from the paper's:\n\n" + ("\n".join(f"- {n}" for n in notes) or "- nowhere")
               + "\n")
     md.append(_write(failure_rows(metrics, tasks), out, "failures", "How the test episodes ended", FAILURE_NOTE))
+    curves = curve_rows(metrics, tasks)
+    if len(curves):
+        md.append(_write(curves, out, "curves", "Baselines' learning curves (stage curves)", CURVES_NOTE
+                         + " ![curves](fig_curves.png)"))
     skills = skill_rows(metrics, tasks)
     if len(skills):
         md.append(_write(skills, out, "skills", "Skill-only success", SKILL_NOTE))
@@ -57,11 +65,13 @@ def main() -> None:
     md.append(_write(ablation_rows(metrics, [t for t in hp if "ablate" in metrics.get(t, {})]), out, "table5_ablation", "Table V — ablation", PM))
     timing = timing_rows(metrics, tasks)
     md.append(_write(timing, out, "stage_times", "Per-stage wall time (s) of the last run of each stage", ""))
-    episodes = {t: pd.read_csv(Path("metrics") / t / "evaluate_episodes.csv") for t in tasks}
+    episodes = {t: pd.read_csv(Path("metrics") / t / "evaluate_episodes.csv") for t in hp}  # Fig. 4: as the paper's
     fig3_grid({t: (Path("metrics") / t / "snapshot_initial.png", Path("metrics") / t / "snapshot_final.png") for t in tasks},
               TASK_LABELS, out / "fig3_tasks.png")
-    fig5_data_efficiency(metrics, tasks, TASK_LABELS, out / "fig5_data_efficiency.png")
-    fig4_errors(episodes, out / "fig4_errors.png")
+    fig5_data_efficiency(metrics, tasks, TASK_LABELS, out / "fig5_data_efficiency.png", METHOD_LABELS,
+                         paper_tables()["table2_success"])
+    fig4_errors(episodes, out / "fig4_errors.png", TASK_LABELS, METHOD_LABELS)
+    fig_curves({t: metrics.get(t, {}).get("curves") for t in tasks}, TASK_LABELS, METHOD_LABELS, out / "fig_curves.png")
     fig6_noise({t: metrics.get(t, {}).get("ablate", {}) for t in hp},
                {t: metrics[t]["evaluate"]["node_il"] for t in hp if "node_il" in metrics.get(t, {}).get("evaluate", {})},
                paper_tables()["table5_ablation"], out / "fig6_noise.png")
@@ -76,12 +86,13 @@ def main() -> None:
               + "\n![Figure 4](fig4_errors.png)\n\n![Figure 5](fig5_data_efficiency.png)\n\n"
               + f"Figure 5: points below the full train set retrain on {p.sweep.splits} split(s) and evaluate "
               + f"{p.sweep.episodes_per_split or 'all'} test episode(s) per split; each curve's rightmost point is the "
-              + "evaluate stage (every split, every test episode).\n\n![Figure 6](fig6_noise.png)\n")
+              + "evaluate stage (every split, every test episode).\n\n![Figure 6](fig6_noise.png)\n\n"
+              + "![Baselines' learning curves](fig_curves.png)\n")
     with atomic_path(out / "README.md") as tmp:
         tmp.write_text(readme)
     with start_run("all", "report", ctx.flat, ctx.hash) as run:
         for f in ("README.md", "table2_success.csv", "fig3_tasks.png", "fig4_errors.png", "fig5_data_efficiency.png",
-                  "fig6_noise.png"):
+                  "fig6_noise.png", "fig_curves.png"):
             run.log_artifact(out / f)
     ctx.done([out])
 

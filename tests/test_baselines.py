@@ -49,9 +49,6 @@ class ToyTask(Task):
     def metrics(self, env):
         raise NotImplementedError("toy task has no simulator")
 
-    def run_planner(self, env, seed):
-        raise NotImplementedError("toy task has no simulator")
-
 
 TOY = ToyTask()
 # TCP step = K @ (obj - tcp) + a per-skill bias; K's eigenvalues lie in (0, 1): the TCP converges
@@ -289,3 +286,42 @@ def test_real_task_train_evaluate_round_trip(peg, peg_data, tmp_path):
         assert u.shape == (8,) and np.isfinite(u).all() and abs(np.linalg.norm(u[3:7]) - 1) < 1e-6
         (rec,) = evaluate_policy(peg, policy, [TEST_SEED], opts)
         assert 1 <= rec.length <= 12 and np.isfinite(rec.translation_error_m), (method, rec)
+
+
+def test_gail_with_sac_runs_a_tiny_budget_end_to_end(peg, peg_data, tmp_path):
+    """The paper's GAIL generator (SAC, gail.algo: sac): fit -> checkpoint -> registry -> one episode."""
+    from nodeil.evaluate.rollout import RolloutOptions, evaluate_policy
+    from nodeil.methods.gail import fit_gail
+
+    demos, bounds, splits = peg_data
+    _, m = fit_gail(peg, demos, bounds, splits, dataclasses.replace(TINY_GAIL, algo="sac"), 0,
+                    tmp_path / "gail" / "gail.pt", 2e-4, 0.02)
+    assert m["env_steps_per_split"] == 32 and m["final_disc_loss"] == m["final_disc_loss"]  # not NaN
+    policy = load_policy("gail", {"gail": tmp_path / "gail"}, peg, 0)
+    (rec,) = evaluate_policy(peg, policy, [TEST_SEED], RolloutOptions(max_steps=8, settle_tol=2e-4, threshold=0.02))
+    assert 1 <= rec.length <= 8 and rec.success in (0.0, 1.0)
+
+
+@pytest.mark.parametrize("method", __import__("nodeil.methods", fromlist=["method_names"]).method_names())
+def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_path):
+    """The registry's contract, for every method it holds (a new one is tested the moment it
+    registers): fit on 2 Peg Insertion demos with the smoke budgets, load split 0 as a Policy, act."""
+    from nodeil.config import load_params
+    from nodeil.curves import OBJECTIVES
+    from nodeil.methods import Policy, fit_method, get_method
+
+    demos, bounds, splits = peg_data
+    p = load_params("profiles/smoke.yaml")
+    fit = fit_method(method, peg, demos, bounds, splits, p, 0, tmp_path / method)
+    assert fit.artifacts and all(Path(v).exists() for v in fit.artifacts.values())
+    assert fit.history.iteration and np.isfinite(fit.history.train_loss).all()
+    assert np.isfinite(fit.metrics["train_seconds"])
+    if method in OBJECTIVES:  # the learning curves' training objective is among the fit's metrics
+        assert np.isfinite(fit.metrics[OBJECTIVES[method]])
+    policy = get_method(method).load(fit.artifacts, peg, 0)
+    assert isinstance(policy, Policy)  # act, plan and state_std (a runtime-checkable Protocol)
+    x = demos[0].states[0]
+    u, plan = policy.act(x, 0), policy.plan(x, 0)
+    assert u.shape == (8,) and np.isfinite(u).all() and abs(np.linalg.norm(u[3:7]) - 1) < 1e-5
+    assert plan.ndim == 2 and plan.shape[1] == 8 and np.allclose(plan[0], u, atol=1e-4)
+    assert policy.state_std(0).shape == (peg.state_dim,)

@@ -6,6 +6,7 @@ import pytest
 import yaml
 
 from nodeil.config import ParamsError, load_params, params_from_dict
+from nodeil.registries import check_names
 
 
 @pytest.fixture
@@ -15,7 +16,7 @@ def base():
 
 @pytest.mark.parametrize("profile", ["params.yaml", "profiles/default.yaml", "profiles/paper.yaml"])
 def test_profiles_load(profile):
-    p = load_params(profile)
+    p = check_names(load_params(profile))
     assert p.base.tasks
 
 
@@ -81,10 +82,17 @@ def _mutate(d, path, value):
     ("ablate.noise_sigmas", [0.1, float("inf")], "ablate.noise_sigmas[1]: expected a finite number"),
     ("base.val_fraction", 0.995, "base.val_fraction=0.995 holds out 70 of the 70 train demos"),
     ("base.seed", 2**32, "base.seed: 4294967296 is out of range; allowed: [0, 2147483647]"),
+    ("curves.methods", ["bc", "node_il"], "curves.methods[1]: 'node_il' has no learning-curve budget; allowed: bc, bco, gail, gp_il"),
+    ("curves.methods", [], "curves.methods: the method list is empty; allowed: bc, bco, gail, gp_il"),
+    ("curves.factors", [0.5, 2.0], "curves.factors: [0.5, 2.0] must hold 1.0 (the profile's own budget)"),
+    ("curves.factors", [0.5, 1.0], "curves.factors: [0.5, 1.0] must hold 1.0 (the profile's own budget) and a factor above 1"),
+    ("curves.factors", [-1.0, 1.0, 2.0], "curves.factors[0]: -1.0 is out of range; allowed: (0, inf)"),
+    ("curves.split", 3, "curves.split: 3 is not a split; allowed: [0, 2]"),
+    ("curves.episodes", 0, "curves.episodes: 0 is out of range; allowed: [1, inf]"),
 ])
 def test_bad_params_name_the_key_and_the_allowed_values(base, path, value, message):
     with pytest.raises(ParamsError) as e:
-        params_from_dict(_mutate(base, path, value))
+        check_names(params_from_dict(_mutate(base, path, value)))  # schema, then names (as nodeil.stage.begin)
     assert message in str(e.value)
 
 

@@ -40,7 +40,7 @@ def repo(tmp_path_factory):
 def test_every_stage_wrote_its_outputs(repo):
     root, _, out = repo
     for stage in ("expert", "demos", "segment", "dynamics", "control", "bc", "bco", "gail", "gp_il", "evaluate", "ablate",
-                  "skill_eval", "sweep"):
+                  "skill_eval", "curves", "sweep"):
         assert f"[{stage}:peg_insertion] wrote" in out
         assert (root / "metrics" / "peg_insertion" / f"{stage}.json").exists()
     assert (root / "artifacts/peg_insertion/demos/trajectory.h5").exists()
@@ -62,7 +62,17 @@ def test_every_stage_wrote_its_outputs(repo):
     assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il"}
     assert sw["points"]["node_il"]["1"]["n_train"] == 1
     assert sw["points"]["node_il"]["1"]["n_splits"] == 1 and sw["points"]["node_il"]["1"]["episodes_per_split"] == 1
-    for f in ("README.md", "table3_translation_error.csv", "table5_ablation.csv", "fig3_tasks.png", "fig4_errors.png",
+    # the baselines' learning curves: every method, every factor, with its budget (the x-axis)
+    cv = json.loads((root / "metrics/peg_insertion/curves.json").read_text())
+    assert set(cv["methods"]) == {"bc", "bco", "gail", "gp_il"} and cv["episodes"] == 1
+    assert [q["budget"] for q in cv["methods"]["bc"]["points"]] == [20, 40]  # smoke: bc 20 iterations x [1, 2]
+    assert all(isinstance(r["budget_limited"], bool) for r in cv["methods"].values())
+    import pandas as pd
+
+    rows = pd.read_csv(root / "metrics/peg_insertion/curves.csv")
+    assert len(rows) == 8 and {"method", "factor", "budget", "success_rate", "objective"} <= set(rows.columns)
+    assert "budget-limited" in t2
+    for f in ("README.md", "table3_translation_error.csv", "fig_curves.png", "table5_ablation.csv", "fig3_tasks.png", "fig4_errors.png",
               "fig5_data_efficiency.png", "fig6_noise.png", "stage_times.md", "table4_dynamics.md", "failures.md", "skills.md"):
         assert (root / "reports" / f).exists(), f
     assert "profile `smoke`" in (root / "reports/README.md").read_text()
@@ -88,9 +98,12 @@ def test_mlflow_has_a_run_per_stage_and_finds_evaluate_runs_by_tag(repo):
     assert [r.info.run_name for r in split0] == ["peg_insertion__evaluate__node_il__split0"]
     r = split0[0]
     assert {"git_commit", "git_dirty", "params_hash", "dvc_stage"} <= set(r.data.tags)
+    assert r.data.tags["mlflow.source.git.commit"] == r.data.tags["git_commit"]  # where MLflow's UI shows it
     assert "success_rate" in r.data.metrics and "evaluate.workers" in r.data.params
     dyn = next(x for x in runs if x.info.run_name == "peg_insertion__dynamics")
     assert len(client.get_metric_history(dyn.info.run_id, "dynamics_val_loss")) >= 2  # a curve, not a point
+    cv = next(x for x in runs if x.info.run_name == "peg_insertion__curves__bc")
+    assert [m.step for m in client.get_metric_history(cv.info.run_id, "val_success_rate")] == [20, 40]
     assert "loss.png" in [a.path for a in client.list_artifacts(dyn.info.run_id)]
 
 
@@ -108,10 +121,25 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
         # every stage that reads the control section (GP-IL trains its Control-NODE with it, the sweep
         # retrains NODE-IL) or the control checkpoint, and nothing upstream or beside it (dynamics, bc, ...)
         assert ran == {"control@peg_insertion", "gp_il@peg_insertion", "evaluate@peg_insertion", "ablate@peg_insertion",
-                       "skill_eval@peg_insertion", "sweep@peg_insertion", "report"}, out
+                       "skill_eval@peg_insertion", "curves@peg_insertion", "sweep@peg_insertion", "report"}, out
     finally:
         (root / "params.yaml").write_text(params)
         _run("dvc repro", root, env)  # back to the original params (restored from DVC's run cache)
+
+
+def test_adding_a_task_reruns_only_that_tasks_stages(repo):
+    """base.tasks += one task: dvc status lists that task's stages (and the report, which covers
+    every task) and no stage of the task already there."""
+    root, env, _ = repo
+    params = (root / "params.yaml").read_text()
+    assert "tasks: [peg_insertion]" in params
+    (root / "params.yaml").write_text(params.replace("tasks: [peg_insertion]", "tasks: [peg_insertion, excavating]", 1))
+    try:
+        status = _run("dvc status", root, env)
+    finally:
+        (root / "params.yaml").write_text(params)
+    assert "@peg_insertion" not in status, status
+    assert "expert@excavating" in status and "evaluate@excavating" in status, status
 
 
 def test_forced_expert_rerun_leaves_everything_downstream_cached(repo):
@@ -171,6 +199,11 @@ def test_queued_experiments_land_in_the_repo_store_tagged(repo):
     runs = client.search_runs([exp.experiment_id], "tags.stage = 'ablate'", max_results=1000)
     tagged = {r.data.tags.get("dvc_exp_name") for r in runs} - {""}
     assert tagged == {"sigma0.05", "sigma0.1", "sigma0.3"}, tagged
+    # each experiment's stage runs are nested under one parent run named after it
+    parents = {r.data.tags.get("mlflow.parentRunId") for r in runs if r.data.tags.get("dvc_exp_name")}
+    assert len(parents) == 3 and None not in parents, parents
+    names = {client.get_run(pid).data.tags.get("nodeil_parent") for pid in parents}
+    assert names == {"dvc exp sigma0.05", "dvc exp sigma0.1", "dvc exp sigma0.3"}, names
 
 
 def test_sigkill_mid_stage_then_repro_completes_with_identical_results(repo):

@@ -66,3 +66,72 @@ def test_every_stage_declares_params_by_key_and_they_resolve():
         assert set(values) == set(keys)
         if "foreach" in body:  # per-task
             assert not {"base", "base.tasks", "base.torch_threads", "base.profile"} & set(keys), (name, keys)
+
+
+def _nodeil_imports() -> dict[str, set[str]]:
+    """Every nodeil module and the nodeil modules it imports anywhere in its body (function-level
+    imports included: a lazy import is still a dependency, and a circle through one is a layering
+    error waiting for the day someone moves it to the top)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    files = {}
+    for f in (root / "nodeil").rglob("*.py"):
+        parts = f.relative_to(root).with_suffix("").parts
+        files[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = f
+
+    def owner(name: str) -> str | None:  # the module (or package) that defines ``name``
+        while name and name not in files:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph = {}
+    for mod, f in files.items():
+        package = mod if f.name == "__init__.py" else mod.rpartition(".")[0]
+        deps = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Import):
+                deps |= {owner(a.name) for a in node.names if a.name.startswith("nodeil")}
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(up + ([node.module] if node.module else []))
+                if base.startswith("nodeil"):
+                    deps |= {owner(f"{base}.{a.name}") if f"{base}.{a.name}" in files else owner(base) for a in node.names}
+        graph[mod] = deps - {mod, None}
+    return graph
+
+
+def test_no_import_circles():
+    """No nodeil module imports (at any depth, lazily or not) a module that imports it back."""
+    graph = _nodeil_imports()
+    assert {"nodeil.config", "nodeil.methods", "nodeil.tasks", "nodeil.tasks.base"} <= set(graph)
+    assert "nodeil.methods.bc" in graph["nodeil.methods"]  # the walk sees function-level imports
+
+    def path(src: str, dst: str) -> list[str] | None:  # a shortest import chain src -> ... -> dst
+        prev, frontier = {src: src}, [src]
+        while frontier:
+            nxt = []
+            for v in frontier:
+                for w in sorted(graph[v]):
+                    if w not in prev:
+                        prev[w] = v
+                        nxt.append(w)
+            frontier = nxt
+            if dst in prev:
+                chain = [dst]
+                while chain[-1] != src:
+                    chain.append(prev[chain[-1]])
+                return chain[::-1]
+        return None
+
+    circles = [" -> ".join([m, *back]) for m in sorted(graph) for dep in sorted(graph[m])
+               if (back := path(dep, m))]
+    assert not circles, "import circles:\n" + "\n".join(circles[:10])
+
+
+def test_config_imports_no_other_nodeil_module():
+    """The schema is the bottom layer: every module may import it, so it imports none of them."""
+    assert _nodeil_imports()["nodeil.config"] == set()

@@ -8,6 +8,7 @@ import torch
 
 from nodeil.data.segment import segment_demo
 from nodeil.envs import beaker_filling as bfe
+from nodeil.experts.planners import run_planner
 from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
 from nodeil.tasks import beaker_filling as bf
 from nodeil.tasks.geometry import normalize_quat, quat_angle_deg
@@ -144,7 +145,7 @@ def test_expert_solves_seeds_replays_and_segments(task, env):
     rec = TcpRecorder(task.make_env(task.planner_control_mode, 200), task)
     try:
         for seed in (1000, 1001):
-            assert task.run_planner(rec, seed), task.metrics(rec)
+            assert run_planner(task, rec, seed), task.metrics(rec)
             actions = np.stack(rec.actions)
             assert len(actions) <= 150
             assert np.all(actions[:, -1] == -1.0)  # the gripper flag never changes

@@ -7,6 +7,7 @@ import sapien
 import torch
 
 from nodeil.data.segment import segment_demo
+from nodeil.experts.planners import run_planner
 from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
 from nodeil.tasks.excavating import (
     DIG_PITCH_DEG,
@@ -112,7 +113,7 @@ def test_expert_replays_lifts_spheres_and_segments_into_every_skill(task, env):
     rec = TcpRecorder(task.make_env(task.planner_control_mode, 200), task)
     try:
         for seed in (1000, 1001):
-            assert task.run_planner(rec, seed)
+            assert run_planner(task, rec, seed)
             assert len(rec.actions) <= 150
             ep = replay_tcp_actions(task, env, seed, np.stack(rec.actions))
             assert ep.success, ep.metrics

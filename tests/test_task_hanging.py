@@ -6,6 +6,7 @@ import torch
 
 from nodeil.data.segment import segment_demo
 from nodeil.envs import hanging as HE
+from nodeil.experts.planners import run_planner
 from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
 from nodeil.tasks import get_task
 from nodeil.tasks import hanging as H
@@ -130,7 +131,7 @@ def test_expert_and_its_tcp_relabel_replay_succeed_and_segment(task, env):
     rec = TcpRecorder(task.make_env(task.planner_control_mode, 150), task)
     try:
         for seed in (1000, 1001):
-            assert task.run_planner(rec, seed)
+            assert run_planner(task, rec, seed)
             actions = np.stack(rec.actions)
             assert len(actions) <= 150
             ep = replay_tcp_actions(task, env, seed, actions)

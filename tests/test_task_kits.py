@@ -7,6 +7,7 @@ import sapien
 
 from nodeil.data.segment import segment_demo
 from nodeil.envs.kits_assembling import complement_rects
+from nodeil.experts.planners import run_planner
 from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
 from nodeil.tasks.kits_assembling import BOARD_HALF, PIECE_RECTS
 
@@ -112,7 +113,7 @@ def test_planner_expert_solves_seeds_replays_and_segments(kits, env):
     rec = TcpRecorder(kits.make_env(kits.planner_control_mode, 300), kits)
     try:
         for seed in (1000, 1001):
-            assert kits.run_planner(rec, seed)
+            assert run_planner(kits, rec, seed)
             actions = np.stack(rec.actions)
             ep = replay_tcp_actions(kits, env, seed, actions)
             assert ep.success, ep.metrics

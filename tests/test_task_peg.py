@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import sapien
 
+from nodeil.experts.planners import run_planner
 from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
 
 
@@ -55,7 +56,7 @@ def test_planner_expert_solves_seeds_and_its_tcp_relabel_replays(peg, env):
     rec = TcpRecorder(peg.make_env("pd_joint_pos", 600), peg)
     try:
         for seed in (1000, 1001):
-            assert peg.run_planner(rec, seed)
+            assert run_planner(peg, rec, seed)
             ep = replay_tcp_actions(peg, env, seed, np.stack(rec.actions))
             assert ep.success, ep.metrics
             assert ep.states.shape == (len(rec.actions) + 1, 31)

@@ -42,13 +42,12 @@ from nodeil.tasks.beaker_filling import (
     PARTICLE_ANGULAR_DAMPING,
     PARTICLE_RADIUS,
     POUR_ANGLE_DEG,
-    PREPOUR_CLEARANCE,
-    PREPOUR_LIP_OFFSET_Y,
     REST_SPEED,
     START_HIGH,
     START_LOW,
     TCP_CARRY,
     _quat_about_x,
+    prepour_lip,
 )
 
 BEAKER_GLB = Path(mani_skill.__file__).parent / "assets" / "deformable_manipulation" / "beaker.glb"
@@ -63,7 +62,7 @@ def prepour_and_pour_tcp(beaker_xy: np.ndarray) -> tuple[sapien.Pose, sapien.Pos
     The pour is a rotation by POUR_ANGLE_DEG about the world x axis through the lip, so the lip
     stays still (PREPOUR_LIP_OFFSET_Y from the beaker axis) while the cup turns over it.
     """
-    lip = np.array([beaker_xy[0], beaker_xy[1] + PREPOUR_LIP_OFFSET_Y, BEAKER_HEIGHT + PREPOUR_CLEARANCE])
+    lip = prepour_lip(beaker_xy)
     cup0 = sapien.Pose(p=lip - LIP_IN_CUP)  # upright cup
     tcp0 = cup0 * CUP_IN_TCP.inv()
     return tcp0, tilt_about_lip(tcp0, lip, np.radians(POUR_ANGLE_DEG)), lip

@@ -30,7 +30,9 @@ def expert_episode(task: Task, source: str, env, seed: int, rl_model=None, max_s
         ep = run_feedback_episode(task, env, seed, max_steps)
         return ep.success, ep.actions
     if source == "planner":
-        ok = task.run_planner(env, seed)
+        from nodeil.experts.planners import run_planner
+
+        ok = run_planner(task, env, seed)
     else:
         from nodeil.experts.rl import run_rl_episode
 

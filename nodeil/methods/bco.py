@@ -173,6 +173,8 @@ def fit_bco(task: Task, demos: list[Demo], bounds, splits, cfg: BCOConfig, seed:
     assert model is not None
     metrics.update(_label_errors(task, demos, splits, labels, prefix="final_"))
     metrics["explore_seconds"] = explore_s
+    # simulator steps per second while exploring (pre- and post-demonstration): the budget's price
+    metrics["env_steps_per_second"] = (cfg.explore_steps + cfg.alpha * cfg.alpha_steps * len(splits)) / explore_s
     metrics["train_seconds"] = time.perf_counter() - t0
     metrics["val_loss_best"] = float(min(hist.val_loss))
     save_checkpoint(out, "bco_policy", {**policy_payload(task, model, cfg.policy, demos, splits), "alpha": cfg.alpha})

@@ -152,8 +152,12 @@ def fit_gail(task: Task, demos: list[Demo], bounds, splits, cfg: GAILConfig, see
     hist = History(iteration=hists[0].iteration, lr=hists[0].lr,
                    train_loss=np.mean([h.train_loss for h in hists], 0).tolist(),
                    val_loss=np.mean([h.val_loss for h in hists], 0).tolist())
-    metrics = {"train_seconds": time.perf_counter() - t0, "final_disc_loss": hist.train_loss[-1],
-               "final_val_action_mse": hist.val_loss[-1], "env_steps_per_split": float(hist.iteration[-1])}
+    seconds = time.perf_counter() - t0
+    metrics = {"train_seconds": seconds, "final_disc_loss": hist.train_loss[-1],
+               "final_val_action_mse": hist.val_loss[-1], "env_steps_per_split": float(hist.iteration[-1]),
+               # generator steps per second of the whole fit (simulation, discriminator and SB3 updates):
+               # what sets the budget a machine affords
+               "env_steps_per_second": float(hist.iteration[-1]) * len(splits) / seconds}
     save_checkpoint(out, "gail_policy", {"config": dataclasses.asdict(cfg), "task": task.name,
                                          "state_dim": task.state_dim, "n_skills": len(task.skills),
                                          "splits": [e["split"] for e in entries], "members": entries})

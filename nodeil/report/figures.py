@@ -13,20 +13,28 @@ import pandas as pd  # noqa: E402
 from nodeil.io import atomic_path  # noqa: E402
 
 
-def fig4_errors(episodes: dict[str, pd.DataFrame], path: Path) -> None:
-    """Per-episode translation and rotation errors of every method, box plots per task."""
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
-    for ax, col, label in ((axes[0], "translation_error_m", "translation error (m)"),
-                           (axes[1], "rotation_error_deg", "rotation error (deg)")):
-        data, names = [], []
-        for task, df in episodes.items():
-            for m, g in df.groupby("method"):
-                data.append(g[col].values)
-                names.append(f"{task}\n{m}")
-        ax.boxplot(data, tick_labels=names)
-        ax.set_ylabel(label)
-        ax.set_yscale("log")
-    fig.suptitle("Figure 4 — errors at episode end (all splits' test episodes)")
+def fig4_errors(episodes: dict[str, pd.DataFrame], path: Path, labels: dict[str, str] | None = None,
+                method_labels: dict[str, str] | None = None) -> None:
+    """Figure 4 as the paper's: per-episode translation (top) and rotation (bottom) errors at
+    episode end, one column per high-precision task (the caller passes those), methods side by side."""
+    labels, method_labels = labels or {}, method_labels or {}
+    tasks = list(episodes)
+    fig, axes = plt.subplots(2, max(1, len(tasks)), figsize=(3.6 * max(1, len(tasks)), 5.4), squeeze=False)
+    for j, task in enumerate(tasks):
+        df = episodes[task]
+        order = [m for m in method_labels if m in set(df["method"])] + sorted(set(df["method"]) - set(method_labels))
+        for i, (col, label) in enumerate((("translation_error_m", "translation error (m)"),
+                                          ("rotation_error_deg", "rotation error (deg)"))):
+            ax = axes[i][j]
+            data = [df.loc[df["method"] == m, col].clip(lower=1e-4).values for m in order]
+            ax.boxplot(data, tick_labels=[method_labels.get(m, m) for m in order])
+            ax.set_yscale("log")
+            ax.tick_params(axis="x", labelsize=8, rotation=30)
+            if j == 0:
+                ax.set_ylabel(label)
+            if i == 0:
+                ax.set_title(labels.get(task, task))
+    fig.suptitle("Figure 4 — errors at episode end, every test episode of every split (log scale; 0 drawn at 1e-4)")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
@@ -35,19 +43,22 @@ def fig4_errors(episodes: dict[str, pd.DataFrame], path: Path) -> None:
 
 def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(5, 3.6))
-    for task, ab in ablate.items():
+    sigmas = sorted(float(k.split("=")[1]) for k in paper if k.startswith("noise sigma="))
+    for i, (task, ab) in enumerate(ablate.items()):
         pts = sorted((v["noise_sigma"], v["success_rate_mean"], v["success_rate_std"]) for k, v in ab.items()
                      if k.startswith("noise") and isinstance(v, dict))
+        if not pts:  # a task without an ablation gets no curve (not a lone sigma-0 point)
+            continue
         if task in base:
             pts = [(0.0, base[task]["success_rate_mean"], base[task]["success_rate_std"])] + pts
-        if pts:
-            xs, ys, es = zip(*pts)
-            ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, label=f"{task} (ours)")
+        color = f"C{i}"
+        xs, ys, es = zip(*pts)
+        ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, color=color, label=f"{task} (ours)")
         pv = [(0.0, paper["NODE-IL"].get(task, {}).get("R_S"))] + [
-            (s, paper.get(f"noise sigma={s}", {}).get(task, {}).get("R_S")) for s in (0.1, 0.2)]
+            (s, paper.get(f"noise sigma={s:g}", {}).get(task, {}).get("R_S")) for s in sigmas]
         pv = [(s, v[0]) for s, v in pv if v]
         if pv:
-            ax.plot(*zip(*pv), "k--", marker="s", alpha=0.6, label=f"{task} (paper)")
+            ax.plot(*zip(*pv), ls="--", marker="s", color=color, alpha=0.7, label=f"{task} (paper)")
     ax.set_xlabel("observation noise σ (standardised state units)")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.05, 1.05)
@@ -59,11 +70,14 @@ def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path
     plt.close(fig)
 
 
-def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dict[str, str], path: Path) -> None:
+def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dict[str, str], path: Path,
+                         method_labels: dict[str, str] | None = None, paper: dict | None = None) -> None:
     """Success rate vs number of training demos, one panel per task, mean ± std over splits.
 
     Sweep points come from metrics/<task>/sweep.json; the rightmost point of each method is the
-    evaluate stage's result on the full train set (all its splits and test episodes)."""
+    evaluate stage's result on the full train set (all its splits and test episodes). A star in
+    the method's colour at that point is the paper's Table II number (``paper``, keyed by label)."""
+    method_labels, paper = method_labels or {}, paper or {}
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.4 * len(tasks), 3.2), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         sweep = metrics.get(task, {}).get("sweep", {})
@@ -76,15 +90,60 @@ def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dic
             if ev and full_n:
                 xs, ys, es = xs + [full_n], ys + [ev["success_rate_mean"]], es + [ev["success_rate_std"]]
             order = sorted(range(len(xs)), key=xs.__getitem__)
-            ax.errorbar([xs[i] for i in order], [ys[i] for i in order], yerr=[es[i] for i in order], marker="o",
-                        capsize=3, label=method)
+            line = ax.errorbar([xs[i] for i in order], [ys[i] for i in order], yerr=[es[i] for i in order], marker="o",
+                               capsize=3, label=method_labels.get(method, method))
+            pv = (paper.get(method_labels.get(method, method)) or {}).get(task)
+            if pv and full_n:  # the paper's Table II number (70 train demos) beside our full train set
+                ax.plot([full_n], [pv[0]], marker="*", ms=11, ls="none", color=line[0].get_color(), alpha=0.8)
         ax.set_title(labels.get(task, task))
         ax.set_xlabel("training demos per split")
         ax.set_ylim(-0.05, 1.05)
     axes[0][0].set_ylabel("success rate")
     axes[0][-1].legend(fontsize=7)
-    fig.suptitle("Figure 5 — data efficiency (mean ± std over splits)")
+    fig.suptitle("Figure 5 — data efficiency (mean ± std over splits; ★ the paper's Table II, 70 train demos)")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def fig_curves(curves: dict[str, dict], labels: dict[str, str], method_labels: dict[str, str], path: Path) -> None:
+    """The baselines' learning curves (stage curves): validation success against budget, one panel
+    per (task, method); the dotted line is the profile's budget, a † title a budget-limited one."""
+    tasks = [t for t, c in curves.items() if c]
+    methods = sorted({m for t in tasks for m in curves[t]["methods"]}, key=lambda m: list(method_labels).index(m)
+                     if m in method_labels else 99)
+    if not tasks:
+        fig, ax = plt.subplots(figsize=(5, 2))
+        ax.text(0.5, 0.5, "no learning curve measured (stage curves)", ha="center", va="center")
+        ax.axis("off")
+    else:
+        fig, axes = plt.subplots(len(tasks), len(methods), figsize=(2.8 * len(methods), 2.2 * len(tasks)),
+                                 squeeze=False, sharey=True)
+        for i, t in enumerate(tasks):
+            for j, m in enumerate(methods):
+                ax = axes[i][j]
+                rec = curves[t]["methods"].get(m)
+                if rec is None:
+                    ax.axis("off")
+                    continue
+                pts = rec["points"]
+                ax.plot([q["budget"] for q in pts], [q["success_rate"] for q in pts], "o-", color="C0")
+                ax.axvline(rec["profile_budget"], color="grey", ls=":", lw=1)
+                ax.set_xscale("log")
+                ax.minorticks_off()  # label the budgets tried, not log decades (they overlapped)
+                ax.set_xticks([q["budget"] for q in pts], [str(q["budget"]) for q in pts])
+                ax.set_ylim(-0.05, 1.05)
+                ax.set_title(f"{labels.get(t, t)} — {method_labels.get(m, m)}{' †' if rec['budget_limited'] else ''}",
+                             fontsize=8)
+                ax.tick_params(labelsize=7)
+                if i == len(tasks) - 1:
+                    ax.set_xlabel(rec["unit"], fontsize=7)
+                if j == 0:
+                    ax.set_ylabel("validation success", fontsize=7)
+        fig.suptitle("Baselines' learning curves (validation episodes; dotted: the profile's budget; †: budget-limited)",
+                     fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
     plt.close(fig)

@@ -9,8 +9,9 @@ import pandas as pd
 import yaml
 
 from nodeil.io import atomic_path
+from nodeil.methods import labels as method_labels
 
-METHOD_LABELS = {"bc": "BC", "gail": "GAIL", "bco": "BCO", "gp_il": "GP-IL", "node_il": "NODE-IL"}
+METHOD_LABELS = method_labels()  # {name: label} from the method registry, in the paper's column order
 TASK_LABELS = {"peg_insertion": "Peg Insertion", "kits_assembling": "Kits Assembling",
                "beaker_filling": "Beaker Filling", "excavating": "Excavating", "hanging": "Hanging"}
 PM = "mean ± std over splits (std: population std of the per-split means)"
@@ -42,7 +43,68 @@ def _write(df: pd.DataFrame, out_dir: Path, name: str, title: str, note: str) ->
     return md
 
 
-def table_rows(metrics: dict, key: str, paper_key: str, tasks: list[str], digits: int) -> pd.DataFrame:
+#: the mark on a Table II cell whose learning curve (stage curves) still rose past the profile's budget
+BUDGET_MARK = " †"
+
+
+def budget_limited(metrics: dict, task: str, method: str) -> bool | None:
+    """Whether ``method``'s budget on ``task`` was budget-limited (None: no curve measured)."""
+    rec = metrics.get(task, {}).get("curves", {}).get("methods", {}).get(method)
+    return None if rec is None else bool(rec["budget_limited"])
+
+
+def budget_note(metrics: dict, tasks: list[str]) -> str:
+    """The sentence under Table II that says what † means, which cells carry it and why, and which
+    tasks had no curve."""
+    curves = {t: metrics.get(t, {}).get("curves") for t in tasks}
+    have = {t: c for t, c in curves.items() if c}
+    if not have:
+        return "No baseline learning curve was measured (stage curves): no cell says whether its budget sufficed."
+    tol = max(c["rise_tolerance"] for c in have.values())
+    eps = sorted({c["episodes"] for c in have.values()})
+    by_verdict: dict[str, list[str]] = {}
+    for t, c in have.items():
+        for m, r in c["methods"].items():
+            verdict = r.get("verdict", "rising" if r["budget_limited"] else "flat")
+            by_verdict.setdefault(verdict, []).append(f"{METHOD_LABELS.get(m, m)} on {TASK_LABELS.get(t, t)}")
+    text = (f"{BUDGET_MARK.strip()} budget-limited: the baseline's learning curve (stage curves; "
+            f"`reports/fig_curves.png`; {'/'.join(map(str, eps))} validation episodes per point, fresh seeds, never a "
+            f"test seed) does not show that this profile's budget sufficed, so part of its gap to the best method "
+            f"may be budget. Still rising (a larger budget gained more than {tol:g}): "
+            f"{', '.join(by_verdict.get('rising', [])) or 'none'}. No success at any budget tried (the curve had "
+            f"not started): {', '.join(by_verdict.get('no success', [])) or 'none'}. No budget above the profile's "
+            f"tried: {', '.join(by_verdict.get('untested', [])) or 'none'}. Flat at the profile's budget (not "
+            f"marked): {', '.join(by_verdict.get('flat', [])) or 'none'}.")
+    missing = [TASK_LABELS.get(t, t) for t, c in curves.items() if not c]
+    if missing:
+        text += f" No curve measured on: {', '.join(missing)}."
+    return text
+
+
+def curve_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+    """The baselines' learning curves as a table: per (task, method), validation success at each budget."""
+    rows = []
+    for t in tasks:
+        c = metrics.get(t, {}).get("curves")
+        if not c:
+            continue
+        for m, r in c["methods"].items():
+            rows.append({"Task": TASK_LABELS.get(t, t), "Method": METHOD_LABELS.get(m, m), "budget": r["unit"],
+                         "success at budget (validation)": " · ".join(
+                             f"{q['budget']}{'*' if q['factor'] == 1 else ''}: {q['success_rate']:.2f}" for q in r["points"]),
+                         "verdict": r.get("verdict", "rising" if r["budget_limited"] else "flat")})
+    return pd.DataFrame(rows)
+
+
+CURVES_NOTE = ("Each point retrains the method on one split's train demos (`curves.split`) at that budget and rolls it out from the same "
+               "validation initial states (fresh seeds the state-feedback expert solves; no split tests on them). "
+               "`*` is this profile's budget, the one Table II uses. Verdicts: flat (no larger budget gained more "
+               "than the tolerance), rising, no success (the curve had not started), untested (no larger budget "
+               "tried); all but flat mark the Table II cell †.")
+
+
+def table_rows(metrics: dict, key: str, paper_key: str, tasks: list[str], digits: int,
+               mark_budget: bool = False) -> pd.DataFrame:
     paper = paper_tables()[paper_key]
     methods = sorted({m for t in tasks for m, v in metrics.get(t, {}).get("evaluate", {}).items() if isinstance(v, dict)}
                      | {"node_il"},
@@ -55,6 +117,8 @@ def table_rows(metrics: dict, key: str, paper_key: str, tasks: list[str], digits
         for t in tasks:
             ev = metrics.get(t, {}).get("evaluate", {}).get(m)
             ours[TASK_LABELS.get(t, t)] = _fmt(ev[f"{key}_mean"], ev[f"{key}_std"], digits) if ev else "not run"
+            if ev and mark_budget and budget_limited(metrics, t, m):
+                ours[TASK_LABELS.get(t, t)] += BUDGET_MARK
             pv = (paper.get(label) or {}).get(t)
             theirs[TASK_LABELS.get(t, t)] = _fmt(pv[0], pv[1], digits) if pv else "—"
         rows += [ours, theirs]
@@ -83,7 +147,7 @@ def ablation_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
 
 #: pipeline order for the timing table; stages not listed (new ones) sort after these
 STAGE_ORDER = ("expert", "demos", "segment", "dynamics", "control", "baseline", "bc", "bco", "gail", "gp_il",
-               "evaluate", "ablate", "sweep")
+               "evaluate", "ablate", "curves", "sweep")
 
 
 def _stage_rank(name: str) -> tuple[int, str]:
@@ -127,7 +191,13 @@ def ranking_notes(metrics: dict, tasks: list[str]) -> list[str]:
         paper = {m: float(v[0]) for m in ours_all if (v := (table.get(METHOD_LABELS.get(m, m)) or {}).get(t))}
         ours = {m: ours_all[m] for m in paper}
         if len(paper) >= 2 and _ranked(ours) != _ranked(paper):
-            notes.append(f"{TASK_LABELS.get(t, t)}: ours {_ranking_text(ours)}; paper {_ranking_text(paper)}.")
+            note = f"{TASK_LABELS.get(t, t)}: ours {_ranking_text(ours)}; paper {_ranking_text(paper)}."
+            best = max(ours.values())
+            short = [METHOD_LABELS.get(m, m) for m, v in sorted(ours.items()) if round(v, 2) < round(best, 2)
+                     and budget_limited(metrics, t, m)]
+            if short:
+                note += f" Budget-limited ({BUDGET_MARK.strip()}), so their gap may be budget: {', '.join(short)}."
+            notes.append(note)
     return notes
 
 

@@ -8,12 +8,25 @@ task without a simulator (tests/test_structure.py keeps it so).
 
 import importlib
 import pkgutil
+from typing import Any
 
-from nodeil.tasks.base import ACTION_DIM, Task, get_task, task_names
+from nodeil.tasks.base import ACTION_DIM, TASK_CLASSES, Task
 
 _HELPERS = {"base", "geometry"}
 for _mod in sorted(m.name for m in pkgutil.iter_modules(__path__)):
     if _mod not in _HELPERS and not _mod.startswith("_"):
         importlib.import_module(f"nodeil.tasks.{_mod}")
+
+
+
+def task_names() -> list[str]:
+    return sorted(TASK_CLASSES)
+
+
+def get_task(name: str, **kwargs: Any) -> Task:
+    if name not in TASK_CLASSES:
+        raise KeyError(f"unknown task {name!r}; known tasks: {sorted(TASK_CLASSES)}")
+    return TASK_CLASSES[name](**kwargs)
+
 
 __all__ = ["ACTION_DIM", "Task", "get_task", "task_names"]

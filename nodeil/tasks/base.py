@@ -46,7 +46,7 @@ class Task(ABC):
     #: workspace box (world frame) that maps TCP positions onto [-1, 1]
     workspace_low: np.ndarray
     workspace_high: np.ndarray
-    #: the control mode the privileged expert (``run_planner``) acts in; its actions are relabelled
+    #: the control mode the privileged expert (``nodeil.experts.planners.run_planner``) acts in; its actions are relabelled
     #: to TCP-pose targets and replayed in pd_ee_pose either way (nodeil.experts.recording)
     planner_control_mode: str = "pd_joint_pos"
 
@@ -110,9 +110,6 @@ class Task(ABC):
     def metrics(self, env: gym.Env) -> dict[str, float]:
         """success (0/1), translation_error_m, rotation_error_deg of the current simulator state."""
 
-    @abstractmethod
-    def run_planner(self, env: gym.Env, seed: int) -> bool:
-        """Run the privileged expert on ``env`` (in ``planner_control_mode``) from ``seed``; True on success."""
 
     # ---- state-feedback expert and grasp checks -----------------------------------------------
     #: module in nodeil.experts holding the task's state-feedback expert: ``expert_action(task, x)``
@@ -215,23 +212,10 @@ class Task(ABC):
         return align_quat_sign(q, self.quat_refs[name])
 
 
-_REGISTRY: dict[str, type[Task]] = {}
+#: every registered task class by name (filled by @register_task; nodeil.tasks imports every task module)
+TASK_CLASSES: dict[str, type[Task]] = {}
 
 
 def register_task(cls: type[Task]) -> type[Task]:
-    _REGISTRY[cls.name] = cls
+    TASK_CLASSES[cls.name] = cls
     return cls
-
-
-def task_names() -> list[str]:
-    import nodeil.tasks  # noqa: F401
-
-    return sorted(_REGISTRY)
-
-
-def get_task(name: str, **kwargs: Any) -> Task:
-    import nodeil.tasks  # noqa: F401
-
-    if name not in _REGISTRY:
-        raise KeyError(f"unknown task {name!r}; known tasks: {sorted(_REGISTRY)}")
-    return _REGISTRY[name](**kwargs)

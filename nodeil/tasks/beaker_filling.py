@@ -103,6 +103,12 @@ def _np(t: Any) -> np.ndarray:
     return t.detach().cpu().numpy()[0] if isinstance(t, torch.Tensor) else np.asarray(t)
 
 
+def prepour_lip(beaker_xy: np.ndarray) -> np.ndarray:
+    """Where the cup's lip sits while it pours (world frame) for a beaker at ``beaker_xy``: the pour
+    turns the cup about this point, PREPOUR_LIP_OFFSET_Y from the beaker axis."""
+    return np.array([beaker_xy[0], beaker_xy[1] + PREPOUR_LIP_OFFSET_Y, BEAKER_HEIGHT + PREPOUR_CLEARANCE])
+
+
 @register_task
 class BeakerFilling(Task):
     name = "beaker_filling"
@@ -167,17 +173,9 @@ class BeakerFilling(Task):
         info = base.evaluate()
         axis = np.asarray(base.beaker.pose.sp.p)
         trans = float(np.linalg.norm(base.particle_positions().mean(0)[:2] - axis[:2]))
-        from nodeil.envs.beaker_filling import prepour_and_pour_tcp
-
-        _, _, lip_target = prepour_and_pour_tcp(axis[:2])
+        lip_target = prepour_lip(axis[:2])
         lip_offset = float(np.linalg.norm(base.lip_position()[:2] - lip_target[:2]))
         rot = max(0.0, POUR_ANGLE_DEG - base.cup_tilt_deg())
         return {"success": float(bool(info["success"][0])), "translation_error_m": trans,
                 "rotation_error_deg": float(rot), "fill_fraction": float(info["fill_fraction"][0]),
                 "lip_offset_m": lip_offset}
-
-    def run_planner(self, env, seed: int) -> bool:
-        from nodeil.experts.beaker_expert import pour_into_beaker
-
-        return pour_into_beaker(self, env, seed)
-

@@ -193,8 +193,3 @@ class Excavating(Task):
         rot = float(quat_angle_deg(base.best_quat, scoop_quat(DIG_PITCH_DEG)))
         return {"success": float(base.reached), "translation_error_m": float(base.best_region_dist),
                 "rotation_error_deg": rot, "lifted_particles": float(base.lifted_particles())}
-
-    def run_planner(self, env, seed: int) -> bool:
-        from nodeil.experts.excavating_expert import solve_excavating
-
-        return solve_excavating(self, env, seed)

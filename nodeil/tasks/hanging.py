@@ -186,8 +186,3 @@ class Hanging(Task):
         return {"success": float(bool(info["success"][0])), "translation_error_m": float(abs(mid[0])),
                 "rotation_error_deg": float(np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))),
                 "released": float(base.released), "min_link_height_m": float(pts[:, 2].min())}
-
-    def run_planner(self, env, seed: int) -> bool:
-        from nodeil.experts.hanging_expert import solve_hanging
-
-        return solve_hanging(self, env, seed)

@@ -166,8 +166,3 @@ class KitsAssembling(Task):
         return {"success": float(bool(_np(info["success"]))), "translation_error_m": float(_np(info["xy_error"])),
                 "rotation_error_deg": rot, "yaw_error_deg": float(np.degrees(_np(info["yaw_error"]))),
                 "height_error_m": float(_np(info["height_error"]))}
-
-    def run_planner(self, env, seed: int) -> bool:
-        from nodeil.experts.kits_expert import solve_kits_assembling
-
-        return solve_kits_assembling(env, seed)

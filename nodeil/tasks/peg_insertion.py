@@ -120,8 +120,3 @@ class PegInsertion(Task):
         trans = float(np.sqrt(shortfall**2 + h[1] ** 2 + h[2] ** 2))
         rot = float(quat_angle_deg(_np(base.peg.pose.q), _np(base.goal_pose.q)))
         return {"success": float(bool(_np(success))), "translation_error_m": trans, "rotation_error_deg": rot}
-
-    def run_planner(self, env, seed: int) -> bool:
-        from nodeil.experts.peg_planner import solve_peg_insertion
-
-        return solve_peg_insertion(env, seed)

@@ -1,0 +1,161 @@
+"""Baselines' learning curves: closed-loop success against each method's training budget.
+
+A Table II number is only as good as the budget behind it: a baseline stopped early loses for
+want of training, not for being worse. Each curve point retrains one method on one split's train
+demos with its profile budget scaled by a factor (``curves.factors``), then rolls the policy out
+from validation initial states that no split tests on: fresh environment seeds from a range the
+demos stage never draws from, kept where the task's state-feedback expert succeeds (the test
+episodes are expert-solved seeds too, so both come from one distribution). Factor 1 is the
+profile's own budget. When a larger budget still gains more than ``curves.rise_tolerance`` over
+it, or no budget succeeds at all (the curve has not started), nothing shows that the profile's
+budget sufficed and its Table II cell is "budget-limited" (``budget_verdict``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+#: each method's budget: the keys of its params section scaled together by the factor; the
+#: first is the curve's x-axis
+BUDGET_KEYS: dict[str, tuple[str, ...]] = {
+    "bc": ("optim.iterations",),
+    "bco": ("explore_steps", "alpha_steps"),
+    "gail": ("total_timesteps",),
+    "gp_il": ("control_iterations", "n_points"),
+}
+BUDGET_UNITS = {"bc": "training iterations", "bco": "exploration environment steps",
+                "gail": "generator environment steps", "gp_il": "Control-NODE iterations (GP points scaled alike)"}
+#: the fit metric that is each method's training objective (lower is better), plotted beside success
+OBJECTIVES = {"bc": "val_loss_best", "bco": "val_loss_best", "gail": "final_disc_loss",
+              "gp_il": "control_val_loss_best"}
+#: validation seeds start here: disjoint from the demos' (1000 + 100000 * seed + attempt) and from
+#: BCO's exploration seeds (50_000_000 + ...)
+CURVE_SEED_BASE = 60_000_000
+
+
+def _get(obj: Any, dotted: str) -> Any:
+    for part in dotted.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _replace(obj: Any, dotted: str, value: Any) -> Any:
+    head, _, rest = dotted.partition(".")
+    return dataclasses.replace(obj, **{head: _replace(getattr(obj, head), rest, value) if rest else value})
+
+
+def resolved_budget(p: Any, method: str, key: str, task_name: str) -> int:
+    """The value of one budget key as the method's fit uses it (GP-IL's control_iterations 0 means
+    the Control-NODE's own iterations for the task)."""
+    value = int(_get(getattr(p, method), key))
+    if method == "gp_il" and key == "control_iterations" and value == 0:
+        value = p.control.for_task(task_name).optim.iterations
+    return value
+
+
+def scaled_params(p: Any, method: str, factor: float, task_name: str) -> Any:
+    """``p`` with ``method``'s budget keys multiplied by ``factor`` (rounded, at least 1; GAIL's
+    generator steps to whole adversarial rounds of ``gen_train_timesteps``)."""
+    if method not in BUDGET_KEYS:
+        raise KeyError(f"method {method!r} has no learning-curve budget; allowed: {', '.join(sorted(BUDGET_KEYS))}")
+    section = getattr(p, method)
+    for key in BUDGET_KEYS[method]:
+        value = resolved_budget(p, method, key, task_name) * factor
+        if method == "gail" and key == "total_timesteps":
+            rounds = section.gen_train_timesteps
+            new = max(1, int(round(value / rounds))) * rounds
+        elif method == "gp_il" and key == "n_points":
+            new = max(2, int(round(value)))  # a GP needs two points
+        else:
+            new = max(1, int(round(value)))
+        section = _replace(section, key, new)
+    return dataclasses.replace(p, **{method: section})
+
+
+def budget(p: Any, method: str, task_name: str) -> int:
+    """The curve's x value for params ``p``: the first budget key, resolved."""
+    return resolved_budget(p, method, BUDGET_KEYS[method][0], task_name)
+
+
+def candidate_seeds(base_seed: int, n: int) -> list[int]:
+    """The first ``n`` seeds of the validation range for ``base.seed``."""
+    return [CURVE_SEED_BASE + 10_000 * base_seed + i for i in range(n)]
+
+
+def budget_verdict(factors: list[float], success: list[float], tolerance: float) -> str:
+    """What a curve says of the profile's budget (factor 1):
+
+    - ``"flat"``: no budget above it gains more than ``tolerance``, and it does succeed somewhere;
+    - ``"rising"``: a budget above the profile's beats it by more than ``tolerance``;
+    - ``"no success"``: no point succeeds more than ``tolerance``: the curve has not started rising,
+      so nothing shows that the budget sufficed (a baseline at 0 may need 100x, not 2x);
+    - ``"untested"``: no point above factor 1, so nothing says the curve flattened.
+
+    Every verdict but "flat" marks the profile's Table II cell budget-limited."""
+    f = np.asarray(factors, float)
+    s = np.asarray(success, float)
+    if len(f) != len(s):
+        raise ValueError(f"{len(f)} factors but {len(s)} success rates")
+    at_one = s[np.isclose(f, 1.0)]
+    above = s[f > 1.0 + 1e-9]
+    if not len(at_one):
+        raise ValueError(f"factors {factors} lack the profile's own budget (1.0)")
+    if not len(above):
+        return "untested"
+    if above.max() - at_one[0] > tolerance:
+        return "rising"
+    if s.max() <= tolerance:
+        return "no success"
+    return "flat"
+
+
+def budget_limited(factors: list[float], success: list[float], tolerance: float) -> bool:
+    """Whether the curve leaves the profile's budget budget-limited (``budget_verdict`` is not "flat")."""
+    return budget_verdict(factors, success, tolerance) != "flat"
+
+
+def expert_solved(task_name: str, seeds: list[int], max_episode_steps: int, tail_steps: int) -> list[bool]:
+    """One job: whether the task's feedback expert succeeds from each of ``seeds``, on an env of its
+    own (a reused env carries simulator state between episodes: the answer would then depend on
+    which worker ran the job before)."""
+    from nodeil.experts.feedback import make_feedback_env, run_feedback_episode
+    from nodeil.tasks import get_task
+
+    task = get_task(task_name)
+    env = make_feedback_env(task, max_episode_steps + tail_steps + 1)
+    try:
+        return [bool(run_feedback_episode(task, env, s, max_episode_steps, 0.0, tail_steps).success) for s in seeds]
+    finally:
+        env.close()
+
+
+def fit_and_validate(method: str, task_name: str, demos: list, bounds: list, split: dict, p: Any, seed: int, out,
+                     seeds: list[int], opts: Any, eval_seed: int) -> tuple[list, dict[str, float]]:
+    """One curve point, as one job: fit ``method`` on ``split``'s train demos with params ``p``, roll
+    it out from ``seeds``; (EpisodeRecords, the fit's metrics)."""
+    from nodeil.evaluate.run import evaluate_splits
+    from nodeil.methods import fit_method
+    from nodeil.tasks import get_task
+
+    # the fit sees one split, so its only ensemble member is member 0, whatever split["split"] is
+    fit = fit_method(method, get_task(task_name), demos, bounds, [split], p, seed, out)
+    records = evaluate_splits(task_name, method, fit.artifacts, {0: seeds}, opts, workers=1, seed=eval_seed)[0]
+    return records, fit.metrics
+
+
+def summarize_curve(method: str, factors: list[float], budgets: list[int], success: list[float],
+                    fit_metrics: list[dict[str, float]], tolerance: float) -> dict[str, Any]:
+    """The curves.json record of one method."""
+    objective = OBJECTIVES[method]
+    points = [{"factor": f, "budget": b, "success_rate": s, "objective": float(m.get(objective, float("nan"))),
+               "train_seconds": float(m.get("train_seconds", float("nan")))}
+              for f, b, s, m in sorted(zip(factors, budgets, success, fit_metrics))]
+    at_one = next(pt for pt in points if np.isclose(pt["factor"], 1.0))
+    return {"budget_key": BUDGET_KEYS[method][0], "unit": BUDGET_UNITS[method], "objective": objective,
+            "profile_budget": at_one["budget"], "profile_success_rate": at_one["success_rate"],
+            "best_success_rate": max(pt["success_rate"] for pt in points),
+            "verdict": budget_verdict(factors, success, tolerance),
+            "budget_limited": budget_limited(factors, success, tolerance), "points": points}
