@@ -322,6 +322,7 @@ def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_
     assert isinstance(policy, Policy)  # act, plan and state_std (a runtime-checkable Protocol)
     x = demos[0].states[0]
     u, plan = policy.act(x, 0), policy.plan(x, 0)
-    assert u.shape == (8,) and np.isfinite(u).all() and abs(np.linalg.norm(u[3:7]) - 1) < 1e-5
+    # the quaternion need not be unit (Task.env_action normalises it: NODE-IL's plans are not)
+    assert u.shape == (8,) and np.isfinite(u).all() and np.linalg.norm(u[3:7]) > 1e-3
     assert plan.ndim == 2 and plan.shape[1] == 8 and np.allclose(plan[0], u, atol=1e-4)
     assert policy.state_std(0).shape == (peg.state_dim,)

@@ -26,7 +26,8 @@ class Policy(Protocol):
     """What a trained model is to a rollout (``nodeil.evaluate.rollout``)."""
 
     def act(self, x: np.ndarray, skill: int) -> np.ndarray:
-        """u (8,): the raw TCP-pose action (normalised position, wxyz quaternion, gripper) for state x in skill."""
+        """u (8,): the raw TCP-pose action (normalised position, wxyz quaternion, gripper) for state x in
+        skill; the quaternion need not be unit (``Task.env_action`` normalises it)."""
         ...
 
     def plan(self, x: np.ndarray, skill: int) -> np.ndarray:
