@@ -154,8 +154,8 @@ def summarize_curve(method: str, factors: list[float], budgets: list[int], succe
                "train_seconds": float(m.get("train_seconds", float("nan")))}
               for f, b, s, m in sorted(zip(factors, budgets, success, fit_metrics))]
     at_one = next(pt for pt in points if np.isclose(pt["factor"], 1.0))
+    verdict = budget_verdict(factors, success, tolerance)
     return {"budget_key": BUDGET_KEYS[method][0], "unit": BUDGET_UNITS[method], "objective": objective,
             "profile_budget": at_one["budget"], "profile_success_rate": at_one["success_rate"],
             "best_success_rate": max(pt["success_rate"] for pt in points),
-            "verdict": budget_verdict(factors, success, tolerance),
-            "budget_limited": budget_limited(factors, success, tolerance), "points": points}
+            "verdict": verdict, "budget_limited": verdict != "flat", "points": points}

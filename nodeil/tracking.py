@@ -73,9 +73,8 @@ def _experiment_id(client: Any) -> str:
     return exp.experiment_id if exp else client.create_experiment(EXPERIMENT)
 
 
-def _source_tags(stage: str) -> dict[str, str]:
-    """The tags MLflow's UI reads for a run's source and commit (beside our own git_commit)."""
-    sha, _ = _git()
+def _source_tags(stage: str, sha: str) -> dict[str, str]:
+    """The tags MLflow's UI reads for a run's source and commit (``sha``, beside our own git_commit)."""
     tags = {"mlflow.source.type": "LOCAL", "mlflow.source.name": f"stages/{stage}.py"}
     if sha != "unknown":
         tags["mlflow.source.git.commit"] = sha
@@ -85,7 +84,7 @@ def _source_tags(stage: str) -> dict[str, str]:
 def open_parent(client: Any, name: str, tags: dict[str, str] | None = None) -> str:
     """Create a parent run (RUNNING until ``close_parent``) and return its id."""
     run = client.create_run(_experiment_id(client), run_name=name,
-                            tags={"nodeil_parent": name, **_source_tags("pipeline"), **(tags or {})})
+                            tags={"nodeil_parent": name, **_source_tags("pipeline", _git()[0]), **(tags or {})})
     return run.info.run_id
 
 
@@ -180,7 +179,7 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
         tags["method"] = method
     if split is not None:
         tags["split"] = str(split)
-    tags.update(_source_tags(stage))
+    tags.update(_source_tags(stage, sha))
     tags.update(extra_tags or {})
     for attempt in range(8):  # SQLite under concurrent queue workers: retry on "database is locked"
         try:

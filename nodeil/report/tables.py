@@ -65,8 +65,7 @@ def budget_note(metrics: dict, tasks: list[str]) -> str:
     by_verdict: dict[str, list[str]] = {}
     for t, c in have.items():
         for m, r in c["methods"].items():
-            verdict = r.get("verdict", "rising" if r["budget_limited"] else "flat")
-            by_verdict.setdefault(verdict, []).append(f"{METHOD_LABELS.get(m, m)} on {TASK_LABELS.get(t, t)}")
+            by_verdict.setdefault(r["verdict"], []).append(f"{METHOD_LABELS.get(m, m)} on {TASK_LABELS.get(t, t)}")
     text = (f"{BUDGET_MARK.strip()} budget-limited: the baseline's learning curve (stage curves; "
             f"`reports/fig_curves.png`; {'/'.join(map(str, eps))} validation episodes per point, fresh seeds, never a "
             f"test seed) does not show that this profile's budget sufficed, so part of its gap to the best method "
@@ -92,7 +91,7 @@ def curve_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
             rows.append({"Task": TASK_LABELS.get(t, t), "Method": METHOD_LABELS.get(m, m), "budget": r["unit"],
                          "success at budget (validation)": " · ".join(
                              f"{q['budget']}{'*' if q['factor'] == 1 else ''}: {q['success_rate']:.2f}" for q in r["points"]),
-                         "verdict": r.get("verdict", "rising" if r["budget_limited"] else "flat")})
+                         "verdict": r["verdict"]})
     return pd.DataFrame(rows)
 
 
