@@ -304,6 +304,15 @@ stages:
       - nodeil/experts  # the feedback expert picks the validation seeds it solves
       - artifacts/${item}/demos
       - artifacts/${item}/segment
+      # factor 1 of each curve is the baseline stage's own model (Table II's), rolled out, not refit
+      - artifacts/${item}/bc
+      - artifacts/${item}/bco
+      - artifacts/${item}/gail
+      - artifacts/${item}/gp_il
+      - metrics/${item}/bc.json
+      - metrics/${item}/bco.json
+      - metrics/${item}/gail.json
+      - metrics/${item}/gp_il.json
       params:
       - base.seed
       - demos.max_episode_steps

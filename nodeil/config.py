@@ -178,6 +178,7 @@ class AblateConfig:
     noise_sigmas: list[float] = _f([0.1, 0.2, 0.3, 0.4, 0.5], "std of Gaussian noise on the standardised observed state (paper: 0.1..0.5)")
     splits: int = _f(5, "ablate on the first this-many splits", lo=1)
     without_dynamics: bool = _f(True, "also train/evaluate NODE-IL without Dynamic-NODE")
+    episodes_per_split: int = _f(0, "test episodes per ablated split (the first of evaluate's); 0 = evaluate.episodes_per_split", lo=0)
 
 
 @dataclass(frozen=True)

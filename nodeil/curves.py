@@ -6,7 +6,8 @@ demos with its profile budget scaled by a factor (``curves.factors``), then roll
 from validation initial states that no split tests on: fresh environment seeds from a range the
 demos stage never draws from, kept where the task's state-feedback expert succeeds (the test
 episodes are expert-solved seeds too, so both come from one distribution). Factor 1 is the
-profile's own budget. When a larger budget still gains more than ``curves.rise_tolerance`` over
+profile's own budget, and its point is no refit: it is the baseline stage's own model of that
+split, the one Table II tests. When a larger budget still gains more than ``curves.rise_tolerance`` over
 it, or no budget succeeds at all (the curve has not started), nothing shows that the profile's
 budget sufficed and its Table II cell is "budget-limited" (``budget_verdict``).
 """
@@ -132,26 +133,25 @@ def expert_solved(task_name: str, seeds: list[int], max_episode_steps: int, tail
         env.close()
 
 
-def fit_and_validate(method: str, task_name: str, demos: list, bounds: list, split: dict, p: Any, seed: int, out,
-                     seeds: list[int], opts: Any, eval_seed: int) -> tuple[list, dict[str, float]]:
-    """One curve point, as one job: fit ``method`` on ``split``'s train demos with params ``p``, roll
-    it out from ``seeds``; (EpisodeRecords, the fit's metrics)."""
-    from nodeil.evaluate.run import evaluate_splits
+def fit_point(method: str, task_name: str, demos: list, bounds: list, split: dict, p: Any, seed: int,
+              out) -> tuple[dict[str, str], dict[str, float]]:
+    """One refit curve point, as one job: fit ``method`` on ``split``'s train demos with params ``p``;
+    (its artifacts as strings, the fit's metrics). The fit sees one split, so its policy is member 0."""
     from nodeil.methods import fit_method
     from nodeil.tasks import get_task
 
-    # the fit sees one split, so its only ensemble member is member 0, whatever split["split"] is
     fit = fit_method(method, get_task(task_name), demos, bounds, [split], p, seed, out)
-    records = evaluate_splits(task_name, method, fit.artifacts, {0: seeds}, opts, workers=1, seed=eval_seed)[0]
-    return records, fit.metrics
+    return {k: str(v) for k, v in fit.artifacts.items()}, fit.metrics
 
 
 def summarize_curve(method: str, factors: list[float], budgets: list[int], success: list[float],
                     fit_metrics: list[dict[str, float]], tolerance: float) -> dict[str, Any]:
-    """The curves.json record of one method."""
+    """The curves.json record of one method. Factor 1's fit metrics are the baseline stage's (the
+    Table II model: its objective is over every split it fitted), the others' the refit's."""
     objective = OBJECTIVES[method]
     points = [{"factor": f, "budget": b, "success_rate": s, "objective": float(m.get(objective, float("nan"))),
-               "train_seconds": float(m.get("train_seconds", float("nan")))}
+               "train_seconds": float(m.get("train_seconds", float("nan"))),
+               "model": "table2" if np.isclose(f, 1.0) else "refit"}
               for f, b, s, m in sorted(zip(factors, budgets, success, fit_metrics))]
     at_one = next(pt for pt in points if np.isclose(pt["factor"], 1.0))
     verdict = budget_verdict(factors, success, tolerance)

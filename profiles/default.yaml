@@ -8,7 +8,7 @@ base:
   n_splits: 3            # paper: 5 (budget)
   train_fraction: 0.7    # paper: 70 / 30
   val_fraction: 0.15     # of each split's train demos, for checkpoint selection (never the test split)
-  torch_threads: 2
+  torch_threads: 1       # scripts/run.sh runs two tasks side by side (nodeil.lanes): a 2-thread process beside other load is 20-50x slower; results are bitwise the same at 1 or 2
 expert:
   source: feedback       # feedback (state-feedback expert, u = f(x)) | planner (time-scripted mplib) | rl (SB3)
   check_episodes: 5
@@ -68,6 +68,7 @@ ablate:
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5
   splits: 2             # paper: 5 (budget)
   without_dynamics: true
+  episodes_per_split: 5  # paper: all 30 (budget; 0 = evaluate.episodes_per_split)
 sweep:                   # Fig. 5 (paper: 10 ... 70 demos, 5 splits, every test episode)
   train_demos: [5]
   methods: [node_il, bc, gail, bco, gp_il]
@@ -129,7 +130,7 @@ gp_il:                   # GP-IL: Control-NODE through a GP dynamics model (pape
   timing_iterations: 10  # Dynamic-NODE iterations timed beside the GP fit
 curves:                  # baselines' learning curves (issue 12; the paper reports none): success vs budget
   methods: [bc, bco, gail, gp_il]
-  factors: [0.5, 1.0, 2.0]   # x each method's budget above; 2.0 tells whether the curve flattened at 1.0
+  factors: [1.0, 2.0]   # x each method's budget above; 2.0 tells whether the curve flattened at 1.0 (1.0 = the Table II model, not refit); reproduction: 0.25 ... 4
   split: 0
-  episodes: 5            # validation episodes per point (fresh seeds the expert solves; never a test seed)
+  episodes: 4            # validation episodes per point (fresh seeds the expert solves; never a test seed); reproduction: 10
   rise_tolerance: 0.1    # budget-limited: 2x the budget gains more than this

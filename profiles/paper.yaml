@@ -67,6 +67,7 @@ ablate:
   noise_sigmas: [0.1, 0.2, 0.3, 0.4, 0.5]
   splits: 5
   without_dynamics: true
+  episodes_per_split: 0  # = evaluate.episodes_per_split (all)
 sweep:                   # Fig. 5
   train_demos: [10, 20, 30, 50, 70]
   methods: [node_il, bc, gail, bco, gp_il]

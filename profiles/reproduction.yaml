@@ -70,6 +70,7 @@ ablate:
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5
   splits: 2             # paper: 5 (budget)
   without_dynamics: true
+  episodes_per_split: 0  # = evaluate.episodes_per_split
 sweep:                   # Fig. 5 (paper: 10 ... 70 demos, 5 splits, every test episode)
   train_demos: [5]
   methods: [node_il, bc, gail, bco, gp_il]

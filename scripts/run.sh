@@ -9,6 +9,12 @@ export PATH="$PWD/.venv/bin:$PATH" MLFLOW_DISABLE_TELEMETRY=true
 NODEIL_PARENT_RUN=$(python -m nodeil.tracking open-parent "dvc repro $(date -u +%Y-%m-%dT%H:%MZ)")
 export NODEIL_PARENT_RUN
 rc=0
-dvc repro "$@" || rc=$?
+if [ "$#" -gt 0 ]; then
+  dvc repro "$@" || rc=$?          # explicit targets / options: plain dvc repro
+else
+  # every task's stages in side-by-side dvc repro lanes (DVC's documented parallel execution), then
+  # the report; the outputs are those of one plain `dvc repro` (nodeil/lanes.py)
+  python -m nodeil.lanes --lanes "${NODEIL_LANES:-2}" || rc=$?
+fi
 python -m nodeil.tracking close-parent "$NODEIL_PARENT_RUN" "$rc"
 exit "$rc"

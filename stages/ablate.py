@@ -20,7 +20,8 @@ def main() -> None:
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("ablate")
-    test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][: p.evaluate.episodes_per_split or None] for s in splits[: p.ablate.splits]}
+    cap = p.ablate.episodes_per_split or p.evaluate.episodes_per_split or None
+    test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][:cap] for s in splits[: p.ablate.splits]}
     opts = RolloutOptions.from_params(p, demos)
     full = {"control": ctx.art("control") / "control_node.pt"}
     variants = [(f"noise_sigma={s:g}", full, s) for s in p.ablate.noise_sigmas]

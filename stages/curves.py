@@ -1,11 +1,14 @@
 """curves: each baseline's learning curve — success on validation episodes against its budget.
 
-Every (method, factor) point retrains the method on split ``curves.split``'s train demos with its
-budget scaled (nodeil.curves) and rolls it out from fresh validation seeds the expert solves;
+Every (method, factor) point but factor 1 retrains the method on split ``curves.split``'s train
+demos with its budget scaled (nodeil.curves); factor 1 is the baseline stage's own model of that
+split, the one Table II tests. Each is rolled out from fresh validation seeds the expert solves;
 no split's test demos are touched. Writes ``metrics/<task>/curves.json`` (per method: the points,
 and whether the profile's budget was budget-limited), ``curves.csv`` (one row per point, for
 ``dvc plots``); the report stage draws them (reports/fig_curves.png) and marks Table II.
 """
+
+import math
 
 import pandas as pd
 
@@ -13,28 +16,33 @@ from nodeil.curves import (
     budget,
     candidate_seeds,
     expert_solved,
-    fit_and_validate,
+    fit_point,
     scaled_params,
     summarize_curve,
 )
-from nodeil.evaluate.rollout import RolloutOptions, aggregate
-from nodeil.evaluate.run import JobPool
-from nodeil.io import atomic_path, write_json
+from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, aggregate
+from nodeil.evaluate.run import JobPool, evaluate_one_split
+from nodeil.io import atomic_path, read_json, write_json
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
 
 def validation_seeds(pool: JobPool, p, task_name: str) -> list[int]:
-    """The first ``curves.episodes`` seeds of the validation range that the expert solves."""
-    n, found, tried = p.curves.episodes, [], 0
+    """The first ``curves.episodes`` seeds of the validation range that the expert solves (each
+    batch of candidates checked as one job per worker)."""
+    n, tried = p.curves.episodes, 0
+    found: list[int] = []
     while len(found) < n:
         if tried >= 4 * n + 8:
             raise SystemExit(f"[curves:{task_name}] the feedback expert solved {len(found)} of {tried} validation seeds "
                              f"(needed {n}): check the expert (the demos stage's expert_success_rate)")
         batch = candidate_seeds(p.base.seed, tried + 2 * (n - len(found)))[tried:]
-        solved = pool.submit(expert_solved, task_name, batch, p.demos.max_episode_steps, p.demos.tail_steps).result()
-        found += [s for s, ok in zip(batch, solved) if ok]
+        parts = [batch[i::max(1, pool.workers)] for i in range(max(1, pool.workers))]
+        jobs = [pool.submit(expert_solved, task_name, part, p.demos.max_episode_steps, p.demos.tail_steps)
+                for part in parts if part]
+        verdict = {s: ok for part, job in zip([q for q in parts if q], jobs) for s, ok in zip(part, job.result())}
+        found += [s for s in batch if verdict[s]]
         tried += len(batch)
     return sorted(found[:n])
 
@@ -46,25 +54,35 @@ def main() -> None:
     split = splits[p.curves.split]
     out = ctx.art("curves")
     opts = RolloutOptions.from_params(p, demos)
+    eval_seed = p.base.seed + 3
     with JobPool(p.evaluate.workers) as pool:
+        # queue order keeps both workers busy: the seed search first (the rollouts wait on it), then
+        # the refits; factor 1 is the baseline stage's own model of this split, rolled out, not refit
         seeds = validation_seeds(pool, p, task.name)
         if set(seeds) & {d.seed for d in demos}:
             raise SystemExit(f"[curves:{task.name}] validation seeds overlap demo seeds: change nodeil.curves.CURVE_SEED_BASE")
-        jobs = {}
+        fits, rollouts, fit_metrics, budgets = {}, {}, {}, {}
         for method in p.curves.methods:
             for f in p.curves.factors:
                 pf = scaled_params(p, method, f, task.name)
-                jobs[method, f] = (budget(pf, method, task.name), pool.submit(
-                    fit_and_validate, method, task.name, demos, bounds, split, pf, p.base.seed, out / f"{method}_x{f:g}",
-                    seeds, opts, p.base.seed + 3))
-        results = {key: (b, job.result()) for key, (b, job) in jobs.items()}
+                budgets[method, f] = budget(pf, method, task.name)
+                if math.isclose(f, 1.0):
+                    fit_metrics[method, f] = read_json(ctx.metrics_path(method), f"{method} metrics")
+                    rollouts[method, f] = pool.submit(evaluate_one_split, task.name, method, {method: str(ctx.art(method))},
+                                                      split["split"], seeds, opts, 0.0, eval_seed)
+                else:
+                    fits[method, f] = pool.submit(fit_point, method, task.name, demos, bounds, split, pf, p.base.seed,
+                                                  out / f"{method}_x{f:g}")
+        for key, job in fits.items():
+            artifacts, fit_metrics[key] = job.result()
+            rollouts[key] = pool.submit(evaluate_one_split, task.name, key[0], artifacts, 0, seeds, opts, 0.0, eval_seed)
+        records = {key: [EpisodeRecord.from_dict(r) for r in job.result()] for key, job in rollouts.items()}
     summary, rows = {}, []
     for method in p.curves.methods:
         fs = list(p.curves.factors)
-        got = [results[method, f] for f in fs]
-        success = [aggregate(recs)["success_rate"] for _, (recs, _) in got]
-        summary[method] = summarize_curve(method, fs, [b for b, _ in got], success, [m for _, (_, m) in got],
-                                          p.curves.rise_tolerance)
+        success = [aggregate(records[method, f])["success_rate"] for f in fs]
+        summary[method] = summarize_curve(method, fs, [budgets[method, f] for f in fs], success,
+                                          [fit_metrics[method, f] for f in fs], p.curves.rise_tolerance)
         rows += [{"method": method, **pt} for pt in summary[method]["points"]]
         with start_run(task.name, "curves", ctx.flat, ctx.hash, method=method) as run:
             pts = summary[method]["points"]

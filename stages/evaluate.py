@@ -1,10 +1,12 @@
 """evaluate: closed-loop MPC on every split's test episodes for every method; per-episode records."""
 
+from pathlib import Path
+
 import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions, aggregate
 from nodeil.evaluate.run import JobPool, submit_evaluation, summarize
-from nodeil.evaluate.video import render_rollout_video
+from nodeil.evaluate.video import render_video_job
 from nodeil.io import atomic_path, write_json
 from nodeil.methods import load_policy
 from nodeil.stage import begin, training_data
@@ -26,9 +28,15 @@ def main() -> None:
         load_policy(method, artifacts, task, splits[0]["split"])
     rows, summary = [], {}
     with JobPool(p.evaluate.workers) as pool:  # every (method, split) job queued at once on one pool
+        video_job = None
+        if p.evaluate.video_episodes:  # first in the queue: one worker renders while the other evaluates
+            video_job = pool.submit(render_video_job, task.name, p.evaluate.methods[0],
+                                    {k: str(v) for k, v in artifacts.items()},
+                                    test_seeds[0][: p.evaluate.video_episodes], opts, str(out))
         pending = {m: submit_evaluation(pool, task.name, m, artifacts, test_seeds, opts, seed=p.base.seed)
                    for m in p.evaluate.methods}
         results = {m: job.result() for m, job in pending.items()}
+        videos = [Path(v) for v in video_job.result()] if video_job is not None else []
     for method, per_split in results.items():
         for k, recs in per_split.items():
             with start_run(task.name, "evaluate", ctx.flat, ctx.hash, method=method, split=k) as run:
@@ -38,10 +46,6 @@ def main() -> None:
     episodes_csv = ctx.metrics_path("evaluate").with_name("evaluate_episodes.csv")
     with atomic_path(episodes_csv) as tmp:
         pd.DataFrame(rows).to_csv(tmp, index=False)
-    videos = []
-    if p.evaluate.video_episodes:
-        videos = render_rollout_video(task, p.evaluate.methods[0], artifacts, test_seeds[0][: p.evaluate.video_episodes],
-                                      opts, out)
     write_json(ctx.metrics_path("evaluate"), summary)
     with start_run(task.name, "evaluate", ctx.flat, ctx.hash) as run:
         run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})

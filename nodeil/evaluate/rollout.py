@@ -145,12 +145,12 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
         tracker.commanded(psi)
         plan_s += time.perf_counter() - t0
         trace.observe(skill, task.holding(x), task.empty_grasp(x), psi)
-        env.step(task.env_action(env, clamp_tcp_target(task, x, u, opts.max_tcp_step)))
+        info = env.step(task.env_action(env, clamp_tcp_target(task, x, u, opts.max_tcp_step)))[-1]
         if frames is not None:
             img = env.render()
             img = img.cpu().numpy() if hasattr(img, "cpu") else np.asarray(img)
             frames.append(img[0] if img.ndim == 4 else img)
-        m = task.metrics(env)
+        m = task.metrics(env, info)
         if m["success"]:
             break
         if opts.stall_steps and _stalled(task, history, x, opts.stall_steps):

@@ -54,8 +54,8 @@ def skill_rollout(task: Task, env, policy, seed: int, skill: int, opts: RolloutO
             return SkillRecord(seed, skill, 0.0, step)
         u, psi = policy_action(task, policy, x, k, opts.switch_signal)
         tracker.commanded(psi)
-        env.step(task.env_action(env, clamp_tcp_target(task, x, u, opts.max_tcp_step)))
-        if last and task.metrics(env)["success"]:
+        info = env.step(task.env_action(env, clamp_tcp_target(task, x, u, opts.max_tcp_step)))[-1]
+        if last and task.metrics(env, info)["success"]:
             return SkillRecord(seed, skill, 1.0, step)
     return SkillRecord(seed, skill, 0.0, opts.max_steps)
 

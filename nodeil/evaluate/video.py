@@ -11,6 +11,17 @@ from nodeil.experts.recording import POLICY_CONTROL_MODE
 from nodeil.io import atomic_path
 
 
+def render_video_job(task_name: str, method: str, artifacts: dict[str, str], seeds: list[int], opts: RolloutOptions,
+                     out_dir: str) -> list[str]:
+    """``render_rollout_video`` as a JobPool job (names and strings in, paths as strings out), so
+    the video renders on a worker beside the evaluation instead of after it on one core."""
+    from nodeil.tasks import get_task
+
+    paths = render_rollout_video(get_task(task_name), method, {k: Path(v) for k, v in artifacts.items()}, seeds, opts,
+                                 Path(out_dir))
+    return [str(p) for p in paths]
+
+
 def render_rollout_video(task, method: str, artifacts: dict, seeds: list[int], opts: RolloutOptions,
                          out_dir: Path) -> list[Path]:
     import imageio.v2 as imageio

@@ -65,11 +65,11 @@ def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action
         if action_noise > 0:
             executed = u.copy()
             executed[:3] = task.normalize_pos(task.denormalize_pos(u[:3]) + rng.normal(0.0, action_noise, 3))
-        env.step(task.env_action(env, executed))
+        info = env.step(task.env_action(env, executed))[-1]
         x = task.state(env)
         states.append(x)
         actions.append(u)
-        m = task.metrics(env)
+        m = task.metrics(env, info)
         if tail_left is None and m["success"]:
             tail_left = tail_steps
         if tail_left is not None:

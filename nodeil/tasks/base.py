@@ -107,8 +107,12 @@ class Task(ABC):
             return int(self.goal(np.zeros(self.state_dim), 0).shape[-1])
 
     @abstractmethod
-    def metrics(self, env: gym.Env) -> dict[str, float]:
-        """success (0/1), translation_error_m, rotation_error_deg of the current simulator state."""
+    def metrics(self, env: gym.Env, info: dict | None = None) -> dict[str, float]:
+        """success (0/1), translation_error_m, rotation_error_deg of the current simulator state.
+
+        ``info``: what ``env.step`` just returned, i.e. the env's ``evaluate()`` of this very state;
+        passing it saves evaluating it twice (a fifth of a Peg Insertion or Kits Assembling step).
+        Without it (after a reset or a set_state) the env is evaluated afresh."""
 
 
     # ---- state-feedback expert and grasp checks -----------------------------------------------

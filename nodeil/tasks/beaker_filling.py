@@ -162,7 +162,7 @@ class BeakerFilling(Task):
     def goal(self, x: Any, skill: int) -> Any:
         return x[..., self.part_slice("prepour_pose" if skill == 0 else "pour_pose")]
 
-    def metrics(self, env) -> dict[str, float]:
+    def metrics(self, env, info: dict | None = None) -> dict[str, float]:
         """success: >= 90 % of the particles inside the beaker, all at rest (``evaluate``);
         translation error: horizontal distance (m) of the particles' centroid from the beaker
         axis (small when they are in; the cup's offset when nothing was poured; large when they
@@ -170,7 +170,7 @@ class BeakerFilling(Task):
         POUR_ANGLE_DEG (0 at or beyond it). Extra: fill_fraction, lip_offset_m (horizontal
         distance of the cup's lip from where the expert pours from)."""
         base = env.unwrapped
-        info = base.evaluate()
+        info = base.evaluate() if info is None else info
         axis = np.asarray(base.beaker.pose.sp.p)
         trans = float(np.linalg.norm(base.particle_positions().mean(0)[:2] - axis[:2]))
         lip_target = prepour_lip(axis[:2])

@@ -179,7 +179,7 @@ class Excavating(Task):
         part = ("predig_point", "dig_point", "lift_point")[min(skill, 2)]
         return x[..., self.part_slice(part)]
 
-    def metrics(self, env) -> dict[str, float]:
+    def metrics(self, env, info: dict | None = None) -> dict[str, float]:
         """success: the scoop tip went more than target_depth below the bed's surface inside the
         pool at some step so far (latched; the paper's depth criterion). translation_error_m: the
         smallest distance (m) the tip came to that success region so far (0 iff success: how far
@@ -189,7 +189,8 @@ class Excavating(Task):
         the bed now (the expert digs, drags and lifts; evaluation stops at the first success, so
         this is an extra, not part of success)."""
         base = env.unwrapped
-        base.evaluate()  # updates the latch / closest approach with the current state
+        if info is None:  # env.step's evaluate() has already updated the latch with this state
+            base.evaluate()  # updates the latch / closest approach with the current state
         rot = float(quat_angle_deg(base.best_quat, scoop_quat(DIG_PITCH_DEG)))
         return {"success": float(base.reached), "translation_error_m": float(base.best_region_dist),
                 "rotation_error_deg": rot, "lifted_particles": float(base.lifted_particles())}

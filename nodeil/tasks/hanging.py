@@ -169,7 +169,7 @@ class Hanging(Task):
         part = ("carry_point", "release_point")[min(skill, 1)]
         return x[..., self.part_slice(part)]
 
-    def metrics(self, env) -> dict[str, float]:
+    def metrics(self, env, info: dict | None = None) -> dict[str, float]:
         """success: released, settled and hanging on the rod (the module docstring has the
         rule; ``HangingEnv.evaluate`` in nodeil.envs.hanging implements it). translation_error_m:
         horizontal distance (m) of the strip's middle link from the rod axis, i.e. how far
@@ -179,7 +179,7 @@ class Hanging(Task):
         lies across the rod (the TCP yaw error at release, while it is still held). Extras:
         released (0/1), min_link_height_m (lowest link centre above the table)."""
         base = env.unwrapped
-        info = base.evaluate()
+        info = base.evaluate() if info is None else info
         pts = base.link_positions()
         mid = base.rod_frame(pts[N_LINKS // 2])
         cos = abs(float(base.middle_axis() @ rod_axis(base.rod_yaw)))

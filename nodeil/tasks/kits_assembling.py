@@ -154,14 +154,14 @@ class KitsAssembling(Task):
         q = q * (1 - 2 * (dot < 0))
         return self._cat([p, q])
 
-    def metrics(self, env) -> dict[str, float]:
+    def metrics(self, env, info: dict | None = None) -> dict[str, float]:
         """success as ``KitsAssemblingEnv.evaluate`` (nodeil.envs.kits_assembling: X-Y < 20 mm, yaw <
         10 deg, resting in the pocket, released); translation error = X-Y distance (m) between the
         piece and slot frames; rotation error = the full geodesic angle (deg) between the piece and
         slot orientations (yaw plus any tilt). Extra: yaw_error_deg, height_error_m (piece frame
         above the slot frame)."""
         base = env.unwrapped
-        info = base.evaluate()
+        info = base.evaluate() if info is None else info
         rot = float(quat_angle_deg(_np(base.piece.pose.q), _np(base.slot_pose.q)))
         return {"success": float(bool(_np(info["success"]))), "translation_error_m": float(_np(info["xy_error"])),
                 "rotation_error_deg": rot, "yaw_error_deg": float(np.degrees(_np(info["yaw_error"]))),

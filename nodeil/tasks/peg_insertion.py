@@ -108,13 +108,14 @@ class PegInsertion(Task):
         q_tcp = self._cat([-qx, w, qz, -qy])
         return self._cat([p, q_tcp])
 
-    def metrics(self, env) -> dict[str, float]:
+    def metrics(self, env, info: dict | None = None) -> dict[str, float]:
         """success as ManiSkill implements it (head within 15 mm past the hole centre, inside the
         hole's cross-section); translation error = distance (m) of the peg head from that success
         region's axis segment (lateral offset, plus any shortfall in depth); rotation error = the
         axis-angle (deg) between the peg and the goal pose."""
         base = env.unwrapped
-        success, head_at_hole = base.has_peg_inserted()
+        # ManiSkill's evaluate() is has_peg_inserted()
+        success, head_at_hole = base.has_peg_inserted() if info is None else (info["success"], info["peg_head_pos_at_hole"])
         h = _np(head_at_hole)
         shortfall = max(0.0, -0.015 - float(h[0]))
         trans = float(np.sqrt(shortfall**2 + h[1] ** 2 + h[2] ** 2))
