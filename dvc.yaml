@@ -366,6 +366,29 @@ stages:
       metrics:
       - metrics/${item}/sweep.json:
           cache: false
+  register:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.register --task ${item}
+      deps:
+      - stages/register.py
+      - nodeil/model_store.py
+      - nodeil/methods
+      - nodeil/models
+      - nodeil/tasks
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      - artifacts/${item}/control
+      - artifacts/${item}/bc
+      - artifacts/${item}/bco
+      - artifacts/${item}/gail
+      - artifacts/${item}/gp_il
+      params:
+      - base.seed
+      - evaluate.methods
+      outs:
+      - registry/${item}.json:
+          cache: false
   report:
     cmd: python -m stages.report
     deps:
@@ -383,3 +406,40 @@ stages:
     outs:
     - reports:
         cache: false
+# `dvc plots show` / `dvc plots diff <rev>` (one series per task file; the report's figures draw
+# the same data per method). Adding a task: add its files here (the stages need nothing).
+plots:
+  - baselines_learning_curves:
+      title: Baselines' validation success against their budget (curves stage)
+      template: scatter
+      x: budget
+      x_label: budget (x the profile's; units in metrics/<task>/curves.json)
+      y_label: validation success rate
+      y:
+        metrics/peg_insertion/curves.csv: success_rate
+        metrics/kits_assembling/curves.csv: success_rate
+        metrics/beaker_filling/curves.csv: success_rate
+        metrics/excavating/curves.csv: success_rate
+        metrics/hanging/curves.csv: success_rate
+  - test_translation_error:
+      title: Translation error of every test episode, every method (evaluate stage)
+      template: scatter
+      x: seed
+      y_label: translation error (m)
+      y:
+        metrics/peg_insertion/evaluate_episodes.csv: translation_error_m
+        metrics/kits_assembling/evaluate_episodes.csv: translation_error_m
+        metrics/beaker_filling/evaluate_episodes.csv: translation_error_m
+        metrics/excavating/evaluate_episodes.csv: translation_error_m
+        metrics/hanging/evaluate_episodes.csv: translation_error_m
+  - data_efficiency:
+      title: Success of every sweep episode against the train demos (Fig. 5's sweep)
+      template: scatter
+      x: n_train
+      y_label: success (0 / 1)
+      y:
+        metrics/peg_insertion/sweep_episodes.csv: success
+        metrics/kits_assembling/sweep_episodes.csv: success
+        metrics/beaker_filling/sweep_episodes.csv: success
+        metrics/excavating/sweep_episodes.csv: success
+        metrics/hanging/sweep_episodes.csv: success

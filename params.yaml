@@ -8,7 +8,7 @@ base:
   n_splits: 3            # paper: 5 (budget)
   train_fraction: 0.7    # paper: 70 / 30
   val_fraction: 0.15     # of each split's train demos, for checkpoint selection (never the test split)
-  torch_threads: 1       # scripts/run.sh runs two tasks side by side (nodeil.lanes): a 2-thread process beside other load is 20-50x slower; results are bitwise the same at 1 or 2
+  torch_threads: 1       # scripts/run.sh runs two tasks side by side (nodeil.lanes): a 2-thread process beside other load is 20-50x slower. Dynamic-/Control-NODE fits are bitwise the same at 1 or 2 threads; GP-IL's GP algebra is not
 expert:
   source: feedback       # feedback (state-feedback expert, u = f(x)) | planner (time-scripted mplib) | rl (SB3)
   check_episodes: 5

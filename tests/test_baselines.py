@@ -326,3 +326,15 @@ def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_
     assert u.shape == (8,) and np.isfinite(u).all() and np.linalg.norm(u[3:7]) > 1e-3
     assert plan.ndim == 2 and plan.shape[1] == 8 and np.allclose(plan[0], u, atol=1e-4)
     assert policy.state_std(0).shape == (peg.state_dim,)
+    # the MLflow model of the same policy (stage register) acts identically, to the bit
+    import mlflow.pyfunc
+    import pandas as pd
+
+    from nodeil.model_store import save_policy_model, state_columns
+
+    save_policy_model(tmp_path / "model", peg.name, method, fit.artifacts, 0, peg.state_dim, ["nodeil"])
+    last = len(peg.skills) - 1
+    frame = pd.DataFrame([demos[0].states[0], demos[0].states[-1]], columns=state_columns(peg.state_dim))
+    frame["skill"] = [0, last]
+    got = mlflow.pyfunc.load_model(str(tmp_path / "model")).predict(frame)
+    assert np.array_equal(got, np.stack([u, policy.act(demos[0].states[-1], last)]))

@@ -58,6 +58,11 @@ def test_every_stage_wrote_its_outputs(repo):
     assert set(ab) - {"wall_seconds"} == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
     t2 = (root / "reports/table2_success.md").read_text()
     assert "NODE-IL (ours)" in t2 and "0.88 ± 0.02" in t2
+    # every evaluated policy is a registered MLflow model that acts as the policy does
+    reg = json.loads((root / "registry/peg_insertion.json").read_text())
+    assert set(reg) == set(every) - {"wall_seconds"} and all(set(v) == {"0", "1"} for v in reg.values())
+    assert all(m["roundtrip_max_abs_diff"] == 0.0 and m["model_uri"].endswith("/policy") for v in reg.values()
+               for m in v.values())
     sw = json.loads((root / "metrics/peg_insertion/sweep.json").read_text())
     assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il"}
     assert sw["points"]["node_il"]["1"]["n_train"] == 1
@@ -119,9 +124,11 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
         out = _run("dvc repro", root, env)
         ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
         # every stage that reads the control section (GP-IL trains its Control-NODE with it, the sweep
-        # retrains NODE-IL) or the control checkpoint, and nothing upstream or beside it (dynamics, bc, ...)
+        # retrains NODE-IL) or the control checkpoint (register logs it as an MLflow model), and nothing
+        # upstream or beside it (dynamics, bc, ...)
         assert ran == {"control@peg_insertion", "gp_il@peg_insertion", "evaluate@peg_insertion", "ablate@peg_insertion",
-                       "skill_eval@peg_insertion", "curves@peg_insertion", "sweep@peg_insertion", "report"}, out
+                       "skill_eval@peg_insertion", "curves@peg_insertion", "sweep@peg_insertion",
+                       "register@peg_insertion", "report"}, out
     finally:
         (root / "params.yaml").write_text(params)
         _run("dvc repro", root, env)  # back to the original params (restored from DVC's run cache)

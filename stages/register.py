@@ -1,0 +1,77 @@
+"""register: every method's trained policy of every split as an MLflow model, registered by name.
+
+Each (method, split) policy that the evaluate stage tests becomes a pyfunc model
+(nodeil.model_store) logged to a run of its own under ``policy/`` and registered as a new version
+of ``nodeil-<task>-<method>`` (tagged with its split). Before anything is written the stage checks
+the round trip: the loaded model's actions on states from the split's test demos must equal the
+policy's own, to the bit. Writes ``registry/<task>.json`` (each model's URI and version).
+
+    mlflow.pyfunc.load_model("models:/nodeil-peg_insertion-node_il@split0").predict(frame)
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from nodeil.io import write_json
+from nodeil.methods import load_policy
+from nodeil.model_store import log_policy_model, project_requirements, register, state_columns
+from nodeil.stage import begin, training_data
+from nodeil.tasks import get_task
+from nodeil.tracking import start_run
+
+ROOT = Path(__file__).resolve().parents[1]
+#: states per split the round trip compares (spread over one test demo, every skill visited)
+CHECK_STATES = 12
+
+
+def check_frame(task, demos, bounds, split: dict) -> pd.DataFrame:
+    """CHECK_STATES rows (state columns + skill) from the split's first test demo."""
+    i = split["test"][0]
+    states = demos[i].states
+    steps = np.linspace(0, len(states) - 2, CHECK_STATES).round().astype(int)
+    skill = [next((k for k, (a, b) in enumerate(bounds[i]) if a <= t < b), len(bounds[i]) - 1) for t in steps]
+    frame = pd.DataFrame(states[steps].astype(np.float64), columns=state_columns(task.state_dim))
+    frame["skill"] = np.asarray(skill, dtype=np.int64)
+    return frame
+
+
+def main() -> None:
+    import mlflow.pyfunc
+
+    ctx = begin("register")
+    p, task = ctx.params, get_task(ctx.task_name)
+    demos, bounds, splits = training_data(ctx, task)
+    artifacts = {"node_il": {"control": ctx.art("control") / "control_node.pt"},
+                 **{m: {m: ctx.art(m)} for m in p.evaluate.methods if m != "node_il"}}
+    pins = project_requirements(ROOT)
+    record: dict = {}
+    for method in p.evaluate.methods:
+        for split in splits:
+            k = split["split"]
+            frame = check_frame(task, demos, bounds, split)
+            policy = load_policy(method, artifacts[method], task, k)
+            expected = np.stack([policy.act(row[:-1], int(row[-1])) for row in frame.to_numpy()]).astype(np.float64)
+            with start_run(task.name, "register", ctx.flat, ctx.hash, method=method, split=k) as run:
+                uri = log_policy_model(run.client, run.run_id, task.name, method, artifacts[method], k,
+                                       task.state_dim, pins, frame.head(2))
+                got = np.asarray(mlflow.pyfunc.load_model(uri).predict(frame), np.float64)
+                diff = float(np.abs(got - expected).max())
+                run.log_metrics({"roundtrip_max_abs_diff": diff})
+                if got.shape != expected.shape or diff != 0.0:
+                    raise SystemExit(f"[register:{task.name}] {method} split {k}: the MLflow model acts differently "
+                                     f"from the policy (max |diff| {diff:g}, shapes {got.shape} / {expected.shape})")
+                name = f"nodeil-{task.name}-{method}"
+                version = register(run.client, name, uri, run.run_id, {"split": str(k), "task": task.name},
+                                   f"split{k}")
+            record.setdefault(method, {})[str(k)] = {"model_uri": uri, "registered_model": name, "version": version,
+                                                     "alias": f"models:/{name}@split{k}", "roundtrip_max_abs_diff": diff}
+            print(f"[register:{task.name}] {method} split {k}: {uri} -> models:/{name}/{version} (@split{k})")
+    out = Path("registry") / f"{task.name}.json"  # not under metrics/: the report reads all of metrics/
+    write_json(out, record)
+    ctx.done([out])
+
+
+if __name__ == "__main__":
+    main()
