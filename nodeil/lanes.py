@@ -19,7 +19,6 @@ given its inputs and none reads another task's outputs; only wall times differ.
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import subprocess
 import sys
@@ -85,12 +84,17 @@ def run_lanes(lanes: int, tasks: list[str]) -> int:
         for th in threads:
             while th.is_alive():
                 th.join(timeout=1.0)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (nodeil.signals)
+        # one stop is enough: a second signal must not cut the clean-up short
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         with lock:
             queue.clear()
             for proc in procs.values():
                 if proc.poll() is None:
-                    os.killpg(proc.pid, signal.SIGINT)  # dvc stops its stage and leaves no half-written output
+                    # SIGTERM, not SIGINT: dvc ignores SIGINT while its stage runs; on SIGTERM it exits
+                    # and its stage, which dies with its parent (nodeil.signals), unwinds cleanly
+                    proc.terminate()
         for proc in procs.values():
             proc.wait()
         print("[lanes] interrupted; rerun to resume (finished stages are kept)", file=sys.stderr)
@@ -110,6 +114,11 @@ def run_lanes(lanes: int, tasks: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     from nodeil.registries import load_checked
+    from nodeil.signals import install_stop_handlers
+
+    # SIGTERM (or run.sh dying) stops the lanes like Ctrl-C: each lane's dvc gets SIGINT, its stage
+    # unwinds (atomic writes discarded, MLflow run KILLED), finished stages are kept
+    install_stop_handlers()
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--lanes", type=int, default=2, help="dvc repro processes side by side (default 2: one per core "
