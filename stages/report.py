@@ -64,7 +64,10 @@ def main() -> None:
                          "training time = its measured per-iteration time x its iterations). Closed-loop: the evaluate stage."))
     md.append(_write(ablation_rows(metrics, [t for t in hp if "ablate" in metrics.get(t, {})]), out, "table5_ablation", "Table V — ablation", PM))
     timing = timing_rows(metrics, tasks)
-    md.append(_write(timing, out, "stage_times", "Per-stage wall time (s) of the last run of each stage", ""))
+    md.append(_write(timing, out, "stage_times", "Per-stage wall time (s) of the last run of each stage",
+                     "Stages of different tasks may have run side by side (scripts/run.sh runs one dvc repro lane "
+                     "per task, nodeil.lanes): a stage's time then includes the other lane's load, and the total is "
+                     "more than the run's wall time."))
     episodes = {t: pd.read_csv(Path("metrics") / t / "evaluate_episodes.csv") for t in hp}  # Fig. 4: as the paper's
     fig3_grid({t: (Path("metrics") / t / "snapshot_initial.png", Path("metrics") / t / "snapshot_final.png") for t in tasks},
               TASK_LABELS, out / "fig3_tasks.png")
