@@ -1,33 +1,39 @@
-"""Reproduce the pipeline with several ``dvc repro`` processes side by side, one task per lane.
+"""Reproduce the pipeline with several ``dvc repro`` processes side by side, one stage per lane.
 
 ``dvc repro`` runs one stage at a time, and on two cores many of our stages leave one core idle
 (every baseline fit, the Dynamic-/Control-NODE fits at one thread, the sweep's long NODE-IL job).
-The tasks' stage chains share no outputs until the report, so DVC's documented way to parallelise
-applies: run ``dvc repro`` on disjoint targets at the same time ("Parallel stage execution",
-https://dvc.org/doc/command-reference/repro). DVC releases its repo lock while a stage's command
-runs and holds read/write locks on the stage's deps and outs; ``--wait-for-lock`` makes each lane
-wait for the repo lock instead of failing when the other lane is saving its stage.
+Stages that share no outputs can run at once: DVC's documented way is ``dvc repro`` on disjoint
+targets at the same time ("Parallel stage execution", https://dvc.org/doc/command-reference/repro).
+DVC releases its repo lock while a stage's command runs and holds read/write locks on the stage's
+deps and outs; ``--wait-for-lock`` makes each lane wait for the repo lock instead of failing when
+the other lane is saving its stage.
 
     python -m nodeil.lanes [--lanes 2]          # then nothing is left but the report
 
-Each lane takes the next task from a queue (base.tasks order), runs every stage of that task, and
-logs to ``logs/repro_<task>.log``. When every task is done, one plain ``dvc repro`` runs what is
-left (the report). The outputs are the same as one ``dvc repro``'s: every stage is deterministic
-given its inputs and none reads another task's outputs; only wall times differ.
+The unit of work is one stage (``dvc repro --single-item <stage@task>``), handed to a free lane
+once every stage it depends on has finished, longest remaining chain first (a stage's duration is
+its last ``wall_seconds`` in ``metrics/<task>/<stage>.json``). With whole tasks per lane the last
+task ran alone on one lane for 13 minutes; with stages, a task's sweep runs beside its own
+Control-NODE fit. Each stage's output is appended to ``logs/repro_<task>.log``. When every task
+stage is done, one plain ``dvc repro`` runs what is left (the report). The outputs are the same as
+one ``dvc repro``'s: every stage is deterministic given its inputs; only wall times differ.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import subprocess
 import sys
 import threading
 import time
-from collections import defaultdict, deque
+from collections import defaultdict
 from pathlib import Path
 
 LOG_DIR = Path("logs")
+#: seconds assumed for a stage that has no recorded wall time yet
+DEFAULT_STAGE_SECONDS = 60.0
 
 
 def task_targets(stage_names: list[str], tasks: list[str]) -> dict[str, list[str]]:
@@ -41,42 +47,122 @@ def task_targets(stage_names: list[str], tasks: list[str]) -> dict[str, list[str
     return {t: by_task[t] for t in tasks if by_task[t]}
 
 
-def dvc_stage_names() -> list[str]:
-    out = subprocess.run(["dvc", "stage", "list", "--all", "--name-only"], check=True, capture_output=True, text=True)
-    return [line.strip() for line in out.stdout.splitlines() if line.strip()]
+def critical_path(upstream: dict[str, set[str]], seconds: dict[str, float]) -> dict[str, float]:
+    """Each stage's priority: its own seconds plus the longest chain of stages that wait for it."""
+    downstream: dict[str, set[str]] = defaultdict(set)
+    for stage, ups in upstream.items():
+        for u in ups:
+            downstream[u].add(stage)
+    memo: dict[str, float] = {}
+
+    def chain(stage: str) -> float:
+        if stage not in memo:
+            memo[stage] = seconds.get(stage, DEFAULT_STAGE_SECONDS) + max(
+                (chain(d) for d in downstream[stage]), default=0.0)
+        return memo[stage]
+
+    return {s: chain(s) for s in upstream}
 
 
-def _run_lane(queue: deque, lock: threading.Lock, results: dict[str, tuple[int, float]],
-              procs: dict[str, subprocess.Popen]) -> None:
-    while True:
-        with lock:
-            if not queue:
-                return
-            task, targets = queue.popleft()
-        log = LOG_DIR / f"repro_{task}.log"
+class StageQueue:
+    """Hands out stages whose upstream stages have all finished, highest priority first.
+
+    After a failure nothing new is handed out (the stages already running finish)."""
+
+    def __init__(self, upstream: dict[str, set[str]], priority: dict[str, float]):
+        self.upstream = {s: set(u) & set(upstream) for s, u in upstream.items()}
+        self.priority = priority
+        self.pending = set(upstream)
+        self.running: set[str] = set()
+        self.done: set[str] = set()
+        self.failed: set[str] = set()
+        self.cond = threading.Condition()
+
+    def ready(self) -> list[str]:
+        return sorted((s for s in self.pending if self.upstream[s] <= self.done),
+                      key=lambda s: (-self.priority.get(s, 0.0), s))
+
+    def take(self) -> str | None:
+        """The next stage to run, waiting while only running stages can unblock one; None when done."""
+        with self.cond:
+            while True:
+                if self.failed or not self.pending:
+                    return None
+                ready = self.ready()
+                if ready:
+                    self.pending.discard(ready[0])
+                    self.running.add(ready[0])
+                    return ready[0]
+                if not self.running:  # nothing runs and nothing is ready: a cycle or a missing stage
+                    raise RuntimeError(f"stages {sorted(self.pending)} wait for stages that never run")
+                self.cond.wait()
+
+    def finish(self, stage: str, ok: bool) -> None:
+        with self.cond:
+            self.running.discard(stage)
+            (self.done if ok else self.failed).add(stage)
+            self.cond.notify_all()
+
+    def stop(self) -> None:
+        with self.cond:
+            self.pending.clear()
+            self.cond.notify_all()
+
+
+def dvc_stage_graph(tasks: list[str]) -> dict[str, set[str]]:
+    """``{stage@task: {the stage@task stages it depends on}}`` for the tasks in ``tasks``."""
+    from dvc.repo import Repo
+
+    with Repo() as repo:
+        graph = repo.index.graph  # edges point from a stage to the stages it depends on
+        names = {s: s.addressing for s in graph}
+        wanted = {n for ts in task_targets(list(names.values()), tasks).values() for n in ts}
+        return {names[s]: {names[u] for u in graph.successors(s)} & wanted for s in graph if names[s] in wanted}
+
+
+def recorded_seconds(stages: list[str], metrics_dir: Path = Path("metrics")) -> dict[str, float]:
+    """Each stage's ``wall_seconds`` from its last run's metrics, where it has one."""
+    out = {}
+    for name in stages:
+        stage, _, task = name.partition("@")
+        path = metrics_dir / task / f"{stage}.json"
+        try:
+            out[name] = float(json.loads(path.read_text())["wall_seconds"])
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    return out
+
+
+def _run_lane(queue: StageQueue, results: dict[str, tuple[int, float]], procs: dict[str, subprocess.Popen]) -> None:
+    while (stage := queue.take()) is not None:
+        task = stage.partition("@")[2]
         t0 = time.monotonic()
-        print(f"[lanes] {task}: {len(targets)} stages -> {log}", flush=True)
-        with open(log, "w") as fh:
-            proc = subprocess.Popen(["dvc", "--wait-for-lock", "repro", *targets], stdout=fh, stderr=subprocess.STDOUT,
-                                    start_new_session=True)
-            with lock:
-                procs[task] = proc
+        print(f"[lanes] {stage} ...", flush=True)
+        with queue.cond:
+            log = open(LOG_DIR / f"repro_{task}.log", "a")
+        with log:
+            proc = subprocess.Popen(["dvc", "--wait-for-lock", "repro", "--single-item", stage], stdout=log,
+                                    stderr=subprocess.STDOUT, start_new_session=True)
+            with queue.cond:
+                procs[stage] = proc
             rc = proc.wait()
-        results[task] = (rc, time.monotonic() - t0)
-        print(f"[lanes] {task}: {'done' if rc == 0 else f'FAILED (exit {rc})'} in {results[task][1] / 60:.1f} min",
+        results[stage] = (rc, time.monotonic() - t0)
+        print(f"[lanes] {stage}: {'done' if rc == 0 else f'FAILED (exit {rc})'} in {results[stage][1] / 60:.1f} min",
               flush=True)
+        queue.finish(stage, rc == 0)
 
 
 def run_lanes(lanes: int, tasks: list[str]) -> int:
-    """Run every task's stages in ``lanes`` side-by-side ``dvc repro`` processes, then the rest."""
+    """Run every task's stages on ``lanes`` side-by-side ``dvc repro`` processes, then the rest."""
     LOG_DIR.mkdir(exist_ok=True)
-    targets = task_targets(dvc_stage_names(), tasks)
-    queue: deque = deque(targets.items())
-    lock = threading.Lock()
+    upstream = dvc_stage_graph(tasks)
+    for task in task_targets(list(upstream), tasks):
+        (LOG_DIR / f"repro_{task}.log").write_text("")
+    queue = StageQueue(upstream, critical_path(upstream, recorded_seconds(list(upstream))))
     results: dict[str, tuple[int, float]] = {}
     procs: dict[str, subprocess.Popen] = {}
-    threads = [threading.Thread(target=_run_lane, args=(queue, lock, results, procs), daemon=True)
-               for _ in range(max(1, min(lanes, len(queue))))]
+    threads = [threading.Thread(target=_run_lane, args=(queue, results, procs), daemon=True)
+               for _ in range(max(1, min(lanes, len(upstream))))]
     t0 = time.monotonic()
     try:
         for th in threads:
@@ -88,26 +174,26 @@ def run_lanes(lanes: int, tasks: list[str]) -> int:
         # one stop is enough: a second signal must not cut the clean-up short
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        with lock:
-            queue.clear()
+        queue.stop()
+        with queue.cond:
             for proc in procs.values():
                 if proc.poll() is None:
                     # SIGTERM, not SIGINT: dvc ignores SIGINT while its stage runs; on SIGTERM it exits
                     # and its stage, which dies with its parent (nodeil.signals), unwinds cleanly
                     proc.terminate()
-        for proc in procs.values():
+        for proc in list(procs.values()):
             proc.wait()
         print("[lanes] interrupted; rerun to resume (finished stages are kept)", file=sys.stderr)
         return 130
-    failed = [t for t, (rc, _) in results.items() if rc != 0]
+    failed = sorted(s for s, (rc, _) in results.items() if rc != 0)
     if failed:
-        for t in failed:
-            tail = (LOG_DIR / f"repro_{t}.log").read_text().splitlines()[-15:]
-            print(f"[lanes] {t} failed; the end of logs/repro_{t}.log:\n  " + "\n  ".join(tail), file=sys.stderr)
-        print(f"[lanes] {len(failed)} task(s) failed: {', '.join(failed)}; fix and rerun (finished stages are kept)",
+        for s in failed:
+            tail = (LOG_DIR / f"repro_{s.partition('@')[2]}.log").read_text().splitlines()[-15:]
+            print(f"[lanes] {s} failed; the end of its log:\n  " + "\n  ".join(tail), file=sys.stderr)
+        print(f"[lanes] {len(failed)} stage(s) failed: {', '.join(failed)}; fix and rerun (finished stages are kept)",
               file=sys.stderr)
         return 1
-    print(f"[lanes] all {len(results)} tasks in {(time.monotonic() - t0) / 60:.1f} min; now the rest (dvc repro)",
+    print(f"[lanes] all {len(results)} task stages in {(time.monotonic() - t0) / 60:.1f} min; now the rest (dvc repro)",
           flush=True)
     return subprocess.run(["dvc", "--wait-for-lock", "repro"]).returncode
 

@@ -20,7 +20,7 @@ demos:
   max_episode_steps: 600
   action_noise: 0.0025   # paper: 0 (DART: executed targets perturbed, labels the expert's own)
   tail_steps: 8          # Kits Assembling: expert steps past the first success (the release skill)
-  workers: 2             # feedback expert processes (reruns identical; episodes differ from workers: 1; ours)
+  workers: 2             # feedback expert processes (demos identical at any worker count: one env per episode)
 segment:
   gripper_settle_tol: 0.0002
   distance_threshold: 0.02

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from nodeil.config import load_params
@@ -20,3 +21,31 @@ def test_rl_expert_trains_saves_and_feeds_the_demos_stage(tmp_path, peg):
     with pytest.raises(ExpertTooWeakError, match=r"succeeded in 0/\d+ episodes .* expert.min_success_rate"):
         collect(peg, "rl", n_demos=2, max_attempts=3, max_episode_steps=20, seed_base=0,
                 rl_model_path=tmp_path / "rl_model.zip", min_success_rate=0.5)
+
+
+def _same_episodes(a, b) -> bool:
+    return [e.seed for e in a] == [e.seed for e in b] and all(
+        np.array_equal(x.states, y.states) and np.array_equal(x.actions, y.actions) for x, y in zip(a, b))
+
+
+def test_a_feedback_demo_depends_on_its_seed_alone():
+    # regression: a worker's reused env carried simulator state into the next episode, so a demo
+    # changed with which episodes its worker had run before it (and so with the pool's scheduling)
+    from nodeil.experts.collect import feedback_episodes
+
+    after_two = feedback_episodes("kits_assembling", [1007, 1008, 1002], 600, 0.0025, 8)
+    alone = feedback_episodes("kits_assembling", [1002], 600, 0.0025, 8)
+    assert _same_episodes(after_two[2:], alone)
+
+
+def test_feedback_demos_are_identical_at_any_worker_count_and_chunk():
+    from nodeil.experts.collect import _collect_feedback
+    from nodeil.tasks import get_task
+
+    task = get_task("hanging")
+    kw = dict(n_demos=5, max_attempts=8, max_episode_steps=400, seed_base=2000, min_success_rate=0.0,
+              action_noise=0.0025, tail_steps=0)
+    one, stats_one = _collect_feedback(task, **kw, workers=1, chunk=5)
+    two, stats_two = _collect_feedback(task, **kw, workers=2, chunk=2)
+    assert len(one) == 5 and stats_one["attempts"] == stats_two["attempts"]
+    assert _same_episodes(one, two)

@@ -17,3 +17,65 @@ def test_tasks_outside_base_tasks_are_not_run():
 
 def test_a_stage_list_without_task_stages_gives_no_lanes():
     assert task_targets(["report"], ["peg"]) == {}
+
+
+# --- the stage scheduler --------------------------------------------------------------------
+import heapq  # noqa: E402
+
+import pytest  # noqa: E402
+
+from nodeil.lanes import StageQueue, critical_path  # noqa: E402
+
+#: two tasks: a long chain a (prep -> fit -> eval) and a short one b, plus a's independent sweep
+UPSTREAM = {"prep@a": set(), "fit@a": {"prep@a"}, "sweep@a": {"prep@a"}, "eval@a": {"fit@a"},
+            "prep@b": set(), "eval@b": {"prep@b"}}
+SECONDS = {"prep@a": 10, "fit@a": 50, "sweep@a": 30, "eval@a": 20, "prep@b": 5, "eval@b": 5}
+
+
+def _simulate(upstream, seconds, lanes):
+    """Run a StageQueue against a clock: ``[(start, end, stage)]``."""
+    q = StageQueue(upstream, critical_path(upstream, seconds))
+    clock, events, log, free = 0.0, [], [], lanes
+    while True:
+        while free and q.pending and q.ready():
+            s = q.take()
+            heapq.heappush(events, (clock + seconds[s], s))
+            log.append([clock, None, s])
+            free -= 1
+        if not events:
+            return log
+        clock, s = heapq.heappop(events)
+        next(e for e in log if e[2] == s)[1] = clock
+        q.finish(s, True)
+        free += 1
+
+
+def test_critical_path_adds_the_longest_chain_that_waits_for_a_stage():
+    cp = critical_path(UPSTREAM, SECONDS)
+    assert cp["eval@a"] == 20 and cp["fit@a"] == 70 and cp["prep@a"] == 80 and cp["prep@b"] == 10
+
+
+def test_no_stage_starts_before_its_upstream_ends_and_the_long_chain_goes_first():
+    log = _simulate(UPSTREAM, SECONDS, lanes=2)
+    ends = {s: e for _, e, s in log}
+    for start, _, s in log:
+        assert all(ends[u] <= start for u in UPSTREAM[s]), s
+    assert log[0][2] == "prep@a"  # the head of the longest chain
+    # a's sweep runs beside its own fit: 10 + 50 + 20 = 80, not a's 110 in a lane of its own
+    assert max(ends.values()) == 80
+    assert len(log) == len(UPSTREAM)
+
+
+def test_after_a_failure_nothing_new_is_handed_out():
+    q = StageQueue(UPSTREAM, critical_path(UPSTREAM, SECONDS))
+    first, second = q.take(), q.take()
+    assert {first, second} == {"prep@a", "prep@b"}
+    q.finish("prep@a", False)
+    q.finish("prep@b", True)
+    assert q.take() is None and q.failed == {"prep@a"}
+
+
+def test_a_stage_waiting_for_a_stage_that_never_runs_is_an_error():
+    q = StageQueue({"x@a": {"y@a"}, "y@a": {"x@a"}}, {})
+    with pytest.raises(RuntimeError, match="never run"):
+        q.take()

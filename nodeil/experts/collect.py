@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
-
 import numpy as np
 
 from nodeil.experts.recording import POLICY_CONTROL_MODE, Episode, TcpRecorder, replay_tcp_actions
@@ -52,22 +50,26 @@ def _raise_if_weak(task: Task, source: str, stats: dict, n_demos: int, min_succe
             f"raise demos.max_attempts or lower demos.n_demos")
 
 
-#: one env per worker process and task, kept across jobs (building a scene costs seconds)
-_WORKER_ENVS: dict[tuple[str, int], Any] = {}
-
-
 def feedback_episodes(task_name: str, seeds: list[int], max_episode_steps: int, action_noise: float,
                       tail_steps: int) -> list[Episode]:
-    """One job: the feedback expert from each of ``seeds`` (each episode depends on its seed alone)."""
+    """One job: the feedback expert from each of ``seeds``, each on an env of its own.
+
+    A fresh env per episode is what makes an episode depend on its seed alone: a reused env carries
+    simulator state from one episode into the next (seed 1008 on a fresh env and after 8 episodes
+    differ), so a per-worker env made the demos depend on which worker ran which chunk. Building an
+    env costs about 0.2 s, against 0.3-1 s for the episode."""
     from nodeil.experts.feedback import make_feedback_env, run_feedback_episode
     from nodeil.tasks import get_task
 
     task = get_task(task_name)
-    key = (task_name, max_episode_steps + tail_steps + 1)
-    if key not in _WORKER_ENVS:
-        _WORKER_ENVS[key] = make_feedback_env(task, key[1])
-    env = _WORKER_ENVS[key]
-    return [run_feedback_episode(task, env, seed, max_episode_steps, action_noise, tail_steps) for seed in seeds]
+    episodes = []
+    for seed in seeds:
+        env = make_feedback_env(task, max_episode_steps + tail_steps + 1)
+        try:
+            episodes.append(run_feedback_episode(task, env, seed, max_episode_steps, action_noise, tail_steps))
+        finally:
+            env.close()
+    return episodes
 
 
 def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_steps: int, seed_base: int,
@@ -78,9 +80,8 @@ def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_s
     Seeds run in chunks of ``chunk`` on ``workers`` processes, but their results are taken in seed
     order with the sequential rule (stop at n_demos successes, or when the success rate after 20
     attempts is below ``min_success_rate``); episodes run past the stopping point are discarded.
-    Reruns with the same ``workers`` and ``chunk`` give identical demos. Another worker count gives
-    the same seeds but not bit-identical episodes: a reused env carries some simulator state from
-    one episode into the next (measured: seed 1008 on a fresh env vs after 8 episodes differ)."""
+    Every episode runs on a fresh env, so the demos are identical whatever ``workers``, ``chunk``
+    or the order in which the pool's workers pick the chunks up."""
     from nodeil.evaluate.run import JobPool
     from nodeil.experts.feedback import action_lead_mm
 
@@ -114,10 +115,6 @@ def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_s
                             done = True
     finally:
         pbar.close()
-        if workers <= 1:  # the inline jobs ran in this process: close their env
-            for env in _WORKER_ENVS.values():
-                env.close()
-            _WORKER_ENVS.clear()
     lead = np.concatenate(leads) if leads else np.zeros(1)
     dt = time.perf_counter() - t0
     stats = {"attempts": attempts, "expert_successes": len(kept), "kept": len(kept),
