@@ -1,4 +1,5 @@
-# expert -> demos -> segment -> dynamics -> control -> evaluate -> ablate -> report, per task in
+# expert -> demos -> segment -> dynamics -> control -> evaluate -> ablate -> report (demos -> maniskill,
+# the demos as ManiSkill trajectories, on the side), per task in
 # base.tasks. Each stage declares the params keys it reads (nodeil.stage.begin reads this list and
 # logs / hashes the same keys to MLflow), so editing control.* re-runs control, evaluate, ablate,
 # report; per-task stages declare base.seed (never base.tasks / torch_threads / profile).
@@ -46,6 +47,29 @@ stages:
           cache: false
       metrics:
       - metrics/${item}/demos.json:
+          cache: false
+  maniskill:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.maniskill --task ${item}
+      deps:
+      - stages/maniskill.py
+      - nodeil/maniskill.py
+      - nodeil/experts
+      - nodeil/tasks
+      - nodeil/envs
+      - nodeil/data/demos.py
+      - artifacts/${item}/demos
+      params:
+      - demos.max_episode_steps
+      - demos.action_noise
+      - demos.tail_steps
+      - demos.workers
+      - maniskill
+      outs:
+      - artifacts/${item}/maniskill
+      metrics:
+      - metrics/${item}/maniskill.json:
           cache: false
   segment:
     foreach: ${base.tasks}
@@ -405,6 +429,9 @@ stages:
     - sweep
     outs:
     - reports:
+        cache: false
+    metrics:
+    - summary.json:  # {task: {method: Table II success}}; README: dvc exp show recipes
         cache: false
 # `dvc plots show` / `dvc plots diff <rev>` (one series per task file; the report's figures draw
 # the same data per method). Adding a task: add its files here (the stages need nothing).

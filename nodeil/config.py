@@ -108,6 +108,14 @@ class DemosConfig:
 
 
 @dataclass(frozen=True)
+class ManiSkillConfig:
+    replay_check: int = _f(3, "demos the maniskill stage replays with ManiSkill's own replay tool, by actions and by "
+                              "env states, and reports in its metrics; 0 = none", lo=0)
+    max_demos: int = _f(0, "demos the maniskill stage exports, the first ones (0 = all): it re-runs every exported "
+                           "episode, about as long as collecting it", lo=0)
+
+
+@dataclass(frozen=True)
 class SegmentConfig:
     gripper_settle_tol: float = _f(2e-4, "gripper rule: a grasp ends when the finger opening moves less than this (m/step)", lo=0, lo_open=True)
     distance_threshold: float = _f(0.02, "distance rule: a skill ends within this TCP-to-target distance (m)", lo=0, lo_open=True)
@@ -267,6 +275,7 @@ class Params:
     base: BaseConfig = field(default_factory=BaseConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     demos: DemosConfig = field(default_factory=DemosConfig)
+    maniskill: ManiSkillConfig = field(default_factory=ManiSkillConfig)
     segment: SegmentConfig = field(default_factory=SegmentConfig)
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
     control: ControlConfig = field(default_factory=ControlConfig)

@@ -68,9 +68,19 @@ class TrackingError(RuntimeError):
 EXPERIMENT = "nodeil"
 
 
+#: where the runs' artifacts go: ``<repo>/mlruns/nodeil/<run_id>/artifacts``; ``serve`` hands
+#: ``<repo>/mlruns`` to ``mlflow server --artifacts-destination``, so the server's proxied artifact
+#: endpoint serves them by a path relative to the repo (``nodeil/<run_id>/artifacts/<file>``)
+ARTIFACT_DIR = "mlruns"
+
+
 def _experiment_id(client: Any) -> str:
     exp = client.get_experiment_by_name(EXPERIMENT)
-    return exp.experiment_id if exp else client.create_experiment(EXPERIMENT)
+    if exp:
+        return exp.experiment_id
+    # explicit, not MLflow's default ./mlruns of the current directory: a `dvc exp run --queue`
+    # stage runs in a temporary copy of the repo, whose ./mlruns is deleted with the copy
+    return client.create_experiment(EXPERIMENT, artifact_location=str(repo_root() / ARTIFACT_DIR / EXPERIMENT))
 
 
 def _source_tags(stage: str, sha: str) -> dict[str, str]:
@@ -207,8 +217,29 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
         client.set_terminated(r.run_id, status=status)
 
 
+def serve_command(port: int = 5000) -> list[str]:
+    """``mlflow server`` on this project's store, listening on loopback only, with the repo's
+    artifact folder as the proxied artifact root (``/api/2.0/mlflow-artifacts/artifacts/...``)."""
+    import sys
+
+    return [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", tracking_uri(), "--artifacts-destination",
+            str(repo_root() / ARTIFACT_DIR), "--host", "127.0.0.1", "--port", str(port), "--workers", "1"]
+
+
+def proxied_artifact_url(server: str, run: Any, path: str) -> str:
+    """The URL under which ``serve``'s server returns artifact ``path`` of ``run`` (an MLflow Run)."""
+    root = Path(run.info.artifact_uri.removeprefix("file://")).resolve()
+    rel = root.relative_to((repo_root() / ARTIFACT_DIR).resolve()) if root.is_relative_to(
+        (repo_root() / ARTIFACT_DIR).resolve()) else Path(*root.parts[-3:])
+    return f"{server.rstrip('/')}/api/2.0/mlflow-artifacts/artifacts/{rel.as_posix()}/{path}"
+
+
 def _cli(argv: list[str]) -> None:
-    """``open-parent NAME`` prints a new parent run's id; ``close-parent RUN_ID EXIT_STATUS`` ends it."""
+    """``open-parent NAME`` prints a new parent run's id; ``close-parent RUN_ID EXIT_STATUS`` ends
+    it; ``serve [PORT]`` runs MLflow's server (UI and artifacts over HTTP) on 127.0.0.1."""
+    if argv[:1] == ["serve"] and len(argv) <= 2:
+        cmd = serve_command(int(argv[1]) if len(argv) == 2 else 5000)
+        os.execv(cmd[0], cmd)
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri())
@@ -217,7 +248,7 @@ def _cli(argv: list[str]) -> None:
     elif len(argv) == 3 and argv[0] == "close-parent":
         client.set_terminated(argv[1], status="FINISHED" if argv[2] == "0" else "FAILED")
     else:
-        raise SystemExit("usage: python -m nodeil.tracking open-parent NAME | close-parent RUN_ID EXIT_STATUS")
+        raise SystemExit("usage: python -m nodeil.tracking open-parent NAME | close-parent RUN_ID EXIT_STATUS | serve [PORT]")
 
 
 if __name__ == "__main__":

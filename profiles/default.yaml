@@ -21,6 +21,9 @@ demos:
   action_noise: 0.0025   # paper: 0 (DART: executed targets perturbed, labels the expert's own)
   tail_steps: 8          # Kits Assembling: expert steps past the first success (the release skill)
   workers: 2             # feedback expert processes (demos identical at any worker count: one env per episode)
+maniskill:
+  replay_check: 3        # demos replayed through ManiSkill's replay tool (by actions, then by env states) in the maniskill stage
+  max_demos: 20          # the first 20 demos (re-running an episode costs as much as collecting it: all 100 add ~5 min to the default run); reproduction / paper: 0 = all
 segment:
   gripper_settle_tol: 0.0002
   distance_threshold: 0.02

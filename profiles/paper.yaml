@@ -20,6 +20,9 @@ demos:
   action_noise: 0.0
   tail_steps: 8          # Kits Assembling's release skill (the paper does not say)
   workers: 1
+maniskill:
+  replay_check: 3        # demos replayed through ManiSkill's replay tool (by actions, then by env states) in the maniskill stage
+  max_demos: 0             # every demo
 segment:
   gripper_settle_tol: 0.0002
   distance_threshold: 0.02

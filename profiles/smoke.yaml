@@ -7,6 +7,7 @@ expert:
   min_success_rate: 0.3
   rl: {algo: sac, total_timesteps: 200, control_mode: pd_ee_delta_pose, max_episode_steps: 20, learning_starts: 50}
 demos: {n_demos: 4, max_attempts: 12, max_episode_steps: 600, action_noise: 0.0, tail_steps: 8, workers: 1}
+maniskill: {replay_check: 1, max_demos: 0}
 segment: {gripper_settle_tol: 0.0002, distance_threshold: 0.02, min_segment_steps: 2}
 dynamics:
   hidden: 16

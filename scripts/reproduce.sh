@@ -4,6 +4,9 @@
 # piece is a few tens of minutes and stands on its own:
 #
 #   bash scripts/reproduce.sh [task ...]      (no task: all five, one after another)
+#   bash scripts/reproduce.sh --only curves [task ...]
+#       one stage per task and what it needs (here: the baselines' learning curves at the
+#       reproduction protocol), copied to reproduction/<task>/<stage>/
 #
 # Each task runs `dvc repro` in its own copy of this checkout, .reproduction/<task>/ (ignored by
 # git; the default run's artifacts, metrics and reports here are not touched), with base.tasks set
@@ -13,6 +16,11 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export PATH="$PWD/.venv/bin:$PATH" MLFLOW_DISABLE_TELEMETRY=true
 root=$PWD
+only=""
+if [ "${1:-}" = "--only" ]; then
+  only=${2:?--only needs a stage name, e.g. --only curves}
+  shift 2
+fi
 tasks=("$@")
 if [ ${#tasks[@]} -eq 0 ]; then
   tasks=(peg_insertion kits_assembling beaker_filling excavating hanging)
@@ -43,8 +51,24 @@ with open("params.yaml", "w") as f:
 EOF
     python -c "from nodeil.registries import load_checked; load_checked('params.yaml')"
     start=$(date +%s)
-    dvc repro
+    if [ -n "$only" ]; then
+      dvc repro "$only@$task"
+    else
+      dvc repro
+    fi
     end=$(date +%s)
+    if [ -n "$only" ]; then
+      # the stage's own piece: its metrics and its upstream stages', a table and a figure
+      out="$root/reproduction/$task/$only"
+      rm -rf "$out.tmp" && mkdir -p "$out.tmp/metrics"
+      cp metrics/"$task"/*.json metrics/"$task"/*.csv "$out.tmp/metrics/"
+      python -m nodeil.report.piece "$task" "$only" "$out.tmp"
+      printf 'task %s, profile reproduction: dvc repro %s@%s %d s wall (%s -> %s, %s cores, commit %s)\n' "$task" \
+        "$only" "$task" $((end - start)) "$(date -u -d @"$start" +%H:%M)" "$(date -u -d @"$end" +%H:%M)" "$(nproc)" \
+        "$(git -C "$root" rev-parse --short HEAD)" | tee "$out.tmp/wall_time.txt"
+      rm -rf "$out" && mv "$out.tmp" "$out"
+      exit 0
+    fi
     out="$root/reproduction/$task"
     rm -rf "$out.tmp" && mkdir -p "$out.tmp"
     cp -r reports/. "$out.tmp/"

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from nodeil.io import atomic_path
+from nodeil.io import atomic_path, write_json
 from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise, fig_curves
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
@@ -23,6 +23,7 @@ from nodeil.report.tables import (
     paper_tables,
     ranking_notes,
     skill_rows,
+    summary_metrics,
     table4_rows,
     table_rows,
     timing_rows,
@@ -30,6 +31,9 @@ from nodeil.report.tables import (
 from nodeil.stage import begin
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
+
+#: the report's one metrics file, at the top level so that `dvc exp show`'s columns stay short
+SUMMARY = Path("summary.json")
 
 
 def main() -> None:
@@ -65,9 +69,9 @@ def main() -> None:
     md.append(_write(ablation_rows(metrics, [t for t in hp if "ablate" in metrics.get(t, {})]), out, "table5_ablation", "Table V — ablation", PM))
     timing = timing_rows(metrics, tasks)
     md.append(_write(timing, out, "stage_times", "Per-stage wall time (s) of the last run of each stage",
-                     "Stages of different tasks may have run side by side (scripts/run.sh runs one dvc repro lane "
-                     "per task, nodeil.lanes): a stage's time then includes the other lane's load, and the total is "
-                     "more than the run's wall time."))
+                     "Stages may have run side by side (scripts/run.sh runs two dvc repro lanes, a stage each, "
+                     "nodeil.lanes): a stage's time then includes the other lane's load, and the total is more than "
+                     "the run's wall time."))
     episodes = {t: pd.read_csv(Path("metrics") / t / "evaluate_episodes.csv") for t in hp}  # Fig. 4: as the paper's
     fig3_grid({t: (Path("metrics") / t / "snapshot_initial.png", Path("metrics") / t / "snapshot_final.png") for t in tasks},
               TASK_LABELS, out / "fig3_tasks.png")
@@ -93,11 +97,12 @@ def main() -> None:
               + "![Baselines' learning curves](fig_curves.png)\n")
     with atomic_path(out / "README.md") as tmp:
         tmp.write_text(readme)
+    write_json(SUMMARY, summary_metrics(metrics, tasks))
     with start_run("all", "report", ctx.flat, ctx.hash) as run:
         for f in ("README.md", "table2_success.csv", "fig3_tasks.png", "fig4_errors.png", "fig5_data_efficiency.png",
                   "fig6_noise.png", "fig_curves.png"):
             run.log_artifact(out / f)
-    ctx.done([out])
+    ctx.done([out, SUMMARY])
 
 
 if __name__ == "__main__":  # spawned evaluation workers re-import this module

@@ -39,11 +39,14 @@ def repo(tmp_path_factory):
 
 def test_every_stage_wrote_its_outputs(repo):
     root, _, out = repo
-    for stage in ("expert", "demos", "segment", "dynamics", "control", "bc", "bco", "gail", "gp_il", "evaluate", "ablate",
-                  "skill_eval", "curves", "sweep"):
+    for stage in ("expert", "demos", "maniskill", "segment", "dynamics", "control", "bc", "bco", "gail", "gp_il",
+                  "evaluate", "ablate", "skill_eval", "curves", "sweep"):
         assert f"[{stage}:peg_insertion] wrote" in out
         assert (root / "metrics" / "peg_insertion" / f"{stage}.json").exists()
     assert (root / "artifacts/peg_insertion/demos/trajectory.h5").exists()
+    # the demos as a ManiSkill trajectory file that ManiSkill's replay tool replays
+    ms = json.loads((root / "metrics/peg_insertion/maniskill.json").read_text())
+    assert ms["reproduced_bit_for_bit"] == 1.0 and ms["replay_env_states_success"] == 1.0 and ms["replay_env_states_episodes"] == 1
     assert (root / "artifacts/peg_insertion/control/control_node.pt").exists()
     assert list((root / "artifacts/peg_insertion/evaluate").glob("rollout_split0_seed*.mp4"))
     ev = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())["node_il"]
@@ -81,6 +84,8 @@ def test_every_stage_wrote_its_outputs(repo):
               "fig5_data_efficiency.png", "fig6_noise.png", "stage_times.md", "table4_dynamics.md", "failures.md", "skills.md"):
         assert (root / "reports" / f).exists(), f
     assert "profile `smoke`" in (root / "reports/README.md").read_text()
+    summary = json.loads((root / "summary.json").read_text())  # dvc exp show's short columns
+    assert summary == {"peg": {m: round(every[m]["success_rate_mean"], 4) for m in every if m != "wall_seconds"}}
     # no temporary leftovers from the atomic writes
     assert not [p for p in root.rglob(".*.tmp")]
 

@@ -94,3 +94,13 @@ def test_a_diverged_simulation_ends_the_episode_as_a_flagged_failure(peg):
         assert aggregate([sane, rec])["extra_sim_diverged"] == 0.5
     finally:
         env.close()
+
+
+def test_the_summary_holds_each_tasks_table2_success_under_short_names():
+    from nodeil.report.tables import summary_metrics
+
+    metrics = {"peg_insertion": {"evaluate": {"node_il": {"success_rate_mean": 0.93333333}, "bc": {"success_rate_mean": 0.0},
+                                              "wall_seconds": 12.0}},
+               "kits_assembling": {}}
+    assert summary_metrics(metrics, ["peg_insertion", "kits_assembling"]) == {
+        "peg": {"node_il": 0.9333, "bc": 0.0}, "kits": {}}

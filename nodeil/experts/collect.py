@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+
 import numpy as np
 
 from nodeil.experts.recording import POLICY_CONTROL_MODE, Episode, TcpRecorder, replay_tcp_actions

@@ -286,3 +286,19 @@ SKILL_NOTE = ("Each skill is started from the state the task's state-feedback ex
               "boundary (same skill tracker as a rollout) on split 0's evaluated test episodes; success = the "
               "tracker moves past the skill (the last skill: the task succeeds) within the rollout step limit. "
               "A broken skill shows here even when an earlier one already fails the chained episode.")
+
+
+def short_task_name(task: str) -> str:
+    """``peg_insertion`` -> ``peg``: the summary's keys, short so that ``dvc exp show`` columns fit."""
+    return task.split("_")[0]
+
+
+def summary_metrics(metrics: dict, tasks: list[str]) -> dict[str, dict[str, float]]:
+    """``{task: {method: Table II success}}`` with short task names, the one metrics file of the
+    report stage (``summary.json``): what ``dvc exp show``'s README recipes put side by side."""
+    out: dict[str, dict[str, float]] = {}
+    for t in tasks:
+        ev = metrics.get(t, {}).get("evaluate", {})
+        out[short_task_name(t)] = {m: round(float(v["success_rate_mean"]), 4) for m, v in ev.items()
+                                   if isinstance(v, dict) and "success_rate_mean" in v}
+    return out
