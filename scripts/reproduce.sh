@@ -37,6 +37,9 @@ assert t in task_names(), f'unknown task {t!r}; allowed: {\", \".join(task_names
   (
     cd "$work"
     [ -d .git ] || git init -q
+    # one DVC cache with this checkout (DVC's shared cache): a stage whose command, deps and params
+    # are the default run's (expert, demos: same seeds, same code) is restored from its run cache
+    dvc cache dir --local "$root/.dvc/cache"
     python - "$task" <<'EOF'
 import sys
 
