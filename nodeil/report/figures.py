@@ -8,6 +8,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from nodeil.io import atomic_path  # noqa: E402
@@ -129,6 +130,14 @@ def fig_curves(curves: dict[str, dict], labels: dict[str, str], method_labels: d
                     continue
                 pts = rec["points"]
                 ax.plot([q["budget"] for q in pts], [q["success_rate"] for q in pts], "o-", color="C0")
+                # the training objective beside success: a flat-zero success curve is explained (or not)
+                # by it, e.g. GAIL's discriminator loss falling from ln 2 = the discriminator winning
+                obj = [q.get("objective", float("nan")) for q in pts]
+                if any(np.isfinite(obj)):
+                    ax2 = ax.twinx()
+                    ax2.plot([q["budget"] for q in pts], obj, "s--", color="grey", ms=3, lw=1)
+                    ax2.tick_params(labelsize=6, colors="grey")
+                    ax2.set_ylabel(rec.get("objective", "objective"), fontsize=6, color="grey")
                 ax.axvline(rec["profile_budget"], color="grey", ls=":", lw=1)
                 ax.set_xscale("log")
                 ax.minorticks_off()  # label the budgets tried, not log decades (they overlapped)
@@ -141,7 +150,8 @@ def fig_curves(curves: dict[str, dict], labels: dict[str, str], method_labels: d
                     ax.set_xlabel(rec["unit"], fontsize=7)
                 if j == 0:
                     ax.set_ylabel("validation success", fontsize=7)
-        fig.suptitle("Baselines' learning curves (validation episodes; dotted: the profile's budget; †: budget-limited)",
+        fig.suptitle("Baselines' learning curves: validation success (blue, left) and training objective (grey, right); "
+                     "dotted: the profile's budget; †: budget-limited",
                      fontsize=9)
     fig.tight_layout()
     with atomic_path(path) as tmp:
