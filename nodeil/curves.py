@@ -106,9 +106,12 @@ def budget_verdict(factors: list[float], success: list[float], tolerance: float)
         raise ValueError(f"factors {factors} lack the profile's own budget (1.0)")
     if not len(above):
         return "untested"
-    if above.max() - at_one[0] > tolerance:
+    # success rates are k / n: 0.8 - 0.7 is 0.10000000000000009 and 0.9 - 0.8 is 0.09999999999999998,
+    # so one more episode in ten must not be "rising" on one curve and "flat" on another
+    eps = 1e-9
+    if above.max() - at_one[0] > tolerance + eps:
         return "rising"
-    if s.max() <= tolerance:
+    if s.max() <= tolerance + eps:
         return "no success"
     return "flat"
 

@@ -68,6 +68,8 @@ def test_scaling_an_unknown_method_names_the_allowed_ones(p):
     ([0.5, 1.0, 2.0], [0.2, 0.8, 0.6], "flat"),         # falls past 1x (overfitting): not for want of budget
     ([1.0, 2.0, 4.0], [0.5, 0.55, 0.7], "rising"),      # a later point rises by more than the tolerance
     ([1.0, 2.0], [0.5, 0.6], "flat"),                   # exactly the tolerance is flat
+    ([1.0, 2.0, 4.0], [0.7, 0.8, 0.8], "flat"),         # ... also where the float difference is 0.10000000000000009
+    ([1.0, 2.0, 4.0], [0.8, 0.9, 0.9], "flat"),         # ... or 0.09999999999999998 (one more episode in ten)
     ([0.5, 1.0, 2.0], [0.0, 0.0, 0.0], "no success"),   # zero everywhere: the curve has not started
     ([0.5, 1.0, 2.0], [0.1, 0.0, 0.1], "no success"),   # one episode here and there is not a start
     ([0.25, 0.5, 1.0], [0.0, 0.1, 0.2], "untested"),    # nothing above 1x: nothing says the curve flattened
