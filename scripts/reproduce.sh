@@ -29,6 +29,9 @@ for task in "${tasks[@]}"; do
   python -c "import sys; from nodeil.tasks import task_names; t = sys.argv[1]; \
 assert t in task_names(), f'unknown task {t!r}; allowed: {\", \".join(task_names())}'" "$task"
   work="$root/.reproduction/$task"
+  # what the copy below is made of: this checkout's commit, and whether its code had edits
+  commit=$(git rev-parse --short HEAD)
+  dirty=$(git status --porcelain --untracked-files=no -- nodeil stages dvc.yaml profiles | grep -q . && echo " + edits" || true)
   mkdir -p "$work"
   # this checkout's tracked files (and untracked ones git does not ignore); the copy keeps its
   # own dvc.lock, cache, artifacts and metrics from an earlier run of the same task
@@ -66,9 +69,9 @@ EOF
       rm -rf "$out.tmp" && mkdir -p "$out.tmp/metrics"
       cp metrics/"$task"/*.json metrics/"$task"/*.csv "$out.tmp/metrics/"
       python -m nodeil.report.piece "$task" "$only" "$out.tmp"
-      printf 'task %s, profile reproduction: dvc repro %s@%s %d s wall (%s -> %s, %s cores, commit %s)\n' "$task" \
-        "$only" "$task" $((end - start)) "$(date -u -d @"$start" +%H:%M)" "$(date -u -d @"$end" +%H:%M)" "$(nproc)" \
-        "$(git -C "$root" rev-parse --short HEAD)" | tee "$out.tmp/wall_time.txt"
+      printf 'task %s, profile reproduction: dvc repro %s@%s %d s wall (%s -> %s, %s cores, code of commit %s%s)\n' \
+        "$task" "$only" "$task" $((end - start)) "$(date -u -d @"$start" +%H:%M)" "$(date -u -d @"$end" +%H:%M)" \
+        "$(nproc)" "$commit" "$dirty" | tee "$out.tmp/wall_time.txt"
       rm -rf "$out" && mv "$out.tmp" "$out"
       exit 0
     fi
