@@ -229,8 +229,9 @@ def serve_command(port: int = 5000) -> list[str]:
 def proxied_artifact_url(server: str, run: Any, path: str) -> str:
     """The URL under which ``serve``'s server returns artifact ``path`` of ``run`` (an MLflow Run)."""
     root = Path(run.info.artifact_uri.removeprefix("file://")).resolve()
-    rel = root.relative_to((repo_root() / ARTIFACT_DIR).resolve()) if root.is_relative_to(
-        (repo_root() / ARTIFACT_DIR).resolve()) else Path(*root.parts[-3:])
+    base = (repo_root() / ARTIFACT_DIR).resolve()
+    # a moved repo: the run's recorded root is elsewhere, its last three parts are <exp>/<run>/artifacts
+    rel = root.relative_to(base) if root.is_relative_to(base) else Path(*root.parts[-3:])
     return f"{server.rstrip('/')}/api/2.0/mlflow-artifacts/artifacts/{rel.as_posix()}/{path}"
 
 
