@@ -30,6 +30,7 @@ stages:
       deps:
       - stages/demos.py
       - nodeil/experts
+      - nodeil/pool.py  # the stage's worker processes
       - nodeil/tasks
       - nodeil/envs
       - nodeil/data/demos.py
@@ -56,6 +57,7 @@ stages:
       - stages/maniskill.py
       - nodeil/maniskill.py
       - nodeil/experts
+      - nodeil/pool.py  # the stage's worker processes
       - nodeil/tasks
       - nodeil/envs
       - nodeil/data/demos.py
@@ -145,6 +147,7 @@ stages:
       deps:
       - stages/baseline.py
       - nodeil/methods/__init__.py  # the method registry (fit_method)
+      - nodeil/budgets.py  # budgets.factor_per_task
       - nodeil/tasks
       - nodeil/methods/bc.py
       - nodeil/methods/regress.py
@@ -155,6 +158,7 @@ stages:
       params:
       - base.seed
       - bc
+      - budgets
       outs:
       - artifacts/${item}/bc
       metrics:
@@ -167,6 +171,7 @@ stages:
       deps:
       - stages/baseline.py
       - nodeil/methods/__init__.py  # the method registry (fit_method)
+      - nodeil/budgets.py  # budgets.factor_per_task
       - nodeil/methods/bco.py
       - nodeil/methods/bc.py
       - nodeil/methods/regress.py
@@ -181,6 +186,7 @@ stages:
       - base.seed
       - segment
       - bco
+      - budgets
       outs:
       - artifacts/${item}/bco
       metrics:
@@ -193,7 +199,9 @@ stages:
       deps:
       - stages/baseline.py
       - nodeil/methods/__init__.py  # the method registry (fit_method)
+      - nodeil/budgets.py  # budgets.factor_per_task
       - nodeil/methods/gail.py
+      - nodeil/pool.py  # the stage's worker processes
       - nodeil/methods/bc.py
       - nodeil/methods/regress.py
       - nodeil/methods/policy_env.py
@@ -206,6 +214,7 @@ stages:
       - base.seed
       - segment
       - gail
+      - budgets
       outs:
       - artifacts/${item}/gail
       metrics:
@@ -217,6 +226,7 @@ stages:
       cmd: python -m stages.gp_il --task ${item}
       deps:
       - stages/gp_il.py
+      - nodeil/budgets.py  # budgets.factor_per_task
       - nodeil/tasks
       - nodeil/models
       - nodeil/train
@@ -230,6 +240,7 @@ stages:
       - base.seed
       - control
       - gp_il
+      - budgets
       outs:
       - artifacts/${item}/gp_il
       metrics:
@@ -244,6 +255,7 @@ stages:
       deps:
       - stages/evaluate.py
       - nodeil/evaluate
+      - nodeil/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/tasks
       - nodeil/envs
@@ -272,6 +284,7 @@ stages:
       deps:
       - stages/ablate.py
       - nodeil/evaluate
+      - nodeil/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/tasks
       - nodeil/envs
@@ -297,6 +310,7 @@ stages:
       deps:
       - stages/skill_eval.py
       - nodeil/evaluate
+      - nodeil/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/experts
       - nodeil/tasks
@@ -318,7 +332,9 @@ stages:
       deps:
       - stages/curves.py
       - nodeil/curves.py
+      - nodeil/budgets.py  # budgets.factor_per_task
       - nodeil/evaluate
+      - nodeil/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/models
       - nodeil/train
@@ -349,6 +365,7 @@ stages:
       - bco
       - gail
       - gp_il
+      - budgets
       outs:
       - artifacts/${item}/curves
       - metrics/${item}/curves.csv:
@@ -363,7 +380,9 @@ stages:
       deps:
       - stages/sweep.py
       - nodeil/sweep.py
+      - nodeil/budgets.py  # budgets.factor_per_task
       - nodeil/evaluate
+      - nodeil/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/models
       - nodeil/train
@@ -383,6 +402,7 @@ stages:
       - bco
       - gail
       - gp_il
+      - budgets
       outs:
       - artifacts/${item}/sweep
       - metrics/${item}/sweep_episodes.csv:

@@ -122,6 +122,7 @@ gail:                    # imitation's GAIL; paper: ManiSkill2's GAIL with SAC, 
   rot_scale: 0.07
   hidden: 64             # paper profile: 256
   layers: 2
+  workers: 1             # split fits side by side (scripts/run.sh already runs two stages at once)
 gp_il:                   # GP-IL: Control-NODE through a GP dynamics model (paper gives no GP details)
   n_points: 200          # transitions per (split, skill) GP (exact GP, O(n^3)); ours
   iterations: 60         # Adam steps on the marginal likelihood; ours
@@ -137,3 +138,5 @@ curves:                  # baselines' learning curves (issue 12; the paper repor
   split: 0
   episodes: 4            # validation episodes per point (fresh seeds the expert solves; never a test seed); reproduction: 10
   rise_tolerance: 0.1    # budget-limited: 2x the budget gains more than this
+budgets:                 # per-task baseline budgets: x each method's section above, where the task's curve flattens
+  factor_per_task: {}    # e.g. {excavating: {bco: 4.0}}; the reproduction profile sets some

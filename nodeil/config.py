@@ -204,7 +204,7 @@ class CurvesConfig:
     """The baselines' learning curves (nodeil.curves): success on validation episodes that no split
     tests on, against each method's budget scaled by ``factors``."""
 
-    methods: list[str] = _f(["bc", "bco", "gail", "gp_il"], "methods whose budget curve is measured (those with a budget in nodeil.curves.BUDGET_KEYS)")
+    methods: list[str] = _f(["bc", "bco", "gail", "gp_il"], "methods whose budget curve is measured (those with a budget in nodeil.budgets.BUDGET_KEYS)")
     factors: list[float] = _f([0.5, 1.0, 2.0], "budgets as multiples of each method's profile budget; must hold 1.0 (the profile's own) and one above it, which tells whether the curve flattened there")
     split: int = _f(0, "the split whose train demos every point fits on (its test demos are never used)", lo=0)
     episodes: int = _f(6, "validation episodes per point: fresh seeds, kept where the task's feedback expert succeeds", lo=1)
@@ -268,6 +268,17 @@ class GAILConfig:
     rot_scale: float = _f(0.07, "relative frame: quaternion change per unit action", lo=0, lo_open=True)
     hidden: int = _f(256, "hidden width of the policy / value / discriminator MLPs", lo=1)
     layers: int = _f(2, "hidden layers of those MLPs", lo=1)
+    workers: int = _f(1, "processes fitting the splits side by side (one torch thread each; the generators do not depend on it)", lo=1)
+
+
+@dataclass(frozen=True)
+class BudgetsConfig:
+    """Per-task baseline budgets, chosen where the task's learning curve (the curves stage)
+    flattens: the method's budget keys (nodeil.budgets.BUDGET_KEYS) times a factor for that task.
+    Every stage that fits the method (its own, curves, sweep) uses the scaled budget, and the
+    curves stage's factors are multiples of it."""
+
+    factor_per_task: dict[str, dict[str, float]] = _f({}, "{task: {method: factor}}, e.g. {excavating: {bco: 4.0}}; {} = every method's section budget on every task")
 
 
 @dataclass(frozen=True)
@@ -287,6 +298,7 @@ class Params:
     gp_il: GPILConfig = field(default_factory=GPILConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     curves: CurvesConfig = field(default_factory=CurvesConfig)
+    budgets: BudgetsConfig = field(default_factory=BudgetsConfig)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -412,6 +424,10 @@ def _validate_semantics(p: Params) -> None:
         for t, v in per_task.items():
             if v < low:
                 raise ParamsError(f"control.{key}.{t}: {v!r} is out of range; allowed: [{low}, inf)")
+    for t, per_method in p.budgets.factor_per_task.items():
+        for m, f in per_method.items():
+            if f <= 0:
+                raise ParamsError(f"budgets.factor_per_task.{t}.{m}: {f!r} is out of range; allowed: (0, inf)")
     for i, f in enumerate(p.curves.factors):
         if f <= 0:
             raise ParamsError(f"curves.factors[{i}]: {f!r} is out of range; allowed: (0, inf)")

@@ -14,19 +14,12 @@ budget sufficed and its Table II cell is "budget-limited" (``budget_verdict``).
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
 
-#: each method's budget: the keys of its params section scaled together by the factor; the
-#: first is the curve's x-axis
-BUDGET_KEYS: dict[str, tuple[str, ...]] = {
-    "bc": ("optim.iterations",),
-    "bco": ("explore_steps", "alpha_steps"),
-    "gail": ("total_timesteps",),
-    "gp_il": ("control_iterations", "n_points"),
-}
+from nodeil.budgets import BUDGET_KEYS
+
 BUDGET_UNITS = {"bc": "training iterations", "bco": "exploration environment steps",
                 "gail": "generator environment steps", "gp_il": "Control-NODE iterations (GP points scaled alike)"}
 #: the fit metric that is each method's training objective (lower is better), plotted beside success
@@ -35,50 +28,6 @@ OBJECTIVES = {"bc": "val_loss_best", "bco": "val_loss_best", "gail": "final_disc
 #: validation seeds start here: disjoint from the demos' (1000 + 100000 * seed + attempt) and from
 #: BCO's exploration seeds (50_000_000 + ...)
 CURVE_SEED_BASE = 60_000_000
-
-
-def _get(obj: Any, dotted: str) -> Any:
-    for part in dotted.split("."):
-        obj = getattr(obj, part)
-    return obj
-
-
-def _replace(obj: Any, dotted: str, value: Any) -> Any:
-    head, _, rest = dotted.partition(".")
-    return dataclasses.replace(obj, **{head: _replace(getattr(obj, head), rest, value) if rest else value})
-
-
-def resolved_budget(p: Any, method: str, key: str, task_name: str) -> int:
-    """The value of one budget key as the method's fit uses it (GP-IL's control_iterations 0 means
-    the Control-NODE's own iterations for the task)."""
-    value = int(_get(getattr(p, method), key))
-    if method == "gp_il" and key == "control_iterations" and value == 0:
-        value = p.control.for_task(task_name).optim.iterations
-    return value
-
-
-def scaled_params(p: Any, method: str, factor: float, task_name: str) -> Any:
-    """``p`` with ``method``'s budget keys multiplied by ``factor`` (rounded, at least 1; GAIL's
-    generator steps to whole adversarial rounds of ``gen_train_timesteps``)."""
-    if method not in BUDGET_KEYS:
-        raise KeyError(f"method {method!r} has no learning-curve budget; allowed: {', '.join(sorted(BUDGET_KEYS))}")
-    section = getattr(p, method)
-    for key in BUDGET_KEYS[method]:
-        value = resolved_budget(p, method, key, task_name) * factor
-        if method == "gail" and key == "total_timesteps":
-            rounds = section.gen_train_timesteps
-            new = max(1, int(round(value / rounds))) * rounds
-        elif method == "gp_il" and key == "n_points":
-            new = max(2, int(round(value)))  # a GP needs two points
-        else:
-            new = max(1, int(round(value)))
-        section = _replace(section, key, new)
-    return dataclasses.replace(p, **{method: section})
-
-
-def budget(p: Any, method: str, task_name: str) -> int:
-    """The curve's x value for params ``p``: the first budget key, resolved."""
-    return resolved_budget(p, method, BUDGET_KEYS[method][0], task_name)
 
 
 def candidate_seeds(base_seed: int, n: int) -> list[int]:

@@ -76,8 +76,8 @@ def export_demos(task, demo_dir: Path, out_dir: Path, max_episode_steps: int, ac
     from mani_skill.trajectory.merge_trajectory import merge_trajectories
 
     from nodeil.data.demos import load_demos
-    from nodeil.evaluate.run import JobPool
     from nodeil.io import atomic_path
+    from nodeil.pool import JobPool
     from nodeil.progress import bar
 
     demos = load_demos(demo_dir, task)

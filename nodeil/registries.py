@@ -14,7 +14,7 @@ from nodeil.config import Params, ParamsError, load_params
 
 def check_names(p: Params) -> Params:
     """Raise ParamsError naming the key and the allowed names for any unknown task or method; ``p`` back."""
-    from nodeil.curves import BUDGET_KEYS
+    from nodeil.budgets import BUDGET_KEYS
     from nodeil.methods import method_names
     from nodeil.tasks import task_names
 
@@ -36,6 +36,13 @@ def check_names(p: Params) -> Params:
         for t in getattr(p.control, key):
             if t not in task_names():
                 raise ParamsError(f"control.{key}: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
+    for t, per_method in p.budgets.factor_per_task.items():
+        if t not in task_names():
+            raise ParamsError(f"budgets.factor_per_task: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
+        for m in per_method:
+            if m not in BUDGET_KEYS:
+                raise ParamsError(f"budgets.factor_per_task.{t}: {m!r} has no budget to scale; allowed: "
+                                  f"{', '.join(sorted(BUDGET_KEYS))}")
     if not p.curves.methods:
         raise ParamsError("curves.methods: the method list is empty; allowed: " + ", ".join(sorted(BUDGET_KEYS)))
     for i, m in enumerate(p.curves.methods):

@@ -121,6 +121,7 @@ gail:                    # paper: ManiSkill2's GAIL with SAC; its budget is not 
   rot_scale: 0.07
   hidden: 256
   layers: 2
+  workers: 5             # one process per split
 gp_il:                   # GP-IL: Control-NODE through a GP dynamics model (paper gives no GP details)
   n_points: 500          # transitions per (split, skill) GP (exact GP, O(n^3)); ours
   iterations: 200        # Adam steps on the marginal likelihood; ours
@@ -136,3 +137,5 @@ curves:                  # baselines' learning curves (ours; the paper reports n
   split: 0
   episodes: 30
   rise_tolerance: 0.05
+budgets:                 # per-task baseline budgets: x each method's section above, where the task's curve flattens
+  factor_per_task: {}    # e.g. {excavating: {bco: 4.0}}; the reproduction profile sets some

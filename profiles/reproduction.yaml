@@ -124,6 +124,7 @@ gail:                    # imitation's GAIL; paper: ManiSkill2's GAIL with SAC, 
   rot_scale: 0.07
   hidden: 64             # paper profile: 256
   layers: 2
+  workers: 2             # split fits side by side on the 2 cores (reproduce.sh runs one stage at a time)
 gp_il:                   # GP-IL: Control-NODE through a GP dynamics model (paper gives no GP details)
   n_points: 200          # transitions per (split, skill) GP (exact GP, O(n^3)); ours
   iterations: 60         # Adam steps on the marginal likelihood; ours
@@ -139,3 +140,8 @@ curves:                  # baselines' learning curves (issue 12; the paper repor
   split: 0
   episodes: 10           # validation episodes per point (fresh seeds the expert solves; never a test seed)
   rise_tolerance: 0.1    # budget-limited: a larger budget gains more than this
+budgets:                 # per-task budgets: x each method's section above, where the task's learning curve flattens (curves stage)
+  # Excavating's BCO curve still rose at 4x its section budget (0.10 at 1000 exploration steps, 0.80 at 4000);
+  # GAIL never succeeded up to 4x (3072 generator steps) on any task, so Excavating (the task where BC and BCO
+  # succeed most) gets 8x and its curve runs to 32x (24576 steps per split). Every other cell is 1x.
+  factor_per_task: {excavating: {bco: 4.0, gail: 8.0}}

@@ -72,6 +72,7 @@ bco:
     optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
             weight_decay: 0.0, batch_size: 16, iterations: 20, grad_clip: 1.0, val_every: 10}
 gail: {algo: ppo, total_timesteps: 32, gen_train_timesteps: 16, batch_size: 16, learning_rate: 0.0003, demo_batch_size: 32,
-       n_disc_updates_per_round: 1, max_episode_steps: 16, action_frame: relative, pos_scale: 0.07, rot_scale: 0.07, hidden: 16, layers: 1}
+       n_disc_updates_per_round: 1, max_episode_steps: 16, action_frame: relative, pos_scale: 0.07, rot_scale: 0.07, hidden: 16, layers: 1, workers: 1}
 gp_il: {n_points: 20, iterations: 3, lr: 0.1, noise_floor: 0.0001, control_iterations: 0, table4_horizon: 3, table4_windows: 16, timing_iterations: 2}
 curves: {methods: [bc, bco, gail, gp_il], factors: [1.0, 2.0], split: 0, episodes: 1, rise_tolerance: 0.1}
+budgets: {factor_per_task: {}}

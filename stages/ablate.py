@@ -7,9 +7,10 @@ compares the predicted action sequence with the demonstrated one (no dynamics mo
 import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions
-from nodeil.evaluate.run import JobPool, submit_evaluation, summarize
+from nodeil.evaluate.run import submit_evaluation, summarize
 from nodeil.io import atomic_path, write_json
 from nodeil.methods.node_il import fit_control
+from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run

@@ -12,17 +12,12 @@ import math
 
 import pandas as pd
 
-from nodeil.curves import (
-    budget,
-    candidate_seeds,
-    expert_solved,
-    fit_point,
-    scaled_params,
-    summarize_curve,
-)
+from nodeil.budgets import budget, scaled_params, task_budgets
+from nodeil.curves import candidate_seeds, expert_solved, fit_point, summarize_curve
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, aggregate
-from nodeil.evaluate.run import JobPool, evaluate_one_split
+from nodeil.evaluate.run import evaluate_one_split
 from nodeil.io import atomic_path, read_json, write_json
+from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
@@ -49,7 +44,9 @@ def validation_seeds(pool: JobPool, p, task_name: str) -> list[int]:
 
 def main() -> None:
     ctx = begin("curves")
-    p, task = ctx.params, get_task(ctx.task_name)
+    task = get_task(ctx.task_name)
+    # factor 1 is the task's budget (budgets.factor_per_task), the one its baseline stages fit
+    p = task_budgets(ctx.params, task.name)
     demos, bounds, splits = training_data(ctx, task)
     split = splits[p.curves.split]
     out = ctx.art("curves")

@@ -5,10 +5,11 @@ from pathlib import Path
 import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions, aggregate
-from nodeil.evaluate.run import JobPool, submit_evaluation, summarize
+from nodeil.evaluate.run import submit_evaluation, summarize
 from nodeil.evaluate.video import render_video_job
 from nodeil.io import atomic_path, write_json
 from nodeil.methods import load_policy
+from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run

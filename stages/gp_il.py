@@ -1,5 +1,6 @@
 """gp_il: fit GP-IL (GP dynamics + Control-NODE through it) and the Table IV comparison with Dynamic-NODE."""
 
+from nodeil.budgets import task_budgets
 from nodeil.io import write_json
 from nodeil.methods.gp_il import CONTROL_FILE, GP_FILE, fit_gp_il, table4
 from nodeil.stage import begin, log_history, plot_history, training_data
@@ -9,7 +10,8 @@ from nodeil.tracking import start_run
 
 def main() -> None:
     ctx = begin("gp_il")
-    p, task = ctx.params, get_task(ctx.task_name)
+    task = get_task(ctx.task_name)
+    p = task_budgets(ctx.params, task.name)  # the task's GP-IL budget (budgets.factor_per_task)
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("gp_il")
     t4_path = ctx.metrics_path("table4")

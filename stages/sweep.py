@@ -3,8 +3,9 @@
 import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions
-from nodeil.evaluate.run import JobPool, summarize
+from nodeil.evaluate.run import summarize
 from nodeil.io import atomic_path, write_json
+from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.sweep import points, subsample_train, train_and_evaluate
 from nodeil.tasks import get_task

@@ -302,6 +302,24 @@ def test_gail_with_sac_runs_a_tiny_budget_end_to_end(peg, peg_data, tmp_path):
     assert 1 <= rec.length <= 8 and rec.success in (0.0, 1.0)
 
 
+def test_gail_splits_fitted_side_by_side_give_the_same_checkpoint(peg, peg_data, tmp_path):
+    """gail.workers only schedules: two splits fitted by two worker processes give the same
+    generators, byte for byte, as one after the other in the stage's own process."""
+    from nodeil.methods.gail import fit_gail
+
+    demos, bounds, _ = peg_data
+    splits = [{"split": 0, "train": [0, 1], "val": [], "test": []}, {"split": 1, "train": [1, 0], "val": [], "test": []}]
+    for workers in (1, 2):
+        fit_gail(peg, demos, bounds, splits, dataclasses.replace(TINY_GAIL, workers=workers), 0,
+                 tmp_path / f"w{workers}" / "gail.pt", 2e-4, 0.02)
+    one, two = ((tmp_path / f"w{w}" / "gail.pt").read_bytes() for w in (1, 2))
+    assert one == two
+    ck = torch.load(tmp_path / "w1" / "gail.pt", weights_only=False)
+    assert "workers" not in ck["config"]  # how the fit was scheduled is not part of the model
+    a, b = (m["state_dict"] for m in ck["members"])
+    assert any(not torch.equal(a[k], b[k]) for k in a)  # each split its own seed
+
+
 @pytest.mark.parametrize("method", __import__("nodeil.methods", fromlist=["method_names"]).method_names())
 def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_path):
     """The registry's contract, for every method it holds (a new one is tested the moment it

@@ -7,15 +7,13 @@ import dataclasses
 
 import pytest
 
+from nodeil.budgets import BUDGET_KEYS, budget, scaled_params, task_budgets
 from nodeil.config import load_params
 from nodeil.curves import (
-    BUDGET_KEYS,
     CURVE_SEED_BASE,
-    budget,
     budget_limited,
     budget_verdict,
     candidate_seeds,
-    scaled_params,
     summarize_curve,
 )
 from nodeil.report.tables import BUDGET_MARK, budget_note, ranking_notes, table_rows
@@ -39,6 +37,36 @@ def test_scaling_multiplies_exactly_the_budget_keys(p):
     assert scaled_params(p, "bc", 1.0, "peg_insertion") == p  # factor 1 is the profile itself
     b = scaled_params(p, "bco", 0.5, "peg_insertion").bco
     assert (b.explore_steps, b.alpha_steps) == (p.bco.explore_steps // 2, p.bco.alpha_steps // 2)
+
+
+def test_task_budgets_scale_only_the_named_task_and_apply_once(p):
+    """budgets.factor_per_task scales a method's budget keys for its task alone (as a curve factor
+    would), and empties the table, so a fit that applies it again gets the same params."""
+    q = dataclasses.replace(p, budgets=dataclasses.replace(p.budgets, factor_per_task={"excavating": {"bco": 4.0, "gail": 8.0}}))
+    exc = task_budgets(q, "excavating")
+    assert exc.bco.explore_steps == 4 * p.bco.explore_steps and exc.bco.alpha_steps == 4 * p.bco.alpha_steps
+    assert exc.gail.total_timesteps == 8 * p.gail.total_timesteps
+    assert exc.bc == p.bc and exc.gp_il == p.gp_il and exc.budgets.factor_per_task == {}
+    assert task_budgets(exc, "excavating") == exc
+    assert exc == dataclasses.replace(scaled_params(scaled_params(p, "bco", 4.0, "excavating"), "gail", 8.0, "excavating"))
+    other = task_budgets(q, "peg_insertion")
+    assert other == dataclasses.replace(p, budgets=other.budgets) and other.bco == p.bco
+    assert task_budgets(p, "excavating") == p  # the default profile's empty table changes nothing
+
+
+def test_task_budget_errors_name_the_key_and_the_allowed_values(p):
+    from nodeil.config import ParamsError, params_from_dict, to_dict
+    from nodeil.registries import check_names
+
+    def with_table(table):
+        return {**to_dict(p), "budgets": {"factor_per_task": table}}
+
+    with pytest.raises(ParamsError, match=r"budgets\.factor_per_task\.excavating\.bco: -1\.0 is out of range"):
+        params_from_dict(with_table({"excavating": {"bco": -1.0}}))
+    with pytest.raises(ParamsError, match="unknown task 'excavator'; allowed tasks: .*excavating"):
+        check_names(params_from_dict(with_table({"excavator": {"bco": 2.0}})))
+    with pytest.raises(ParamsError, match="'node_il' has no budget to scale; allowed: bc, bco, gail, gp_il"):
+        check_names(params_from_dict(with_table({"excavating": {"node_il": 2.0}})))
 
 
 def test_gail_budgets_are_whole_adversarial_rounds(p):

@@ -128,7 +128,7 @@ def test_checkpoint_with_numpy_arrays_round_trips(tmp_path):
 _STOPPABLE_STAGE = """
 import sys, time
 from pathlib import Path
-from nodeil.evaluate.run import JobPool
+from nodeil.pool import JobPool
 from nodeil.io import atomic_path
 from nodeil.signals import install_stop_handlers
 from nodeil.tracking import start_run

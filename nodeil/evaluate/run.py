@@ -1,94 +1,16 @@
-"""Evaluation (and any other per-job work) on one pool of spawned worker processes per stage.
-
-Why one pool for a whole stage: a spawned worker pays ~10 s of imports (torch, mani_skill) once,
-and one queue of every (method, split) job keeps both cores busy. The older layout, a fresh
-pool per method over 3 splits on 2 workers, left one worker idle for a third of each method and
-paid the start-up five times (Peg Insertion's evaluate: 302 s, of which ~140 s was simulation).
-
-Each job is a top-level function plus picklable arguments, so a worker runs exactly what the
-parent would; with ``workers <= 1`` jobs run in the parent, lazily, in submission order. The
-results do not depend on the worker count or on scheduling: every job builds its own env and
-policy, its seeds come from its arguments, and it runs on one torch thread either way.
-"""
+"""Evaluation jobs on a stage's worker pool (nodeil.pool.JobPool): one job per (method, split),
+every job building its own env and policy, so the records do not depend on the worker count."""
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from collections import Counter
-from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, evaluate_policy
-
-
-def _worker_init() -> None:
-    import signal
-
-    import torch
-
-    from nodeil.signals import die_with_parent
-
-    # a worker stops with its stage, whatever killed the stage (SIGKILL included); Ctrl-C in a
-    # terminal reaches the whole process group, and the stage alone decides what to do about it
-    die_with_parent(signal.SIGKILL)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    # one thread per worker process: two 1-thread processes beat one 2-thread process here, and
-    # 2 threads per process under contention were catastrophically slow (measured: a 2-thread torch job beside any other load ran 20-50x slower)
-    torch.set_num_threads(1)
-    torch.set_flush_denormal(True)
-
-
-class _Deferred:
-    """The inline (workers <= 1) stand-in for a Future: runs on first ``result()``, on one torch
-    thread like a worker (float results can depend on the thread count)."""
-
-    def __init__(self, fn: Callable, args: tuple):
-        self.fn, self.args, self.done, self.value = fn, args, False, None
-
-    def result(self) -> Any:
-        if not self.done:
-            import torch
-
-            threads = torch.get_num_threads()
-            torch.set_num_threads(1)
-            try:
-                self.value, self.done = self.fn(*self.args), True
-            finally:
-                torch.set_num_threads(threads)
-        return self.value
-
-
-class JobPool:
-    """``with JobPool(workers) as pool: f = pool.submit(fn, *args); ...; f.result()``."""
-
-    def __init__(self, workers: int):
-        self.workers = workers
-        self.ex: ProcessPoolExecutor | None = None
-
-    def __enter__(self) -> JobPool:
-        if self.workers > 1:
-            self.ex = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
-                                          initializer=_worker_init)
-        return self
-
-    def submit(self, fn: Callable, *args: Any) -> Future | _Deferred:
-        if self.ex is None:
-            return _Deferred(fn, args)
-        return self.ex.submit(fn, *args)
-
-    def __exit__(self, exc_type, *exc) -> None:
-        if self.ex is not None:
-            if exc_type is not None:
-                # an error or a stop: the running jobs' results are unwanted, end their processes now
-                # (shutdown alone cancels only the queued jobs and would wait for the running ones)
-                for proc in list(getattr(self.ex, "_processes", {}).values()):
-                    proc.terminate()
-            self.ex.shutdown(wait=exc_type is None, cancel_futures=exc_type is not None)
+from nodeil.pool import JobPool, _Deferred
 
 
 def evaluate_one_split(task_name: str, method: str, artifacts: dict[str, str], split: int, seeds: list[int],

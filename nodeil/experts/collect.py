@@ -83,8 +83,8 @@ def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_s
     attempts is below ``min_success_rate``); episodes run past the stopping point are discarded.
     Every episode runs on a fresh env, so the demos are identical whatever ``workers``, ``chunk``
     or the order in which the pool's workers pick the chunks up."""
-    from nodeil.evaluate.run import JobPool
     from nodeil.experts.feedback import action_lead_mm
+    from nodeil.pool import JobPool
 
     kept: list[Episode] = []
     attempts = 0

@@ -20,6 +20,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from nodeil.budgets import task_budgets
+
 
 @runtime_checkable
 class Policy(Protocol):
@@ -159,8 +161,10 @@ def load_policy(method: str, artifacts: dict[str, Path], task: Any, split: int) 
 
 def fit_method(method: str, task: Any, demos: list, bounds: list, splits: list[dict], p: Any, seed: int,
                out: Path) -> FitResult:
-    """Fit ``method`` on ``splits``' train demos with the budgets in params ``p``; its files go under ``out``."""
+    """Fit ``method`` on ``splits``' train demos with the budgets in params ``p`` (scaled by the
+    task's ``budgets.factor_per_task``); its files go under ``out``."""
     m = get_method(method)
+    p = task_budgets(p, task.name)
     out.mkdir(parents=True, exist_ok=True)
     return m.fit(task, demos, bounds, splits, p, seed, out)
 

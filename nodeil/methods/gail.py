@@ -131,6 +131,14 @@ def fit_gail_split(task: Task, demos: list[Demo], bounds, split: dict, cfg: GAIL
     return entry, hist
 
 
+def _fit_split_job(task_name: str, demos: list[Demo], bounds, split: dict, cfg: GAILConfig, seed: int,
+                   settle_tol: float, threshold: float) -> tuple[dict[str, Any], History]:
+    """``fit_gail_split`` as a JobPool job (the task by name)."""
+    from nodeil.tasks import get_task
+
+    return fit_gail_split(get_task(task_name), demos, bounds, split, cfg, seed, settle_tol, threshold)
+
+
 def _training(net: torch.nn.Module) -> Any:
     from imitation.util import networks
 
@@ -139,26 +147,30 @@ def _training(net: torch.nn.Module) -> Any:
 
 def fit_gail(task: Task, demos: list[Demo], bounds, splits, cfg: GAILConfig, seed: int, out: Path,
              settle_tol: float, threshold: float) -> tuple[History, dict[str, float]]:
-    """Train a generator per split; write ``out`` (gail.pt) atomically.
+    """Train a generator per split, ``cfg.workers`` splits side by side; write ``out`` (gail.pt) atomically.
 
-    The returned history averages the splits' per-round discriminator loss (train) and
-    validation action MSE (val)."""
+    Each split is one job of its own seed on one torch thread (nodeil.pool), so the generators
+    are the same at any worker count. The returned history averages the splits' per-round
+    discriminator loss (train) and validation action MSE (val)."""
+    from nodeil.pool import JobPool
+
     t0 = time.perf_counter()
-    entries, hists = [], []
-    for s in splits:
-        e, h = fit_gail_split(task, demos, bounds, s, cfg, seed + s["split"], settle_tol, threshold)
-        entries.append(e)
-        hists.append(h)
+    with JobPool(min(cfg.workers, len(splits))) as pool:
+        jobs = [pool.submit(_fit_split_job, task.name, demos, bounds, s, cfg, seed + s["split"], settle_tol, threshold)
+                for s in splits]
+        entries, hists = map(list, zip(*(job.result() for job in jobs)))
     hist = History(iteration=hists[0].iteration, lr=hists[0].lr,
                    train_loss=np.mean([h.train_loss for h in hists], 0).tolist(),
                    val_loss=np.mean([h.val_loss for h in hists], 0).tolist())
     seconds = time.perf_counter() - t0
     metrics = {"train_seconds": seconds, "final_disc_loss": hist.train_loss[-1],
                "final_val_action_mse": hist.val_loss[-1], "env_steps_per_split": float(hist.iteration[-1]),
-               # generator steps per second of the whole fit (simulation, discriminator and SB3 updates):
-               # what sets the budget a machine affords
+               # generator steps per second of the whole fit (simulation, discriminator and SB3 updates,
+               # gail.workers processes): what sets the budget a machine affords
                "env_steps_per_second": float(hist.iteration[-1]) * len(splits) / seconds}
-    save_checkpoint(out, "gail_policy", {"config": dataclasses.asdict(cfg), "task": task.name,
+    # the model's config, without how it was scheduled (workers): same generators, same checkpoint
+    config = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "workers"}
+    save_checkpoint(out, "gail_policy", {"config": config, "task": task.name,
                                          "state_dim": task.state_dim, "n_skills": len(task.skills),
                                          "splits": [e["split"] for e in entries], "members": entries})
     return hist, metrics

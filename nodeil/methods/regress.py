@@ -10,6 +10,8 @@ holds everything ``predict`` needs.
 from __future__ import annotations
 
 import dataclasses
+import sys
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -157,9 +159,31 @@ def rebuild_regressor(meta: dict[str, Any], state_dict: dict[str, torch.Tensor],
     return model
 
 
+def canonical(obj: Any) -> Any:
+    """``obj`` rebuilt with every string interned and every dict, list and tuple new, tensors kept.
+
+    torch.save pickles with a memo keyed by object identity, so equal payloads can be saved as
+    different bytes: one assembled from worker results (nodeil.pool) holds separate copies of
+    strings that an in-process one shares. Rebuilt, the bytes depend on the values only."""
+    if isinstance(obj, str):
+        return sys.intern(obj)
+    if isinstance(obj, OrderedDict):
+        out = OrderedDict((canonical(k), canonical(v)) for k, v in obj.items())
+        if hasattr(obj, "_metadata"):  # a module state_dict's per-module versions
+            out._metadata = canonical(obj._metadata)  # type: ignore[attr-defined]
+        return out
+    if isinstance(obj, dict):
+        return {canonical(k): canonical(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [canonical(v) for v in obj]
+    if isinstance(obj, tuple):
+        return tuple(canonical(v) for v in obj)
+    return obj
+
+
 def save_checkpoint(path: Path, kind: str, payload: dict[str, Any]) -> None:
     with atomic_path(path) as tmp:
-        torch.save({"kind": kind, **payload}, tmp)
+        torch.save(canonical({"kind": kind, **payload}), tmp)
 
 
 def load_checkpoint(path: Path, kind: str, task_name: str, state_dim: int) -> dict[str, Any]:
