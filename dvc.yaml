@@ -205,6 +205,7 @@ stages:
       - nodeil/methods/bc.py
       - nodeil/methods/regress.py
       - nodeil/methods/policy_env.py
+      - nodeil/train  # History, live curves (nodeil.train.loop.notify)
       - nodeil/data
       - nodeil/tasks
       - nodeil/envs

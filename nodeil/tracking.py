@@ -139,6 +139,12 @@ class Run:
         for i in range(0, len(ms), 500):
             self.client.log_batch(self.run_id, metrics=ms[i:i + 500])
 
+    def log_fit_point(self, fit: str, iteration: int, train_loss: float, val_loss: float, lr: float) -> None:
+        """One validation point of a fit that is running, as ``live/<fit>/{train_loss,val_loss,lr}`` at
+        step ``iteration`` (the stage logs each fit's whole curve again under its own names at the end)."""
+        self.log_metrics({f"live/{fit}/train_loss": train_loss, f"live/{fit}/val_loss": val_loss,
+                          f"live/{fit}/lr": lr}, step=iteration)
+
     def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
         self.client.log_artifact(self.run_id, str(path), artifact_path)
 
@@ -207,8 +213,11 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
     r = Run(client, run.info.run_id)
     r.log_params(params)
     status = "FAILED"
+    from nodeil.train.loop import observing
+
     try:
-        yield r
+        with observing(r.log_fit_point):  # curves appear while the stage trains, not when it ends
+            yield r
         status = "FINISHED"
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (nodeil.signals)
         status = "KILLED"

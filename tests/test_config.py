@@ -156,3 +156,27 @@ def test_stage_exits_before_any_work_on_bad_params(tmp_path, base):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert "control.optim.iterations: -1 is out of range" in r.stderr
+
+
+def test_switching_profile_validates_first_and_importing_the_module_changes_nothing(tmp_path, monkeypatch):
+    import importlib
+    import shutil
+    import sys
+
+    root = tmp_path
+    shutil.copytree("profiles", root / "profiles")
+    (root / "params.yaml").write_text("untouched\n")
+    monkeypatch.chdir(root)
+    monkeypatch.setattr(sys, "argv", ["pytest", "smoke"])  # a profile name in argv must not act on import
+    import nodeil.profile as profile
+
+    importlib.reload(profile)
+    assert (root / "params.yaml").read_text() == "untouched\n"
+    (root / "profiles" / "broken.yaml").write_text("base: {seed: -1}\n")
+    with pytest.raises(Exception, match="missing key|out of range"):
+        profile.switch("broken", root)
+    assert (root / "params.yaml").read_text() == "untouched\n"  # a bad profile leaves params.yaml as it was
+    with pytest.raises(SystemExit, match="one of: .*default"):
+        profile.switch("nope", root)
+    profile.switch("smoke", root)
+    assert (root / "params.yaml").read_bytes() == (root / "profiles" / "smoke.yaml").read_bytes()

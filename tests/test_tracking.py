@@ -1,4 +1,4 @@
-"""MLflow's server serves our runs' artifacts over HTTP, also after the repo has moved."""
+"""MLflow: the server serves our runs' artifacts over HTTP, also after the repo has moved; fits' curves arrive live."""
 
 import shutil
 import socket
@@ -62,3 +62,37 @@ def test_the_server_serves_a_runs_artifacts_by_a_path_relative_to_the_repo(tmp_p
     finally:
         server.terminate()
         server.wait(timeout=30)
+
+
+def test_a_fits_curve_is_in_mlflow_while_the_fit_runs(tmp_path, monkeypatch):
+    """Inside a stage's run, every fit's validation points reach MLflow as they happen: the
+    store, read from within the fit's own loss function, already holds the earlier points."""
+    import torch
+    from mlflow.tracking import MlflowClient
+
+    from nodeil import tracking
+    from nodeil.config import OptimConfig
+    from nodeil.train.loop import fit
+
+    monkeypatch.setenv("NODEIL_REPO_ROOT", str(tmp_path))
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    monkeypatch.delenv("NODEIL_PARENT_RUN", raising=False)
+    w = torch.nn.Parameter(torch.tensor([3.0]))
+    model = torch.nn.Module()
+    model.w = w
+    seen_during_fit: list[int] = []
+    with tracking.start_run("peg_insertion", "bc", {"a": 1}, "hash") as run:
+        client = MlflowClient(tracking.tracking_uri())
+
+        def loss_fn(gen):
+            seen_during_fit.append(len(client.get_metric_history(run.run_id, "live/toy/val_loss")))
+            return (model.w ** 2)
+
+        fit("toy", model, loss_fn, lambda: model.w.detach() ** 2, OptimConfig(optimizer="adam", lr=0.1, iterations=6,
+                                                                                val_every=2, lr_schedule="constant"), 0)
+    # iterations 0..5, validation after 2, 4 and 6: the 3rd and 5th loss calls see 1 and 2 points
+    assert seen_during_fit == [0, 0, 1, 1, 2, 2]
+    history = client.get_metric_history(run.run_id, "live/toy/val_loss")
+    assert [m.step for m in sorted(history, key=lambda m: m.step)] == [2, 4, 6]
+    vals = [m.value for m in sorted(history, key=lambda m: m.step)]
+    assert vals == sorted(vals, reverse=True)  # the loss falls, as logged

@@ -18,6 +18,7 @@ from mani_skill.utils.structs import Actor, Pose
 from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
 from nodeil.envs.tools import attach_rigidly
+from nodeil.tasks.base import env_numpy
 from nodeil.tasks.excavating import (
     _LAYER_DZ,
     _SPACING,
@@ -39,7 +40,6 @@ from nodeil.tasks.excavating import (
     TIP_LOCAL,
     WALL_HEIGHT,
     WALL_THICKNESS,
-    _np,
     quat_to_matrix,
     waypoints,
 )
@@ -181,7 +181,7 @@ class ExcavatingEnv(BaseEnv):
             self.scoop.set_angular_velocity(torch.zeros((1, 3)))
             # the closest approach to the success region so far (see ``evaluate``)
             self.best_region_dist = float("inf")
-            self.best_quat = _np(self.scoop.pose.q).astype(np.float64)
+            self.best_quat = env_numpy(self.scoop.pose.q).astype(np.float64)
             self.reached = False
 
     # ---- success -----------------------------------------------------------------------------
@@ -191,7 +191,7 @@ class ExcavatingEnv(BaseEnv):
 
     def tip_position(self) -> np.ndarray:
         pose = self.scoop.pose
-        return _np(pose.p).astype(np.float64) + quat_to_matrix(_np(pose.q)) @ TIP_LOCAL
+        return env_numpy(pose.p).astype(np.float64) + quat_to_matrix(env_numpy(pose.q)) @ TIP_LOCAL
 
     def region_distance(self, tip: np.ndarray) -> float:
         """Euclidean distance (m) from ``tip`` to the success region: inside the pool's inner
@@ -207,7 +207,7 @@ class ExcavatingEnv(BaseEnv):
         deep = tip[2] < self.surface_z - self.target_depth
         if d < self.best_region_dist:
             self.best_region_dist = d
-            self.best_quat = _np(self.scoop.pose.q).astype(np.float64)
+            self.best_quat = env_numpy(self.scoop.pose.q).astype(np.float64)
         self.reached = self.reached or (inside and deep)
         return {"success": torch.tensor([self.reached]), "tip_region_dist": torch.tensor([d], dtype=torch.float32),
                 "best_region_dist": torch.tensor([self.best_region_dist], dtype=torch.float32)}
@@ -215,8 +215,8 @@ class ExcavatingEnv(BaseEnv):
     def lifted_particles(self) -> int:
         """Spheres inside the scoop's cup (in its frame) and clear of the bed (> 1 radius above)."""
         pose = self.scoop.pose
-        rot = quat_to_matrix(_np(pose.q))
-        rel = (self.particles.pose.p.detach().cpu().numpy() - _np(pose.p)) @ rot  # rows: scoop-frame coords
+        rot = quat_to_matrix(env_numpy(pose.q))
+        rel = (self.particles.pose.p.detach().cpu().numpy() - env_numpy(pose.p)) @ rot  # rows: scoop-frame coords
         in_cup = ((np.abs(rel[:, 0]) < SCOOP_HALF_LENGTH + PARTICLE_RADIUS) & (np.abs(rel[:, 1]) < SCOOP_HALF_WIDTH)
                   & (rel[:, 2] < SCOOP_DEPTH) & (rel[:, 2] > SCOOP_DEPTH - SCOOP_WALL - 2 * PARTICLE_RADIUS))
         lifted = self.particles.pose.p[:, 2].cpu().numpy() > self.surface_z + PARTICLE_RADIUS
@@ -235,7 +235,7 @@ class ExcavatingEnv(BaseEnv):
 
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
         # staged: bring the TCP to the dig point, then the tip into the success region, then the bonus
-        tcp = _np(self.agent.tcp.pose.p)
+        tcp = env_numpy(self.agent.tcp.pose.p)
         reach = 1.0 - np.tanh(5.0 * np.linalg.norm(tcp - self.waypoints["dig_point"]))
         depth = 1.0 - np.tanh(20.0 * float(info["tip_region_dist"][0]))
         return torch.tensor([reach + depth + 3.0 * float(info["success"][0])], dtype=torch.float32)

@@ -20,6 +20,7 @@ from mani_skill.utils.structs import Actor, Articulation, Pose
 from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
 from nodeil.envs.tools import attach_rigidly
+from nodeil.tasks.base import env_numpy
 from nodeil.tasks.hanging import (
     BEND_DAMPING,
     BEND_LIMIT,
@@ -52,7 +53,6 @@ from nodeil.tasks.hanging import (
     START_QPOS_NOISE,
     TOWEL_FRICTION,
     Hanging,
-    _np,
     rod_axis,
     waypoints,
     yaw_quat,
@@ -257,7 +257,7 @@ class HangingEnv(BaseEnv):
 
     def middle_axis(self) -> np.ndarray:
         """Unit direction (3,) of the middle link's capsule axis (across the strip) in the world."""
-        q = _np(self.towel.root.pose.q)
+        q = env_numpy(self.towel.root.pose.q)
         return np.asarray(sapien.Pose(q=q).to_transformation_matrix()[:3, 1])
 
     def rod_frame(self, p: np.ndarray) -> np.ndarray:
@@ -297,7 +297,7 @@ class HangingEnv(BaseEnv):
         # before release: reach the release point (via carrying it there); after release: the
         # success terms, each worth one point; success is worth 6 in all
         if not self.released:
-            tcp = _np(self.agent.tcp.pose.p)
+            tcp = env_numpy(self.agent.tcp.pose.p)
             r = 1.0 - np.tanh(5.0 * np.linalg.norm(tcp - self.waypoints["release_point"]))
         else:
             r = 1.0 + sum(float(info[k][0]) for k in ("on_rod", "ends_below", "off_ground", "at_rest"))

@@ -32,7 +32,7 @@ from nodeil.methods.bc import step_skills
 from nodeil.methods.policy_env import ActionFrame, PolicyEnv, skill_onehot
 from nodeil.methods.regress import load_checkpoint, save_checkpoint
 from nodeil.tasks.base import Task
-from nodeil.train.loop import History
+from nodeil.train.loop import History, notify
 
 CHECKPOINT = "gail.pt"
 
@@ -125,6 +125,8 @@ def fit_gail_split(task: Task, demos: list[Demo], bounds, split: dict, cfg: GAIL
             hist.train_loss.append(float(np.mean(losses)))
             hist.val_loss.append(_action_mse(algo.policy, val))
             hist.lr.append(cfg.learning_rate)
+            notify(f"gail_split{split['split']}", hist.iteration[-1], hist.train_loss[-1], hist.val_loss[-1],
+                   cfg.learning_rate)
         state = {k: v.detach().clone() for k, v in algo.policy.state_dict().items()}
     venv.close()
     entry = {"split": split["split"], "state_dict": state, "obs_mean": mean.tolist(), "obs_std": std.tolist()}

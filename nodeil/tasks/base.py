@@ -19,6 +19,13 @@ import numpy as np
 
 from nodeil.tasks.geometry import align_quat_sign, quat_to_euler_xyz
 
+
+def env_numpy(t: Any) -> np.ndarray:
+    """A ManiSkill tensor of the (single) env as a numpy array: its first row; numpy input as is."""
+    import torch
+
+    return t.detach().cpu().numpy()[0] if isinstance(t, torch.Tensor) else np.asarray(t)
+
 #: Action layout shared by every task: TCP target position (3, normalised to [-1, 1] by the task's
 #: workspace box), TCP target orientation as a wxyz quaternion (4, sign-aligned), gripper flag psi
 #: (+1 open, -1 closed). The controller receives Euler "XYZ" angles, converted only at env.step.

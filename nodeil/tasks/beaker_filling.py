@@ -33,9 +33,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch
 
-from nodeil.tasks.base import StatePart, Task, register_task
+from nodeil.tasks.base import StatePart, Task, env_numpy, register_task
 from nodeil.tasks.geometry import normalize_quat, quat_mul
 
 #: the glb's dimensions (nodeil.envs.beaker_filling.BEAKER_GLB, read with trimesh): outer radius
@@ -99,10 +98,6 @@ BEAKER_LOW = np.array([-0.06, -0.16])
 BEAKER_HIGH = np.array([0.08, -0.04])
 
 
-def _np(t: Any) -> np.ndarray:
-    return t.detach().cpu().numpy()[0] if isinstance(t, torch.Tensor) else np.asarray(t)
-
-
 def prepour_lip(beaker_xy: np.ndarray) -> np.ndarray:
     """Where the cup's lip sits while it pours (world frame) for a beaker at ``beaker_xy``: the pour
     turns the cup about this point, PREPOUR_LIP_OFFSET_Y from the beaker axis."""
@@ -147,9 +142,9 @@ class BeakerFilling(Task):
 
     def state(self, env) -> np.ndarray:
         base = env.unwrapped
-        tcp = _np(base.agent.tcp.pose.raw_pose)
-        vel = np.concatenate([_np(base.agent.tcp.linear_velocity), _np(base.agent.tcp.angular_velocity)])
-        beaker = _np(base.beaker.pose.raw_pose)
+        tcp = env_numpy(base.agent.tcp.pose.raw_pose)
+        vel = np.concatenate([env_numpy(base.agent.tcp.linear_velocity), env_numpy(base.agent.tcp.angular_velocity)])
+        beaker = env_numpy(base.beaker.pose.raw_pose)
         pre, pour = base.targets()
         frac = float(base.inside_beaker().mean())
         return np.concatenate([

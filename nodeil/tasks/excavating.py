@@ -33,10 +33,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch
 
-from nodeil.tasks.base import StatePart, Task, register_task
-from nodeil.tasks.geometry import quat_angle_deg
+from nodeil.tasks.base import StatePart, Task, env_numpy, register_task
+from nodeil.tasks.geometry import quat_angle_deg, quat_mul
 
 # ---- particles: a 3-layer lattice (n x n, (n-1) x (n-1) in the hollows, n x n) ----------------------
 PARTICLE_RADIUS = 0.008
@@ -93,13 +92,6 @@ LIFT_TIP_DX, LIFT_TIP_HEIGHT = 0.02, 0.10
 _Q_DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # TCP pointing down, TCP x = world x
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -112,7 +104,7 @@ def scoop_quat(pitch_deg: float) -> np.ndarray:
 
     A rotation about world +y by +pitch turns the scoop's +x (its open front) downwards."""
     h = np.radians(pitch_deg) / 2
-    return _quat_mul(np.array([np.cos(h), 0.0, np.sin(h), 0.0]), _Q_DOWN)
+    return quat_mul(np.array([np.cos(h), 0.0, np.sin(h), 0.0]), _Q_DOWN)
 
 
 def tcp_for_tip(tip: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -129,10 +121,6 @@ def waypoints(pool_p: np.ndarray, target_depth: float) -> dict[str, np.ndarray]:
     lift_tip = np.array([pool_p[0] + LIFT_TIP_DX, pool_p[1], surface + LIFT_TIP_HEIGHT])
     return {"predig_point": tcp_for_tip(predig_tip, q_dig), "dig_point": tcp_for_tip(dig_tip, q_dig),
             "lift_point": tcp_for_tip(lift_tip, q_lift)}
-
-
-def _np(t: Any) -> np.ndarray:
-    return t.detach().cpu().numpy()[0] if isinstance(t, torch.Tensor) else np.asarray(t)
 
 
 @register_task
@@ -166,8 +154,8 @@ class Excavating(Task):
 
     def state(self, env) -> np.ndarray:
         base = env.unwrapped
-        tcp = _np(base.agent.tcp.pose.raw_pose)
-        vel = np.concatenate([_np(base.agent.tcp.linear_velocity), _np(base.agent.tcp.angular_velocity)])
+        tcp = env_numpy(base.agent.tcp.pose.raw_pose)
+        vel = np.concatenate([env_numpy(base.agent.tcp.linear_velocity), env_numpy(base.agent.tcp.angular_velocity)])
         wp = base.waypoints
         return np.concatenate([
             tcp[:3], self._aligned("tcp_pose", tcp[3:]), vel,

@@ -42,9 +42,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch
 
-from nodeil.tasks.base import StatePart, Task, register_task
+from nodeil.tasks.base import StatePart, Task, env_numpy, register_task
+from nodeil.tasks.geometry import quat_mul
 
 # ---- towel strip (m, kg) -------------------------------------------------------------------------
 N_LINKS = 31  # odd: the middle link is the articulation root, held by the hand
@@ -91,21 +91,9 @@ ON_ROD_DIST = ROD_RADIUS + LINK_RADIUS + 0.005  # a link this close to the rod a
 TCP_DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # wxyz: TCP z axis pointing down, x along world x
 
 
-def _np(t: Any) -> np.ndarray:
-    return t.detach().cpu().numpy()[0] if isinstance(t, torch.Tensor) else np.asarray(t)
-
-
 def yaw_quat(yaw: float) -> np.ndarray:
     """wxyz quaternion of a rotation by ``yaw`` (rad) about the world z axis."""
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of wxyz quaternions (4,)."""
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
 def rod_axis(rod_yaw: float) -> np.ndarray:
@@ -156,8 +144,8 @@ class Hanging(Task):
 
     def state(self, env) -> np.ndarray:
         base = env.unwrapped
-        tcp = _np(base.agent.tcp.pose.raw_pose)
-        vel = np.concatenate([_np(base.agent.tcp.linear_velocity), _np(base.agent.tcp.angular_velocity)])
+        tcp = env_numpy(base.agent.tcp.pose.raw_pose)
+        vel = np.concatenate([env_numpy(base.agent.tcp.linear_velocity), env_numpy(base.agent.tcp.angular_velocity)])
         wp = base.waypoints
         return np.concatenate([
             tcp[:3], self._aligned("tcp_pose", tcp[3:]), vel,

@@ -31,9 +31,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch
 
-from nodeil.tasks.base import StatePart, Task, register_task
+from nodeil.tasks.base import StatePart, Task, env_numpy, register_task
 from nodeil.tasks.geometry import quat_angle_deg
 
 #: (centre x, centre y, half x, half y) of the L's two arms in the piece frame (m)
@@ -56,10 +55,6 @@ TILT_TOL_DEG = 10.0
 # the last joint's limits, and the TCP quaternion stays well away from its sign reference's flip
 NOMINAL_PIECE_YAW = 0.0
 NOMINAL_BOARD_YAW = 0.0
-
-
-def _np(t: Any) -> np.ndarray:
-    return t.detach().cpu().numpy()[0] if isinstance(t, torch.Tensor) else np.asarray(t)
 
 
 def _qconj(task: Task, q: Any) -> Any:
@@ -120,11 +115,11 @@ class KitsAssembling(Task):
 
     def state(self, env) -> np.ndarray:
         base = env.unwrapped
-        tcp = _np(base.agent.tcp.pose.raw_pose)
-        vel = np.concatenate([_np(base.agent.tcp.linear_velocity), _np(base.agent.tcp.angular_velocity)])
-        piece = _np(base.piece.pose.raw_pose)
-        slot = _np(base.slot_pose.raw_pose)
-        qpos = _np(base.agent.robot.get_qpos())
+        tcp = env_numpy(base.agent.tcp.pose.raw_pose)
+        vel = np.concatenate([env_numpy(base.agent.tcp.linear_velocity), env_numpy(base.agent.tcp.angular_velocity)])
+        piece = env_numpy(base.piece.pose.raw_pose)
+        slot = env_numpy(base.slot_pose.raw_pose)
+        qpos = env_numpy(base.agent.robot.get_qpos())
         opening = np.array([qpos[-2] + qpos[-1]])
         return np.concatenate([
             tcp[:3], self._aligned("tcp_pose", tcp[3:]), vel, opening,
@@ -162,7 +157,7 @@ class KitsAssembling(Task):
         above the slot frame)."""
         base = env.unwrapped
         info = base.evaluate() if info is None else info
-        rot = float(quat_angle_deg(_np(base.piece.pose.q), _np(base.slot_pose.q)))
-        return {"success": float(bool(_np(info["success"]))), "translation_error_m": float(_np(info["xy_error"])),
-                "rotation_error_deg": rot, "yaw_error_deg": float(np.degrees(_np(info["yaw_error"]))),
-                "height_error_m": float(_np(info["height_error"]))}
+        rot = float(quat_angle_deg(env_numpy(base.piece.pose.q), env_numpy(base.slot_pose.q)))
+        return {"success": float(bool(env_numpy(info["success"]))), "translation_error_m": float(env_numpy(info["xy_error"])),
+                "rotation_error_deg": rot, "yaw_error_deg": float(np.degrees(env_numpy(info["yaw_error"]))),
+                "height_error_m": float(env_numpy(info["height_error"]))}

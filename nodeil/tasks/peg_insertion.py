@@ -20,17 +20,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch
 
-from nodeil.tasks.base import StatePart, Task, register_task
+from nodeil.tasks.base import StatePart, Task, env_numpy, register_task
 from nodeil.tasks.geometry import quat_angle_deg
 
 PAPER_PEG_HALF_WIDTH = 0.0125  # 25 mm face
 PAPER_CLEARANCE = 0.0045  # 34 mm hole
-
-
-def _np(t: Any) -> np.ndarray:
-    return t.detach().cpu().numpy()[0] if isinstance(t, torch.Tensor) else np.asarray(t)
 
 
 @register_task
@@ -68,12 +63,12 @@ class PegInsertion(Task):
 
     def state(self, env) -> np.ndarray:
         base = env.unwrapped
-        tcp = _np(base.agent.tcp.pose.raw_pose)
-        vel = np.concatenate([_np(base.agent.tcp.linear_velocity), _np(base.agent.tcp.angular_velocity)])
-        peg = _np(base.peg.pose.raw_pose)
-        head = _np(base.peg_head_pose.p)  # (ManiSkill's peg_head_pos adds the offset unrotated)
-        hole = _np(base.box_hole_pose.raw_pose)
-        qpos = _np(base.agent.robot.get_qpos())
+        tcp = env_numpy(base.agent.tcp.pose.raw_pose)
+        vel = np.concatenate([env_numpy(base.agent.tcp.linear_velocity), env_numpy(base.agent.tcp.angular_velocity)])
+        peg = env_numpy(base.peg.pose.raw_pose)
+        head = env_numpy(base.peg_head_pose.p)  # (ManiSkill's peg_head_pos adds the offset unrotated)
+        hole = env_numpy(base.box_hole_pose.raw_pose)
+        qpos = env_numpy(base.agent.robot.get_qpos())
         opening = np.array([qpos[-2] + qpos[-1]])
         return np.concatenate([
             tcp[:3], self._aligned("tcp_pose", tcp[3:]), vel, opening,
@@ -116,8 +111,8 @@ class PegInsertion(Task):
         base = env.unwrapped
         # ManiSkill's evaluate() is has_peg_inserted()
         success, head_at_hole = base.has_peg_inserted() if info is None else (info["success"], info["peg_head_pos_at_hole"])
-        h = _np(head_at_hole)
+        h = env_numpy(head_at_hole)
         shortfall = max(0.0, -0.015 - float(h[0]))
         trans = float(np.sqrt(shortfall**2 + h[1] ** 2 + h[2] ** 2))
-        rot = float(quat_angle_deg(_np(base.peg.pose.q), _np(base.goal_pose.q)))
-        return {"success": float(bool(_np(success))), "translation_error_m": trans, "rotation_error_deg": rot}
+        rot = float(quat_angle_deg(env_numpy(base.peg.pose.q), env_numpy(base.goal_pose.q)))
+        return {"success": float(bool(env_numpy(success))), "translation_error_m": trans, "rotation_error_deg": rot}

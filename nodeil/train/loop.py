@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -23,6 +24,29 @@ class History:
     train_loss: list[float] = field(default_factory=list)
     val_loss: list[float] = field(default_factory=list)
     lr: list[float] = field(default_factory=list)
+
+
+#: (fit name, iteration, train loss, validation loss, lr) -> None, called at every validation point
+#: of every fit while registered (nodeil.tracking.start_run registers one, so a running stage's
+#: curves can be watched in MLflow). A fit in a worker process has none: its process has no run.
+FitObserver = Callable[[str, int, float, float, float], None]
+_observers: list[FitObserver] = []
+
+
+@contextmanager
+def observing(fn: FitObserver) -> Iterator[None]:
+    """Call ``fn`` at each validation point of every fit in this block."""
+    _observers.append(fn)
+    try:
+        yield
+    finally:
+        _observers.remove(fn)
+
+
+def notify(name: str, iteration: int, train_loss: float, val_loss: float, lr: float) -> None:
+    """Report one validation point to the observers (the fit loop's, and loops of their own: GAIL's rounds)."""
+    for fn in list(_observers):
+        fn(name, iteration, train_loss, val_loss, lr)
 
 
 def lr_at(cfg: OptimConfig, it: int) -> float:
@@ -109,6 +133,7 @@ def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], 
             hist.val_loss.append(float(val.mean()))
             hist.lr.append(lr)
             bar.set_postfix(loss=f"{float(losses.detach().mean()):.4f}", val=f"{float(val.mean()):.4f}")
+            notify(name, it + 1, hist.train_loss[-1], hist.val_loss[-1], lr)
             if ckpt is not None and not last:
                 with atomic_path(ckpt) as tmp:
                     torch.save({"fingerprint": fingerprint, "model": model.state_dict(), "opt": opt.state_dict(),
