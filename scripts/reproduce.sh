@@ -79,8 +79,9 @@ EOF
     rm -rf "$out.tmp" && mkdir -p "$out.tmp"
     cp -r reports/. "$out.tmp/"
     mkdir -p "$out.tmp/metrics" && cp metrics/"$task"/*.json metrics/"$task"/*.csv "$out.tmp/metrics/"
-    printf 'task %s, profile reproduction: dvc repro %d s wall (%s -> %s, %s cores)\n' "$task" $((end - start)) \
-      "$(date -u -d @"$start" +%H:%M)" "$(date -u -d @"$end" +%H:%M)" "$(nproc)" | tee "$out.tmp/wall_time.txt"
+    printf 'task %s, profile reproduction: dvc repro %d s wall (%s -> %s, %s cores, code of commit %s%s)\n' "$task" \
+      $((end - start)) "$(date -u -d @"$start" +%H:%M)" "$(date -u -d @"$end" +%H:%M)" "$(nproc)" "$commit" "$dirty" \
+      | tee "$out.tmp/wall_time.txt"
     rm -rf "$out" && mv "$out.tmp" "$out"
   )
 done
