@@ -33,10 +33,10 @@ def validation_seeds(pool: JobPool, p, task_name: str) -> list[int]:
             raise SystemExit(f"[curves:{task_name}] the feedback expert solved {len(found)} of {tried} validation seeds "
                              f"(needed {n}): check the expert (the demos stage's expert_success_rate)")
         batch = candidate_seeds(p.base.seed, tried + 2 * (n - len(found)))[tried:]
-        parts = [batch[i::max(1, pool.workers)] for i in range(max(1, pool.workers))]
-        jobs = [pool.submit(expert_solved, task_name, part, p.demos.max_episode_steps, p.demos.tail_steps)
-                for part in parts if part]
-        verdict = {s: ok for part, job in zip([q for q in parts if q], jobs) for s, ok in zip(part, job.result())}
+        workers = max(1, pool.workers)
+        parts = [part for part in (batch[i::workers] for i in range(workers)) if part]
+        jobs = [pool.submit(expert_solved, task_name, part, p.demos.max_episode_steps, p.demos.tail_steps) for part in parts]
+        verdict = {s: ok for part, job in zip(parts, jobs) for s, ok in zip(part, job.result())}
         found += [s for s in batch if verdict[s]]
         tried += len(batch)
     return sorted(found[:n])

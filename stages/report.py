@@ -5,10 +5,10 @@ from pathlib import Path
 import pandas as pd
 
 from nodeil.io import atomic_path, write_json
-from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise, fig_curves
+from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise
+from nodeil.report.piece import write_curves_section
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
-    CURVES_NOTE,
     FAILURE_NOTE,
     METHOD_LABELS,
     PM,
@@ -17,7 +17,6 @@ from nodeil.report.tables import (
     _write,
     ablation_rows,
     budget_note,
-    curve_rows,
     failure_rows,
     load_metrics,
     paper_tables,
@@ -51,10 +50,9 @@ def main() -> None:
     md.append("Where our success ranking differs from the paper's:\n\n" + ("\n".join(f"- {n}" for n in notes) or "- nowhere")
               + "\n")
     md.append(_write(failure_rows(metrics, tasks), out, "failures", "How the test episodes ended", FAILURE_NOTE))
-    curves = curve_rows(metrics, tasks)
-    if len(curves):
-        md.append(_write(curves, out, "curves", "Baselines' learning curves (stage curves)", CURVES_NOTE
-                         + " ![curves](fig_curves.png)"))
+    curves_md = write_curves_section(metrics, tasks, out)  # curves.{md,csv}, fig_curves.png
+    if curves_md:
+        md.append(curves_md)
     skills = skill_rows(metrics, tasks)
     if len(skills):
         md.append(_write(skills, out, "skills", "Skill-only success", SKILL_NOTE))
@@ -78,7 +76,6 @@ def main() -> None:
     fig5_data_efficiency(metrics, tasks, TASK_LABELS, out / "fig5_data_efficiency.png", METHOD_LABELS,
                          paper_tables()["table2_success"])
     fig4_errors(episodes, out / "fig4_errors.png", TASK_LABELS, METHOD_LABELS)
-    fig_curves({t: metrics.get(t, {}).get("curves") for t in tasks}, TASK_LABELS, METHOD_LABELS, out / "fig_curves.png")
     fig6_noise({t: metrics.get(t, {}).get("ablate", {}) for t in hp},
                {t: metrics[t]["evaluate"]["node_il"] for t in hp if "node_il" in metrics.get(t, {}).get("evaluate", {})},
                paper_tables()["table5_ablation"], out / "fig6_noise.png")

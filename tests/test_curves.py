@@ -160,3 +160,16 @@ def test_ranking_notes_say_when_a_gap_could_be_budget():
     curves = {"episodes": 5, "rise_tolerance": 0.1, "methods": {"bc": _record(True)["methods"]["bc"]}}
     notes = ranking_notes({"peg_insertion": {"evaluate": ev, "curves": curves}}, ["peg_insertion"])
     assert len(notes) == 1 and notes[0].endswith("Budget-limited (†), so their gap may be budget: BC.")
+
+
+def test_a_reproduction_piece_writes_the_reports_curves_section(tmp_path):
+    """``python -m nodeil.report.piece TASK curves OUT`` (scripts/reproduce.sh --only curves) writes
+    the same table and figure as the report stage, through one function; other stages get none."""
+    from nodeil.report.piece import write_piece
+
+    wrote = write_piece("excavating", "curves", tmp_path)  # the committed default metrics
+    assert [p.name for p in wrote] == ["curves.md", "curves.csv", "fig_curves.png"] and all(p.exists() for p in wrote)
+    md = (tmp_path / "curves.md").read_text()
+    assert "Excavating" in md and "Peg Insertion" not in md and "![curves](fig_curves.png)" in md
+    assert (tmp_path / "fig_curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert write_piece("excavating", "evaluate", tmp_path / "none") == []

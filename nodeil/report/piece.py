@@ -14,13 +14,22 @@ from nodeil.report.figures import fig_curves
 from nodeil.report.tables import CURVES_NOTE, METHOD_LABELS, TASK_LABELS, _write, curve_rows, load_metrics
 
 
+def write_curves_section(metrics: dict, tasks: list[str], out: Path) -> str:
+    """The learning curves' table (``curves.{md,csv}``, when any task has curves) and figure
+    (``fig_curves.png``) under ``out``; the table's markdown ("" without curves). The report stage
+    and a reproduction piece both write their curves through this."""
+    rows = curve_rows(metrics, tasks)
+    md = (_write(rows, out, "curves", "Baselines' learning curves (stage curves)", CURVES_NOTE
+                 + " ![curves](fig_curves.png)") if len(rows) else "")
+    fig_curves({t: metrics.get(t, {}).get("curves") for t in tasks}, TASK_LABELS, METHOD_LABELS, out / "fig_curves.png")
+    return md
+
+
 def write_piece(task: str, stage: str, out: Path, metrics_dir: Path = Path("metrics")) -> list[Path]:
     metrics = load_metrics(metrics_dir)
     if stage != "curves" or "curves" not in metrics.get(task, {}):
         return []
-    _write(curve_rows(metrics, [task]), out, "curves", "Baselines' learning curves (stage curves)",
-           CURVES_NOTE + " ![curves](fig_curves.png)")
-    fig_curves({task: metrics[task]["curves"]}, TASK_LABELS, METHOD_LABELS, out / "fig_curves.png")
+    write_curves_section(metrics, [task], out)
     return [out / "curves.md", out / "curves.csv", out / "fig_curves.png"]
 
 
