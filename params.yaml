@@ -23,7 +23,7 @@ demos:
   workers: 2             # feedback expert processes (demos identical at any worker count: one env per episode)
 maniskill:
   replay_check: 3        # demos replayed through ManiSkill's replay tool (by actions, then by env states) in the maniskill stage
-  max_demos: 20          # the first 20 demos (re-running an episode costs as much as collecting it: all 100 add ~5 min to the default run); reproduction / paper: 0 = all
+  max_demos: 5           # the first 5 (3 replayed): re-running an episode costs as much as collecting it (20 took 3.9 lane-min of a 61-min run); reproduction / paper: 0 = all
 segment:
   gripper_settle_tol: 0.0002
   distance_threshold: 0.02
