@@ -278,6 +278,39 @@ stages:
       metrics:
       - metrics/${item}/evaluate.json:
           cache: false
+  videos:
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.videos --task ${item}
+      deps:
+      - stages/videos.py
+      - nodeil/videos.py
+      - nodeil/evaluate
+      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/methods
+      - nodeil/tasks
+      - nodeil/envs
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      - artifacts/${item}/control
+      - artifacts/${item}/dynamics
+      - artifacts/${item}/bc
+      - artifacts/${item}/bco
+      - artifacts/${item}/gail
+      - artifacts/${item}/gp_il
+      - metrics/${item}/evaluate_episodes.csv
+      params:
+      - base.seed
+      - segment
+      - evaluate
+      - videos
+      outs:
+      - artifacts/${item}/videos
+      - metrics/${item}/videos.png:
+          cache: false
+      metrics:
+      - metrics/${item}/videos.json:
+          cache: false
   ablate:
     foreach: ${ablate.tasks}
     do:

@@ -66,6 +66,10 @@ evaluate:
   stall_steps: 40        # end stalled (at-rest) failing episodes early; paper: run to the limit
   max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
   episodes_per_split: 10 # test episodes evaluated per split (paper: 0 = all 30)
+videos:                  # stage videos: a success and a failure per method where evaluate had both (fresh env per video)
+  methods: [node_il, bc, gail, bco, gp_il]
+  max_frames: 50         # filmed every ceil(step limit / 49) env steps (SAPIEN's CPU renderer: ~0.1 s a frame)
+  sheet_frames: 6        # frames per video on metrics/<task>/videos.png
 ablate:
   tasks: [peg_insertion, kits_assembling]   # paper Table V
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5

@@ -552,14 +552,14 @@ def print_memory(task) -> None:
 
 
 def print_queue(task) -> None:
-    q = queue_projection(Path("reports") / "stage_times.csv")
+    q = queue_projection(Path("timings") / "stage_times.csv")
     if q:
         print(f"dvc exp run --queue, two experiments over a control.* param, `dvc queue start -j 2`: each reruns "
               f"control, gp_il, evaluate, ablate, sweep, report ({q['rerun_s'] / 60:.1f} min of 2-core stage time in "
               f"the default run); side by side on one core each: ~{q['two_experiments_two_workers_s'] / 60:.0f} min "
               f"for both (the same as one after the other on both cores)")
     else:
-        print("(no reports/stage_times.csv: run dvc repro first for the queue projection)")
+        print("(no timings/stage_times.csv: run dvc repro, then python -m nodeil.timings, for the queue projection)")
 
 
 if __name__ == "__main__":

@@ -181,6 +181,17 @@ class EvaluateConfig:
 
 
 @dataclass(frozen=True)
+class VideosConfig:
+    """Rollout videos of every method (stage videos, nodeil.videos): per method, a success and a
+    failure of the evaluate stage's test episodes where it had both, and a contact sheet."""
+
+    methods: list[str] = _f(["node_il"], "methods filmed (a subset of evaluate.methods)")
+    max_frames: int = _f(120, "frames per video at most: the rollout is filmed every ceil(step limit / max_frames) "
+                         "env steps, plus its last state, so an episode that runs to the limit still fits", lo=2)
+    sheet_frames: int = _f(6, "frames of each video on the task's contact sheet (metrics/<task>/videos.png)", lo=1)
+
+
+@dataclass(frozen=True)
 class AblateConfig:
     tasks: list[str] = _f(["peg_insertion", "kits_assembling"], "tasks ablated (a subset of base.tasks; paper Table V: Peg Insertion, Kits Assembling)")
     noise_sigmas: list[float] = _f([0.1, 0.2, 0.3, 0.4, 0.5], "std of Gaussian noise on the standardised observed state (paper: 0.1..0.5)")
@@ -291,6 +302,7 @@ class Params:
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    videos: VideosConfig = field(default_factory=VideosConfig)
     ablate: AblateConfig = field(default_factory=AblateConfig)
     bc: BCConfig = field(default_factory=BCConfig)
     bco: BCOConfig = field(default_factory=BCOConfig)

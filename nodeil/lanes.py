@@ -12,7 +12,8 @@ the other lane is saving its stage.
 
 The unit of work is one stage (``dvc repro --single-item <stage@task>``), handed to a free lane
 once every stage it depends on has finished, longest remaining chain first (a stage's duration is
-its last ``wall_seconds`` in ``metrics/<task>/<stage>.json``). With whole tasks per lane the last
+its last ``wall_seconds`` in ``timings/<task>/<stage>.json``, or on a fresh clone the committed
+``nodeil/stage_seconds.json``: nodeil.timings). With whole tasks per lane the last
 task ran alone on one lane for 13 minutes; with stages, a task's sweep runs beside its own
 Control-NODE fit. Each stage's output is appended to ``logs/repro_<task>.log``. When every task
 stage is done, one plain ``dvc repro`` runs what is left (the report). The outputs are the same as
@@ -22,7 +23,6 @@ one ``dvc repro``'s: every stage is deterministic given its inputs; only wall ti
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import subprocess
 import sys
@@ -120,17 +120,11 @@ def dvc_stage_graph(tasks: list[str]) -> dict[str, set[str]]:
         return {names[s]: {names[u] for u in graph.successors(s)} & wanted for s in graph if names[s] in wanted}
 
 
-def recorded_seconds(stages: list[str], metrics_dir: Path = Path("metrics")) -> dict[str, float]:
-    """Each stage's ``wall_seconds`` from its last run's metrics, where it has one."""
-    out = {}
-    for name in stages:
-        stage, _, task = name.partition("@")
-        path = metrics_dir / task / f"{stage}.json"
-        try:
-            out[name] = float(json.loads(path.read_text())["wall_seconds"])
-        except (OSError, ValueError, KeyError, TypeError):
-            pass
-    return out
+def recorded_seconds(stages: list[str], timings_dir: Path = Path("timings")) -> dict[str, float]:
+    """Each stage's last wall time, where one is recorded (nodeil.timings.stage_seconds)."""
+    from nodeil.timings import stage_seconds
+
+    return stage_seconds(stages, timings_dir)
 
 
 def _run_lane(queue: StageQueue, results: dict[str, tuple[int, float]], procs: dict[str, subprocess.Popen]) -> None:

@@ -32,6 +32,10 @@ def check_names(p: Params) -> Params:
         for i, m in enumerate(methods):
             if m not in method_names():
                 raise ParamsError(f"{key}[{i}]: unknown method {m!r}; allowed: {', '.join(method_names())}")
+    for i, m in enumerate(p.videos.methods):  # the videos stage films episodes the evaluate stage ran
+        if m not in p.evaluate.methods:
+            raise ParamsError(f"videos.methods[{i}]: {m!r} is not evaluated; allowed (evaluate.methods): "
+                              f"{', '.join(p.evaluate.methods)}")
     for key in ("action_weight_per_task", "iterations_per_task", "switch_oversample_per_task"):
         for t in getattr(p.control, key):
             if t not in task_names():

@@ -32,15 +32,15 @@ class StageContext:
         return Path("metrics") / self.task_name / f"{stage}.json"
 
     def done(self, wrote: list[str | Path]) -> None:
-        """Record the stage's wall time in its metrics file and print one line saying what it wrote."""
-        import json
+        """Move the timings out of the metrics files the stage wrote (nodeil.timings: tracked files
+        hold results only, timings/ the wall times), record the stage's wall time there, and print
+        one line saying what it wrote."""
+        from nodeil.timings import separate
 
-        from nodeil.io import write_json
-
+        seconds = time.time() - self.t0
         mp = self.metrics_path(self.name)
-        if mp.exists():
-            write_json(mp, {**json.loads(mp.read_text()), "wall_seconds": time.time() - self.t0})
-        print(f"[{self.name}:{self.task_name}] wrote {', '.join(map(str, wrote))} in {time.time() - self.t0:.1f}s")
+        separate([*map(Path, wrote), mp], stage_file=mp, wall_seconds=seconds)
+        print(f"[{self.name}:{self.task_name}] wrote {', '.join(map(str, wrote))} in {seconds:.1f}s")
 
 
 DVC_YAML = Path(__file__).resolve().parents[1] / "dvc.yaml"

@@ -65,6 +65,10 @@ evaluate:
   stall_steps: 0
   max_tcp_step: 0.0
   episodes_per_split: 0   # every test episode
+videos:
+  methods: [node_il, bc, gail, bco, gp_il]
+  max_frames: 300
+  sheet_frames: 6
 ablate:
   tasks: [peg_insertion, kits_assembling]   # paper Table V
   noise_sigmas: [0.1, 0.2, 0.3, 0.4, 0.5]

@@ -68,6 +68,10 @@ evaluate:
   stall_steps: 40        # end stalled (at-rest) failing episodes early; paper: run to the limit
   max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
   episodes_per_split: 0  # every test episode (30 per split), as the paper
+videos:
+  methods: [node_il, bc, gail, bco, gp_il]
+  max_frames: 300
+  sheet_frames: 6
 ablate:
   tasks: [peg_insertion, kits_assembling]   # paper Table V
   noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5

@@ -3,7 +3,8 @@
     python scripts/compare_metrics.py RUN_A/metrics RUN_B/metrics
 
 Every JSON value (and CSV cell) present in both folders is compared exactly, except keys that
-are timings (``*_seconds``, ``*_ms``, ``*_per_second``, ``wall_*``). Files only one side has are
+are timings (``nodeil.timings.is_timing``: ``*seconds*``, ``*_ms``, ``*per_second``, ``wall_*``, ``*_s``; a
+run since timings left metrics/ has none, an older one does). Files only one side has are
 listed, not compared. Exit status 1 if any compared value differs.
 """
 
@@ -15,13 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 
-TIMING = ("_seconds", "_ms", "_per_second", "seconds", "_s")
-
-
-def _is_timing(key: str) -> bool:
-    leaf = key.rsplit(".", 1)[-1]
-    return (leaf.endswith(TIMING) or "seconds" in leaf or leaf.startswith("wall_") or "_ms_" in leaf
-            or leaf.startswith("plan_ms"))
+from nodeil.timings import is_timing as _is_timing  # the rule that keeps timings out of metrics/
 
 
 def _flatten(v, prefix: str = "") -> dict:

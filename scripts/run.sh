@@ -17,4 +17,6 @@ else
   python -m nodeil.lanes --lanes "${NODEIL_LANES:-2}" || rc=$?
 fi
 python -m nodeil.tracking close-parent "$NODEIL_PARENT_RUN" "$rc"
+# the stages' wall times, Table IV's train / step times: untracked, they differ on every run (nodeil/timings.py)
+[ "$rc" -ne 0 ] || python -m nodeil.timings
 exit "$rc"

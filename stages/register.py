@@ -4,7 +4,9 @@ Each (method, split) policy that the evaluate stage tests becomes a pyfunc model
 (nodeil.model_store) logged to a run of its own under ``policy/`` and registered as a new version
 of ``nodeil-<task>-<method>`` (tagged with its split). Before anything is written the stage checks
 the round trip: the loaded model's actions on states from the split's test demos must equal the
-policy's own, to the bit. Writes ``registry/<task>.json`` (each model's URI and version).
+policy's own, to the bit. Writes ``registry/<task>.json``: each model's registered name and alias
+(``models:/<name>@split<k>``), which a rerun leaves byte-identical; the run id and version number,
+new on every run, stay in MLflow (the alias resolves to the latest).
 
     mlflow.pyfunc.load_model("models:/nodeil-peg_insertion-node_il@split0").predict(frame)
 """
@@ -65,8 +67,9 @@ def main() -> None:
                 name = f"nodeil-{task.name}-{method}"
                 version = register(run.client, name, uri, run.run_id, {"split": str(k), "task": task.name},
                                    f"split{k}")
-            record.setdefault(method, {})[str(k)] = {"model_uri": uri, "registered_model": name, "version": version,
-                                                     "alias": f"models:/{name}@split{k}", "roundtrip_max_abs_diff": diff}
+            record.setdefault(method, {})[str(k)] = {"registered_model": name, "alias": f"models:/{name}@split{k}",
+                                                     "artifact_path": uri.rsplit("/", 1)[-1],
+                                                     "roundtrip_max_abs_diff": diff}
             print(f"[register:{task.name}] {method} split {k}: {uri} -> models:/{name}/{version} (@split{k})")
     out = Path("registry") / f"{task.name}.json"  # not under metrics/: the report reads all of metrics/
     write_json(out, record)

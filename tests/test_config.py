@@ -63,6 +63,7 @@ def _mutate(d, path, value):
     ("ablate.splits", 99, "ablate.splits: 99 exceeds base.n_splits"),
     ("ablate.tasks", ["juggling"], "ablate.tasks[0]: 'juggling' is not in base.tasks; allowed: peg_insertion"),
     ("sweep.methods", ["node_il", "dagger"], "sweep.methods[1]: unknown method 'dagger'; allowed: "),
+    ("videos.methods", ["node_il", "dagger"], "videos.methods[1]: 'dagger' is not evaluated; allowed (evaluate.methods): node_il, bc"),
     ("sweep.train_demos", [10, 0], "sweep.train_demos[1]: 0 is out of range; allowed: [1, inf)"),
     ("sweep.splits", 9, "sweep.splits: 9 exceeds base.n_splits"),
     ("control.action_weight_per_task", {"juggling": 5.0}, "control.action_weight_per_task: unknown task 'juggling'; allowed tasks: "),

@@ -4,6 +4,7 @@ control param invalidates exactly control and what follows it."""
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -40,7 +41,7 @@ def repo(tmp_path_factory):
 def test_every_stage_wrote_its_outputs(repo):
     root, _, out = repo
     for stage in ("expert", "demos", "maniskill", "segment", "dynamics", "control", "bc", "bco", "gail", "gp_il",
-                  "evaluate", "ablate", "skill_eval", "curves", "sweep"):
+                  "evaluate", "videos", "ablate", "skill_eval", "curves", "sweep"):
         assert f"[{stage}:peg_insertion] wrote" in out
         assert (root / "metrics" / "peg_insertion" / f"{stage}.json").exists()
     assert (root / "artifacts/peg_insertion/demos/trajectory.h5").exists()
@@ -49,6 +50,19 @@ def test_every_stage_wrote_its_outputs(repo):
     assert ms["reproduced_bit_for_bit"] == 1.0 and ms["replay_env_states_success"] == 1.0 and ms["replay_env_states_episodes"] == 1
     assert (root / "artifacts/peg_insertion/control/control_node.pt").exists()
     assert list((root / "artifacts/peg_insertion/evaluate").glob("rollout_split0_seed*.mp4"))
+    # every method on film: its first success and first failure of the evaluate stage, where it had each
+    vids = json.loads((root / "metrics/peg_insertion/videos.json").read_text())
+    import pandas as pd
+
+    evaluated = pd.read_csv(root / "metrics/peg_insertion/evaluate_episodes.csv")
+    for m in ("node_il", "bc", "gail", "bco", "gp_il"):
+        had = {"success" if s else "failure" for s in evaluated[evaluated.method == m].success >= 0.5}
+        assert set(vids[m]) == had, (m, vids[m], had)
+        for rec in vids[m].values():
+            assert (root / "artifacts/peg_insertion/videos" / rec["video"]).stat().st_size > 0
+            assert rec["video"].startswith(f"{m}_{'success' if rec['filmed_success'] else 'failure'}_")
+    assert vids["videos"] == sum(len(vids[m]) for m in ("node_il", "bc", "gail", "bco", "gp_il"))
+    assert (root / "reports/videos_peg_insertion.png").exists()
     ev = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())["node_il"]
     assert ev["n_splits"] == 2 and ev["episodes_per_split"] == 2 and 0 <= ev["success_rate_mean"] <= 1
     every = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
@@ -58,14 +72,14 @@ def test_every_stage_wrote_its_outputs(repo):
     se = json.loads((root / "metrics/peg_insertion/skill_eval.json").read_text())
     assert se["skills"] == ["reach", "grasp", "reach_target", "insert"] and 0 <= se["node_il"]["skill3_success"] <= 1
     ab = json.loads((root / "metrics/peg_insertion/ablate.json").read_text())
-    assert set(ab) - {"wall_seconds"} == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
+    assert set(ab) == {"w/o Dynamic-NODE", "noise_sigma=0.2"}
     t2 = (root / "reports/table2_success.md").read_text()
     assert "NODE-IL (ours)" in t2 and "0.88 ± 0.02" in t2
     # every evaluated policy is a registered MLflow model that acts as the policy does
     reg = json.loads((root / "registry/peg_insertion.json").read_text())
-    assert set(reg) == set(every) - {"wall_seconds"} and all(set(v) == {"0", "1"} for v in reg.values())
-    assert all(m["roundtrip_max_abs_diff"] == 0.0 and m["model_uri"].endswith("/policy") for v in reg.values()
-               for m in v.values())
+    assert set(reg) == set(every) and all(set(v) == {"0", "1"} for v in reg.values())
+    assert all(m["roundtrip_max_abs_diff"] == 0.0 and m["alias"].endswith(f"@split{k}") and m["artifact_path"] == "policy"
+               for v in reg.values() for k, m in v.items())
     sw = json.loads((root / "metrics/peg_insertion/sweep.json").read_text())
     assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il"}
     assert sw["points"]["node_il"]["1"]["n_train"] == 1
@@ -75,19 +89,39 @@ def test_every_stage_wrote_its_outputs(repo):
     assert set(cv["methods"]) == {"bc", "bco", "gail", "gp_il"} and cv["episodes"] == 1
     assert [q["budget"] for q in cv["methods"]["bc"]["points"]] == [20, 40]  # smoke: bc 20 iterations x [1, 2]
     assert all(isinstance(r["budget_limited"], bool) for r in cv["methods"].values())
-    import pandas as pd
 
     rows = pd.read_csv(root / "metrics/peg_insertion/curves.csv")
     assert len(rows) == 8 and {"method", "factor", "budget", "success_rate", "objective"} <= set(rows.columns)
     assert "budget-limited" in t2
     for f in ("README.md", "table3_translation_error.csv", "fig_curves.png", "table5_ablation.csv", "fig3_tasks.png", "fig4_errors.png",
-              "fig5_data_efficiency.png", "fig6_noise.png", "stage_times.md", "table4_dynamics.md", "failures.md", "skills.md"):
+              "fig5_data_efficiency.png", "fig6_noise.png", "table4_dynamics.md", "failures.md", "skills.md"):
         assert (root / "reports" / f).exists(), f
     assert "profile `smoke`" in (root / "reports/README.md").read_text()
     summary = json.loads((root / "summary.json").read_text())  # dvc exp show's short columns
-    assert summary == {"peg": {m: round(every[m]["success_rate_mean"], 4) for m in every if m != "wall_seconds"}}
+    assert summary == {"peg": {m: round(every[m]["success_rate_mean"], 4) for m in every}}
     # no temporary leftovers from the atomic writes
     assert not [p for p in root.rglob(".*.tmp")]
+
+
+def test_forced_rerun_leaves_every_tracked_file_byte_identical(repo):
+    """`dvc repro -f` reruns every stage on the same inputs: `git status` stays clean (timings went
+    to timings/, run ids and model versions to MLflow), and the timings are there."""
+    from nodeil.timings import is_timing
+
+    root, env, _ = repo
+    ev = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
+    assert not any(is_timing(k) for k in ev) and not any(is_timing(k) for k in ev["node_il"])
+    assert "plan_ms" not in (root / "metrics/peg_insertion/evaluate_episodes.csv").read_text().split("\n", 1)[0]
+    timing = json.loads((root / "timings/peg_insertion/evaluate.json").read_text())
+    assert timing["wall_seconds"] > 0 and timing["node_il"]["plan_ms_mean"] > 0
+    assert "plan_ms" in (root / "timings/peg_insertion/evaluate_episodes.csv").read_text().split("\n", 1)[0]
+    _run("git add -A && git -c user.email=t@t -c user.name=t commit -qm first-repro", root, env)
+    out = _run("dvc repro -f", root, env)
+    assert out.count("Running stage") >= 16, out[-2000:]
+    status = _run("git status --porcelain", root, env)
+    assert status == "", f"tracked files changed on a forced rerun:\n{status}\n" + _run("git diff --stat", root, env)
+    _run("python -m nodeil.timings", root, env)
+    assert re.search(r"\|\s*peg_insertion\s*\|\s*evaluate\s*\|", (root / "timings/README.md").read_text())
 
 
 def test_mlflow_has_a_run_per_stage_and_finds_evaluate_runs_by_tag(repo):
@@ -102,10 +136,11 @@ def test_mlflow_has_a_run_per_stage_and_finds_evaluate_runs_by_tag(repo):
         assert f"peg_insertion__{stage}" in names
     assert {"peg_insertion__evaluate__node_il__split0", "peg_insertion__evaluate__node_il__split1", "all__report"} <= names
     split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0'")
-    assert sorted(r.info.run_name for r in split0) == [f"peg_insertion__evaluate__{m}__split0"
-                                                       for m in ("bc", "bco", "gail", "gp_il", "node_il")]
+    # (sets: the forced rerun above ran every stage a second time, with runs of the same names)
+    assert sorted({r.info.run_name for r in split0}) == [f"peg_insertion__evaluate__{m}__split0"
+                                                         for m in ("bc", "bco", "gail", "gp_il", "node_il")]
     split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0' and tags.method = 'node_il'")
-    assert [r.info.run_name for r in split0] == ["peg_insertion__evaluate__node_il__split0"]
+    assert {r.info.run_name for r in split0} == {"peg_insertion__evaluate__node_il__split0"}
     r = split0[0]
     assert {"git_commit", "git_dirty", "params_hash", "dvc_stage"} <= set(r.data.tags)
     assert r.data.tags["mlflow.source.git.commit"] == r.data.tags["git_commit"]  # where MLflow's UI shows it
@@ -130,10 +165,10 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
         ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
         # every stage that reads the control section (GP-IL trains its Control-NODE with it, the sweep
         # retrains NODE-IL) or the control checkpoint (register logs it as an MLflow model), and nothing
-        # upstream or beside it (dynamics, bc, ...)
+        # upstream or beside it (dynamics, bc, ...); videos films the policies evaluate tested
         assert ran == {"control@peg_insertion", "gp_il@peg_insertion", "evaluate@peg_insertion", "ablate@peg_insertion",
                        "skill_eval@peg_insertion", "curves@peg_insertion", "sweep@peg_insertion",
-                       "register@peg_insertion", "report"}, out
+                       "register@peg_insertion", "videos@peg_insertion", "report"}, out
     finally:
         (root / "params.yaml").write_text(params)
         _run("dvc repro", root, env)  # back to the original params (restored from DVC's run cache)

@@ -1,4 +1,7 @@
-"""Figure 4 (translation / rotation errors) and Figure 6 (success vs observation noise) as PNGs."""
+"""Figures 4, 5 and 6 and the baselines' learning curves as PNGs.
+
+Each paper figure has a ``*_data`` function that returns exactly what it draws, as a DataFrame, so
+tests check the figures' content (tests/test_figures.py) without reading pixels."""
 
 from __future__ import annotations
 
@@ -13,53 +16,92 @@ import pandas as pd  # noqa: E402
 
 from nodeil.io import atomic_path  # noqa: E402
 
+#: Figure 4's quantities: (column in the episodes CSV, axis label)
+FIG4_QUANTITIES = (("translation_error_m", "translation error (m)"), ("rotation_error_deg", "rotation error (deg)"))
+#: errors of exactly 0 are drawn here on the log axis
+FIG4_FLOOR = 1e-4
+
+
+def fig4_data(episodes: dict[str, pd.DataFrame], method_labels: dict[str, str] | None = None) -> pd.DataFrame:
+    """What Figure 4 draws: one row per (task, method, quantity, episode), ``value`` clipped at
+    FIG4_FLOOR, methods in ``method_labels`` order (others after, sorted)."""
+    method_labels = method_labels or {}
+    rows = []
+    for task, df in episodes.items():
+        order = [m for m in method_labels if m in set(df["method"])] + sorted(set(df["method"]) - set(method_labels))
+        for col, _ in FIG4_QUANTITIES:
+            for m in order:
+                for v in df.loc[df["method"] == m, col].clip(lower=FIG4_FLOOR).values:
+                    rows.append({"task": task, "method": m, "label": method_labels.get(m, m), "quantity": col,
+                                 "value": float(v)})
+    return pd.DataFrame(rows, columns=["task", "method", "label", "quantity", "value"])
+
 
 def fig4_errors(episodes: dict[str, pd.DataFrame], path: Path, labels: dict[str, str] | None = None,
                 method_labels: dict[str, str] | None = None) -> None:
     """Figure 4 as the paper's: per-episode translation (top) and rotation (bottom) errors at
     episode end, one column per high-precision task (the caller passes those), methods side by side."""
-    labels, method_labels = labels or {}, method_labels or {}
+    labels = labels or {}
+    data = fig4_data(episodes, method_labels)
     tasks = list(episodes)
     fig, axes = plt.subplots(2, max(1, len(tasks)), figsize=(3.6 * max(1, len(tasks)), 5.4), squeeze=False)
     for j, task in enumerate(tasks):
-        df = episodes[task]
-        order = [m for m in method_labels if m in set(df["method"])] + sorted(set(df["method"]) - set(method_labels))
-        for i, (col, label) in enumerate((("translation_error_m", "translation error (m)"),
-                                          ("rotation_error_deg", "rotation error (deg)"))):
+        for i, (col, label) in enumerate(FIG4_QUANTITIES):
             ax = axes[i][j]
-            data = [df.loc[df["method"] == m, col].clip(lower=1e-4).values for m in order]
-            ax.boxplot(data, tick_labels=[method_labels.get(m, m) for m in order])
+            d = data[(data.task == task) & (data.quantity == col)]
+            order = list(dict.fromkeys(d["method"]))
+            ax.boxplot([d.loc[d.method == m, "value"].values for m in order],
+                       tick_labels=[d.loc[d.method == m, "label"].iloc[0] for m in order])
             ax.set_yscale("log")
             ax.tick_params(axis="x", labelsize=8, rotation=30)
             if j == 0:
                 ax.set_ylabel(label)
             if i == 0:
                 ax.set_title(labels.get(task, task))
-    fig.suptitle("Figure 4 — errors at episode end, every test episode of every split (log scale; 0 drawn at 1e-4)")
+    fig.suptitle(f"Figure 4 — errors at episode end, every test episode of every split (log scale; 0 drawn at {FIG4_FLOOR:g})")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
 
 
-def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(5, 3.6))
+def fig6_data(ablate: dict[str, dict], base: dict[str, dict], paper: dict) -> pd.DataFrame:
+    """What Figure 6 draws: rows (task, source "ours" / "paper", sigma, success, std).
+
+    Ours: the evaluate stage's NODE-IL result at sigma 0, then the ablate stage's noise points; a
+    task without noise points has no rows at all (no lone sigma-0 point). The paper's: its Table II
+    NODE-IL number at sigma 0 and its Table V noise rows, for the tasks it reports."""
     sigmas = sorted(float(k.split("=")[1]) for k in paper if k.startswith("noise sigma="))
-    for i, (task, ab) in enumerate(ablate.items()):
+    rows = []
+    for task, ab in ablate.items():
         pts = sorted((v["noise_sigma"], v["success_rate_mean"], v["success_rate_std"]) for k, v in ab.items()
                      if k.startswith("noise") and isinstance(v, dict))
-        if not pts:  # a task without an ablation gets no curve (not a lone sigma-0 point)
+        if not pts:
             continue
         if task in base:
             pts = [(0.0, base[task]["success_rate_mean"], base[task]["success_rate_std"])] + pts
-        color = f"C{i}"
-        xs, ys, es = zip(*pts)
-        ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, color=color, label=f"{task} (ours)")
+        rows += [{"task": task, "source": "ours", "sigma": float(x), "success": float(y), "std": float(e)} for x, y, e in pts]
         pv = [(0.0, paper["NODE-IL"].get(task, {}).get("R_S"))] + [
             (s, paper.get(f"noise sigma={s:g}", {}).get(task, {}).get("R_S")) for s in sigmas]
-        pv = [(s, v[0]) for s, v in pv if v]
-        if pv:
-            ax.plot(*zip(*pv), ls="--", marker="s", color=color, alpha=0.7, label=f"{task} (paper)")
+        rows += [{"task": task, "source": "paper", "sigma": float(x), "success": float(v[0]), "std": float("nan")}
+                 for x, v in pv if v]
+    return pd.DataFrame(rows, columns=["task", "source", "sigma", "success", "std"])
+
+
+def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path: Path,
+               labels: dict[str, str] | None = None) -> None:
+    """Figure 6: success against observation noise, ours (solid, error bars) beside the paper's
+    (dashed, squares) in the same colour per task."""
+    labels = labels or {}
+    data = fig6_data(ablate, base, paper)
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for i, task in enumerate(dict.fromkeys(data["task"])):
+        color, name = f"C{i}", labels.get(task, task)
+        ours = data[(data.task == task) & (data.source == "ours")]
+        ax.errorbar(ours.sigma, ours.success, yerr=ours["std"], marker="o", capsize=3, color=color, label=f"{name} (ours)")
+        theirs = data[(data.task == task) & (data.source == "paper")]
+        if len(theirs):
+            ax.plot(theirs.sigma, theirs.success, ls="--", marker="s", color=color, alpha=0.7, label=f"{name} (paper)")
     ax.set_xlabel("observation noise σ (standardised state units)")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.05, 1.05)
@@ -71,31 +113,46 @@ def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path
     plt.close(fig)
 
 
-def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dict[str, str], path: Path,
-                         method_labels: dict[str, str] | None = None, paper: dict | None = None) -> None:
-    """Success rate vs number of training demos, one panel per task, mean ± std over splits.
-
-    Sweep points come from metrics/<task>/sweep.json; the rightmost point of each method is the
-    evaluate stage's result on the full train set (all its splits and test episodes). A star in
-    the method's colour at that point is the paper's Table II number (``paper``, keyed by label)."""
+def fig5_data(metrics: dict[str, dict], tasks: list[str], method_labels: dict[str, str] | None = None,
+              paper: dict | None = None) -> pd.DataFrame:
+    """What Figure 5 draws: rows (task, method, source, n_train, success, std), ``source`` one of
+    "sweep" (metrics/<task>/sweep.json), "evaluate" (the full train set: all splits and test
+    episodes) and "paper" (its Table II number, drawn at our full train set; ``paper`` keyed by label)."""
     method_labels, paper = method_labels or {}, paper or {}
-    fig, axes = plt.subplots(1, len(tasks), figsize=(3.4 * len(tasks), 3.2), squeeze=False)
-    for ax, task in zip(axes[0], tasks):
+    rows = []
+    for task in tasks:
         sweep = metrics.get(task, {}).get("sweep", {})
         full_n = sweep.get("full_train")
         for method, pts in sorted(sweep.get("points", {}).items()):
-            xs = [int(n) for n in pts]
-            ys = [pts[n]["success_rate_mean"] for n in pts]
-            es = [pts[n]["success_rate_std"] for n in pts]
+            rows += [{"task": task, "method": method, "source": "sweep", "n_train": int(n),
+                      "success": pts[n]["success_rate_mean"], "std": pts[n]["success_rate_std"]} for n in pts]
             ev = metrics.get(task, {}).get("evaluate", {}).get(method)
             if ev and full_n:
-                xs, ys, es = xs + [full_n], ys + [ev["success_rate_mean"]], es + [ev["success_rate_std"]]
-            order = sorted(range(len(xs)), key=xs.__getitem__)
-            line = ax.errorbar([xs[i] for i in order], [ys[i] for i in order], yerr=[es[i] for i in order], marker="o",
-                               capsize=3, label=method_labels.get(method, method))
+                rows.append({"task": task, "method": method, "source": "evaluate", "n_train": int(full_n),
+                             "success": ev["success_rate_mean"], "std": ev["success_rate_std"]})
             pv = (paper.get(method_labels.get(method, method)) or {}).get(task)
-            if pv and full_n:  # the paper's Table II number (70 train demos) beside our full train set
-                ax.plot([full_n], [pv[0]], marker="*", ms=11, ls="none", color=line[0].get_color(), alpha=0.8)
+            if pv and full_n:
+                rows.append({"task": task, "method": method, "source": "paper", "n_train": int(full_n),
+                             "success": float(pv[0]), "std": float("nan")})
+    return pd.DataFrame(rows, columns=["task", "method", "source", "n_train", "success", "std"])
+
+
+def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dict[str, str], path: Path,
+                         method_labels: dict[str, str] | None = None, paper: dict | None = None) -> None:
+    """Success rate vs number of training demos, one panel per task, mean ± std over splits
+    (``fig5_data``); a star in the method's colour is the paper's Table II number."""
+    method_labels = method_labels or {}
+    data = fig5_data(metrics, tasks, method_labels, paper)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(3.4 * len(tasks), 3.2), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        d = data[data.task == task]
+        for method in dict.fromkeys(d["method"]):
+            ours = d[(d.method == method) & (d.source != "paper")].sort_values("n_train", kind="stable")
+            line = ax.errorbar(ours.n_train, ours.success, yerr=ours["std"], marker="o", capsize=3,
+                               label=method_labels.get(method, method))
+            theirs = d[(d.method == method) & (d.source == "paper")]
+            if len(theirs):  # the paper's Table II number (70 train demos) beside our full train set
+                ax.plot(theirs.n_train, theirs.success, marker="*", ms=11, ls="none", color=line[0].get_color(), alpha=0.8)
         ax.set_title(labels.get(task, task))
         ax.set_xlabel("training demos per split")
         ax.set_ylim(-0.05, 1.05)

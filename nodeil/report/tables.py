@@ -153,10 +153,11 @@ def _stage_rank(name: str) -> tuple[int, str]:
     return (STAGE_ORDER.index(name) if name in STAGE_ORDER else len(STAGE_ORDER), name)
 
 
-def timing_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+def timing_rows(timings: dict, tasks: list[str]) -> pd.DataFrame:
+    """Per-stage wall times from ``nodeil.timings.load()`` (``{task: {stage: {"wall_seconds": s}}}``)."""
     rows = []
     for t in tasks:
-        for stage, m in sorted(metrics.get(t, {}).items(), key=lambda kv: _stage_rank(kv[0])):
+        for stage, m in sorted(timings.get(t, {}).items(), key=lambda kv: _stage_rank(kv[0])):
             if isinstance(m, dict) and "wall_seconds" in m:
                 rows.append({"task": t, "stage": stage, "wall_seconds": round(m["wall_seconds"], 1)})
     df = pd.DataFrame(rows)
@@ -200,13 +201,14 @@ def ranking_notes(metrics: dict, tasks: list[str]) -> list[str]:
     return notes
 
 
-def table4_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+def table4_rows(metrics: dict, tasks: list[str], with_times: bool = False) -> pd.DataFrame:
     """Table IV: Dynamic-NODE (NODE-IL) vs the GP dynamics model (GP-IL).
 
     Open-loop columns: each dynamics model rolls the recorded actions of the test demos over
     8-step windows (metrics/<task>/table4.json, both models timed in one process). Closed-loop
     columns: the evaluate stage's end-of-episode errors and success of the method built on it —
-    which is what the paper's Table IV reports (its NODE row equals its closed-loop Table V row)."""
+    which is what the paper's Table IV reports (its NODE row equals its closed-loop Table V row).
+    ``with_times``: the training and per-step times too (nodeil.timings merges them in from timings/)."""
     paper = paper_tables()["table4_dynamics_models"]
     rows = []
     for t in tasks:
@@ -217,17 +219,19 @@ def table4_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
                                            ("gp", "gp_il", "GP (GP-IL)", "GP-IL")):
             ev = metrics.get(t, {}).get("evaluate", {}).get(method)
             pv = (paper.get(plabel) or {}).get(t)
-            rows.append({
+            row = {
                 "Task": TASK_LABELS.get(t, t), "Dynamics": label,
                 "open-loop E_T (mm)": _fmt(1000 * t4[f"{key}.E_translation_m_mean"], 1000 * t4[f"{key}.E_translation_m_std"], 2),
                 "open-loop E_R (deg)": _fmt(t4[f"{key}.E_rotation_deg_mean"], t4[f"{key}.E_rotation_deg_std"], 2),
                 "closed-loop E_T (m)": _fmt(ev["translation_error_m_mean"], ev["translation_error_m_std"], 3) if ev else "not run",
                 "closed-loop E_R (deg)": _fmt(ev["rotation_error_deg_mean"], ev["rotation_error_deg_std"], 1) if ev else "not run",
                 "R_S": _fmt(ev["success_rate_mean"], ev["success_rate_std"]) if ev else "not run",
-                "train (s)": f"{t4[f'{key}.train_seconds']:.1f}",
-                "step (ms)": f"{t4[f'{key}.step_ms']:.2f}",
                 "paper E_T / E_R / R_S": (f"{pv['E_T'][0]:.3f} / {pv['E_R'][0]:.1f} / {pv['R_S'][0]:.2f}" if pv else "—"),
-            })
+            }
+            if with_times:
+                row["train (s)"] = f"{t4[f'{key}.train_seconds']:.1f}"
+                row["step (ms)"] = f"{t4[f'{key}.step_ms']:.2f}"
+            rows.append(row)
     return pd.DataFrame(rows)
 
 

@@ -1,0 +1,147 @@
+"""Rollout videos of every method, a success and a failure each, and the task's contact sheet.
+
+The evaluate stage films one NODE-IL episode; a reader comparing methods wants to see how each
+one fails, and that its successes are real. ``pick_episodes`` chooses, per method, the first
+success and the first failure among the evaluate stage's test episodes (split 0 first, then the
+others), ``film_job`` re-runs each chosen episode on a fresh env with that split's policy and
+writes the MP4, and ``contact_sheet`` lays a few frames of every video out on one image.
+
+A video is a re-run, not a recording of the evaluate stage's episode: evaluate runs a split's
+episodes one after the other on one env, and an env carries simulator state from one episode
+into the next, so the same seed on a fresh env can end differently. Each video is therefore
+named and labelled by what it shows (``filmed_success``), beside what the evaluate stage recorded
+(``evaluate_success``), and the metrics count where the two differ.
+
+SAPIEN's CPU renderer takes about 0.1 s a frame at any resolution, far more than an env step, so
+the rollout is filmed every ``stride`` steps (``RenderEvery``), plus its last state.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+#: the placeholder frame RenderEvery returns on steps it does not film (dropped from the video)
+_SKIPPED = np.zeros((0, 0, 3), np.uint8)
+
+
+def pick_episodes(episodes, methods: list[str]) -> list[dict[str, Any]]:
+    """Per method (in ``methods`` order): its first success and its first failure in the evaluate
+    stage's episode table (rows in evaluate's order; split 0 first, then the others)."""
+    picks = []
+    for method in methods:
+        rows = episodes[episodes["method"] == method]
+        rows = rows.sort_values("split", kind="stable")
+        for outcome, wanted in (("success", 1.0), ("failure", 0.0)):
+            hit = rows[(rows["success"] >= 0.5) == (wanted >= 0.5)]
+            if len(hit):
+                r = hit.iloc[0]
+                picks.append({"method": method, "outcome": outcome, "split": int(r["split"]), "seed": int(r["seed"]),
+                              "evaluate_success": float(r["success"]), "evaluate_length": int(r["length"])})
+    return picks
+
+
+def stride_for(max_steps: int, max_frames: int) -> int:
+    """Film every this-many env steps so that ``max_steps`` steps give at most ``max_frames`` frames
+    (the last state is added on top)."""
+    return max(1, -(-int(max_steps) // max(1, int(max_frames) - 1)))
+
+
+class RenderEvery(gym.Wrapper):
+    """An env whose ``render()`` renders only every ``stride``-th call (the first included) and
+    returns an empty placeholder otherwise; ``keep`` drops the placeholders from a frame list."""
+
+    def __init__(self, env, stride: int):
+        super().__init__(env)
+        self.stride, self.calls = int(stride), 0
+
+    def render(self):
+        self.calls += 1
+        if (self.calls - 1) % self.stride:
+            return _SKIPPED
+        return self.env.render()
+
+    @staticmethod
+    def keep(frames: list) -> list[np.ndarray]:
+        return [np.asarray(f, np.uint8) for f in frames if np.asarray(f).size]
+
+
+def film_job(task_name: str, method: str, artifacts: dict[str, str], pick: dict[str, Any], opts, stride: int,
+             sheet_frames: int, out_dir: str) -> dict[str, Any]:
+    """One video as a JobPool job: re-run ``pick``'s episode on a fresh render env, write the MP4
+    (named by what it shows), and return its record with ``sheet_frames`` frames for the sheet."""
+    import imageio.v2 as imageio
+
+    from nodeil.evaluate.rollout import rollout
+    from nodeil.experts.recording import POLICY_CONTROL_MODE
+    from nodeil.io import atomic_path
+    from nodeil.methods import load_policy
+    from nodeil.tasks import get_task
+
+    task = get_task(task_name)
+    policy = load_policy(method, {k: Path(v) for k, v in artifacts.items()}, task, pick["split"])
+    env = RenderEvery(task.make_env(POLICY_CONTROL_MODE, opts.max_steps + 10, render=True), stride)
+    try:
+        frames: list = []
+        rec = rollout(task, env, policy, pick["seed"], opts, frames=frames)
+        last = env.unwrapped.render()  # the final state, whatever the stride
+        frames.append(last.cpu().numpy() if hasattr(last, "cpu") else np.asarray(last))
+    finally:
+        env.close()
+    frames = [f[0] if f.ndim == 4 else f for f in RenderEvery.keep(frames)]
+    shown = "success" if rec.success else "failure"
+    path = Path(out_dir) / f"{method}_{shown}_split{pick['split']}_seed{pick['seed']}.mp4"
+    with atomic_path(path) as tmp:
+        # real time: 20 control steps a second, filmed every `stride`
+        imageio.mimwrite(tmp, frames, fps=max(1.0, 20.0 / stride), format="FFMPEG")
+    idx = np.unique(np.linspace(0, len(frames) - 1, sheet_frames).round().astype(int))
+    return {**pick, "video": path.name, "filmed_success": float(rec.success), "filmed_length": int(rec.length),
+            "filmed_failure": rec.failure, "frames": len(frames), "sheet": [frames[i][::4, ::4] for i in idx]}
+
+
+def contact_sheet(records: list[dict[str, Any]], title: str, path: Path, method_labels: dict[str, str]) -> None:
+    """One row per video (its label on the left: method, what it shows, split, seed, steps), its
+    sheet frames left to right, first to last."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from nodeil.io import atomic_path
+
+    cols = max((len(r["sheet"]) for r in records), default=1)
+    rows = max(1, len(records))
+    # column 0 holds each row's label; the frames follow
+    fig, axes = plt.subplots(rows, cols + 1, figsize=(1.6 * cols + 2.0, 1.6 * rows), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.25] + [1.0] * cols})
+    for ax in axes.flat:
+        ax.axis("off")
+    for i, r in enumerate(records):
+        for j, frame in enumerate(r["sheet"]):
+            axes[i][j + 1].imshow(frame)
+        shown = "success" if r["filmed_success"] else f"failure:\n{r['filmed_failure']}"
+        axes[i][0].text(1.0, 0.5, f"{method_labels.get(r['method'], r['method'])}\n{shown}\nsplit {r['split']}, "
+                        f"seed {r['seed']}\n{r['filmed_length']} steps", transform=axes[i][0].transAxes,
+                        ha="right", va="center", fontsize=7)
+    if not records:
+        axes[0][0].text(0.5, 0.5, "no test episode to film", ha="center", va="center")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=90)
+    plt.close(fig)
+
+
+def summary(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """The stage's metrics: per method and outcome, what was filmed; and how many videos ended
+    otherwise than the evaluate stage's episode of the same seed."""
+    out: dict[str, Any] = {"videos": len(records),
+                           "differs_from_evaluate": sum(r["filmed_success"] != r["evaluate_success"] for r in records)}
+    for r in records:
+        out.setdefault(r["method"], {})[r["outcome"]] = {k: r[k] for k in (
+            "split", "seed", "video", "evaluate_success", "evaluate_length", "filmed_success", "filmed_length",
+            "filmed_failure", "frames")}
+    return out

@@ -1,0 +1,79 @@
+"""The report's figures draw what they should: their data, checked against hand-built inputs."""
+
+import math
+
+import pandas as pd
+
+from nodeil.report.figures import (
+    FIG4_FLOOR,
+    fig4_data,
+    fig4_errors,
+    fig5_data,
+    fig5_data_efficiency,
+    fig6_data,
+    fig6_noise,
+)
+from nodeil.report.tables import METHOD_LABELS, paper_tables
+
+
+def test_figure4_is_the_papers_three_high_precision_tasks():
+    from nodeil.tasks import get_task, task_names
+
+    # the report passes these (stages/report.py: hp); the paper's Figure 4 shows exactly these three
+    assert sorted(t for t in task_names() if get_task(t).high_precision) == ["beaker_filling", "kits_assembling",
+                                                                             "peg_insertion"]
+
+
+def test_figure4_data_orders_methods_clips_zeros_and_draws(tmp_path):
+    episodes = {"peg_insertion": pd.DataFrame({"method": ["gail", "node_il", "node_il", "toy"],
+                                               "translation_error_m": [0.2, 0.0, 0.01, 0.5],
+                                               "rotation_error_deg": [30.0, 1.0, 2.0, 90.0]})}
+    d = fig4_data(episodes, METHOD_LABELS)
+    t = d[d.quantity == "translation_error_m"]
+    # METHOD_LABELS order (bc, gail, bco, gp_il, node_il), then unknown methods sorted
+    assert list(dict.fromkeys(t.method)) == ["gail", "node_il", "toy"]
+    assert list(t.label) == ["GAIL", "NODE-IL", "NODE-IL", "toy"]
+    assert list(t.value) == [0.2, FIG4_FLOOR, 0.01, 0.5]  # 0 drawn at the floor of the log axis
+    assert len(d[d.quantity == "rotation_error_deg"]) == 4
+    fig4_errors(episodes, tmp_path / "f4.png", {"peg_insertion": "Peg Insertion"}, METHOD_LABELS)
+    assert (tmp_path / "f4.png").stat().st_size > 1000
+
+
+def _point(mean, std=0.0):
+    return {"success_rate_mean": mean, "success_rate_std": std}
+
+
+def test_figure5_data_has_sweep_full_train_and_paper_points(tmp_path):
+    metrics = {"peg_insertion": {"sweep": {"full_train": 60, "points": {"node_il": {"5": _point(0.25, 0.1)},
+                                                                        "bc": {"5": _point(0.0)}}},
+                                 "evaluate": {"node_il": _point(0.9, 0.05), "bc": _point(0.1)}}}
+    paper = paper_tables()["table2_success"]
+    d = fig5_data(metrics, ["peg_insertion"], METHOD_LABELS, paper)
+    node = d[d.method == "node_il"].set_index("source")
+    assert node.loc["sweep", "n_train"] == 5 and node.loc["sweep", "success"] == 0.25
+    assert node.loc["evaluate", "n_train"] == 60 and node.loc["evaluate", "success"] == 0.9
+    assert node.loc["paper", "n_train"] == 60 and node.loc["paper", "success"] == paper["NODE-IL"]["peg_insertion"][0]
+    assert d[(d.method == "bc") & (d.source == "paper")].success.tolist() == [paper["BC"]["peg_insertion"][0]]
+    fig5_data_efficiency(metrics, ["peg_insertion"], {}, tmp_path / "f5.png", METHOD_LABELS, paper)
+    assert (tmp_path / "f5.png").stat().st_size > 1000
+
+
+def test_figure6_data_has_no_stray_point_and_the_papers_curves(tmp_path):
+    ablate = {"peg_insertion": {"noise_sigma=0.1": {"noise_sigma": 0.1, **_point(0.8, 0.1)},
+                                "noise_sigma=0.2": {"noise_sigma": 0.2, **_point(0.6, 0.1)},
+                                "w/o Dynamic-NODE": _point(0.7)},
+              "beaker_filling": {}}  # evaluated, not ablated: no curve at all
+    base = {"peg_insertion": _point(0.93, 0.05), "beaker_filling": _point(0.93, 0.05)}
+    paper = paper_tables()["table5_ablation"]
+    d = fig6_data(ablate, base, paper)
+    assert set(d.task) == {"peg_insertion"}
+    ours = d[d.source == "ours"]
+    assert list(zip(ours.sigma, ours.success)) == [(0.0, 0.93), (0.1, 0.8), (0.2, 0.6)]
+    theirs = d[d.source == "paper"]
+    assert list(theirs.sigma) == [0.0, 0.1, 0.2]
+    assert list(theirs.success) == [paper["NODE-IL"]["peg_insertion"]["R_S"][0],
+                                    paper["noise sigma=0.1"]["peg_insertion"]["R_S"][0],
+                                    paper["noise sigma=0.2"]["peg_insertion"]["R_S"][0]]
+    assert all(math.isnan(s) for s in theirs["std"])
+    fig6_noise(ablate, base, paper, tmp_path / "f6.png")
+    assert (tmp_path / "f6.png").stat().st_size > 1000
