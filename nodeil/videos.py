@@ -87,7 +87,7 @@ def film_job(task_name: str, method: str, artifacts: dict[str, str], pick: dict[
     try:
         frames: list = []
         rec = rollout(task, env, policy, pick["seed"], opts, frames=frames)
-        last = env.unwrapped.render()  # the final state, whatever the stride
+        last: Any = env.unwrapped.render()  # the final state, whatever the stride
         frames.append(last.cpu().numpy() if hasattr(last, "cpu") else np.asarray(last))
     finally:
         env.close()
