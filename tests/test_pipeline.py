@@ -230,7 +230,8 @@ def test_queued_experiments_land_in_the_repo_store_tagged(repo):
 
     root, env, _ = repo
     env = {k: v for k, v in env.items() if k != "MLFLOW_TRACKING_URI"}  # exercise the default store path
-    _run("git add -A && git -c user.email=t@t -c user.name=t commit -qm lock", root, env)
+    # (after the forced-rerun test the tree may already be clean: every rerun since left it byte-identical)
+    _run("git add -A && (git diff --cached --quiet || git -c user.email=t@t -c user.name=t commit -qm lock)", root, env)
     for sigma in (0.05, 0.1, 0.3):
         _run(f"dvc exp run --queue -n sigma{sigma} -S 'ablate.noise_sigmas=[{sigma}]'", root, env)
     _run("dvc queue start -j 2", root, env)
