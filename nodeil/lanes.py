@@ -31,6 +31,8 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from nodeil.timings import stage_seconds
+
 LOG_DIR = Path("logs")
 #: seconds assumed for a stage that has no recorded wall time yet
 DEFAULT_STAGE_SECONDS = 60.0
@@ -120,13 +122,6 @@ def dvc_stage_graph(tasks: list[str]) -> dict[str, set[str]]:
         return {names[s]: {names[u] for u in graph.successors(s)} & wanted for s in graph if names[s] in wanted}
 
 
-def recorded_seconds(stages: list[str], timings_dir: Path = Path("timings")) -> dict[str, float]:
-    """Each stage's last wall time, where one is recorded (nodeil.timings.stage_seconds)."""
-    from nodeil.timings import stage_seconds
-
-    return stage_seconds(stages, timings_dir)
-
-
 def _run_lane(queue: StageQueue, results: dict[str, tuple[int, float]], procs: dict[str, subprocess.Popen]) -> None:
     while (stage := queue.take()) is not None:
         task = stage.partition("@")[2]
@@ -152,7 +147,7 @@ def run_lanes(lanes: int, tasks: list[str]) -> int:
     upstream = dvc_stage_graph(tasks)
     for task in task_targets(list(upstream), tasks):
         (LOG_DIR / f"repro_{task}.log").write_text("")
-    queue = StageQueue(upstream, critical_path(upstream, recorded_seconds(list(upstream))))
+    queue = StageQueue(upstream, critical_path(upstream, stage_seconds(list(upstream))))
     results: dict[str, tuple[int, float]] = {}
     procs: dict[str, subprocess.Popen] = {}
     threads = [threading.Thread(target=_run_lane, args=(queue, results, procs), daemon=True)

@@ -164,7 +164,7 @@ def snapshot(root: Path = TIMINGS_DIR, path: Path = STAGE_SECONDS) -> dict[str, 
 
 def report(root: Path = TIMINGS_DIR, metrics_dir: Path = METRICS_DIR) -> Path:
     """``timings/README.md``: per-stage wall times, Table IV with its timing columns, env throughput."""
-    from nodeil.report.tables import table4_rows, timing_rows
+    from nodeil.report.tables import load_metrics, table4_rows, timing_rows
 
     timings = load(root)
     tasks = _task_order(list(timings))
@@ -178,9 +178,9 @@ def report(root: Path = TIMINGS_DIR, metrics_dir: Path = METRICS_DIR) -> Path:
         lines += ["## Per-stage wall time (s)", "", stages.to_markdown(index=False), ""]
         with atomic_path(root / "stage_times.csv") as tmp:  # benchmarks/bench_node.py's queue projection
             stages.to_csv(tmp, index=False)
-    metrics = {t: {f.stem: _read_json(f) for f in sorted((metrics_dir / t).glob("*.json"))} for t in tasks}
+    metrics = load_metrics(metrics_dir)  # the report stage's reader: Table IV's rows as the report builds them
     for t in tasks:
-        if "table4" in metrics[t] and "table4" in timings[t]:
+        if "table4" in metrics.get(t, {}) and "table4" in timings[t]:
             metrics[t]["table4"] = {**metrics[t]["table4"], **timings[t]["table4"]}
     t4 = table4_rows(metrics, tasks, with_times=True)
     if len(t4):
