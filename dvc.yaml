@@ -104,6 +104,7 @@ stages:
       - nodeil/models
       - nodeil/train
       - nodeil/methods/node_il.py
+      - nodeil/methods/base.py
       - nodeil/data
       - artifacts/${item}/demos
       - artifacts/${item}/segment
@@ -126,6 +127,7 @@ stages:
       - nodeil/models
       - nodeil/train
       - nodeil/methods/node_il.py
+      - nodeil/methods/base.py
       - nodeil/data
       - artifacts/${item}/demos
       - artifacts/${item}/segment
@@ -138,96 +140,48 @@ stages:
       metrics:
       - metrics/${item}/control.json:
           cache: false
-  # Baselines (python -m stages.baseline --method M): each fits one model per split on the
-  # segment stage's train splits; bco and gail interact with the simulator (nodeil/tasks, nodeil/envs).
-  bc:
-    foreach: ${base.tasks}
-    do:
-      cmd: python -m stages.baseline --task ${item} --method bc
-      deps:
-      - stages/baseline.py
-      - nodeil/methods/__init__.py  # the method registry (fit_method)
-      - nodeil/budgets.py  # budgets.factor_per_task
-      - nodeil/tasks
-      - nodeil/methods/bc.py
-      - nodeil/methods/regress.py
-      - nodeil/train
-      - nodeil/data
-      - artifacts/${item}/demos
-      - artifacts/${item}/segment
-      params:
-      - base.seed
-      - bc
-      - budgets
-      outs:
-      - artifacts/${item}/bc
-      metrics:
-      - metrics/${item}/bc.json:
-          cache: false
-  bco:
-    foreach: ${base.tasks}
-    do:
-      cmd: python -m stages.baseline --task ${item} --method bco
-      deps:
-      - stages/baseline.py
-      - nodeil/methods/__init__.py  # the method registry (fit_method)
-      - nodeil/budgets.py  # budgets.factor_per_task
-      - nodeil/methods/bco.py
-      - nodeil/methods/bc.py
-      - nodeil/methods/regress.py
-      - nodeil/methods/policy_env.py
-      - nodeil/train
-      - nodeil/data
-      - nodeil/tasks
-      - nodeil/envs
-      - artifacts/${item}/demos
-      - artifacts/${item}/segment
-      params:
-      - base.seed
-      - segment
-      - bco
-      - budgets
-      outs:
-      - artifacts/${item}/bco
-      metrics:
-      - metrics/${item}/bco.json:
-          cache: false
-  gail:
-    foreach: ${base.tasks}
-    do:
-      cmd: python -m stages.baseline --task ${item} --method gail
-      deps:
-      - stages/baseline.py
-      - nodeil/methods/__init__.py  # the method registry (fit_method)
-      - nodeil/budgets.py  # budgets.factor_per_task
-      - nodeil/methods/gail.py
-      - nodeil/pool.py  # the stage's worker processes
-      - nodeil/methods/bc.py
-      - nodeil/methods/regress.py
-      - nodeil/methods/policy_env.py
-      - nodeil/train  # History, live curves (nodeil.train.loop.notify)
-      - nodeil/data
-      - nodeil/tasks
-      - nodeil/envs
-      - artifacts/${item}/demos
-      - artifacts/${item}/segment
-      params:
-      - base.seed
-      - segment
-      - gail
-      - budgets
-      outs:
-      - artifacts/${item}/gail
-      metrics:
-      - metrics/${item}/gail.json:
-          cache: false
+  # Baselines: one instance per (task, method of baseline.methods), baseline@<task>-<method>; each
+  # fits one model per split on the segment stage's train splits through the method registry
+  # (nodeil/methods/<method>.py; bco and gail interact with the simulator: nodeil/tasks, nodeil/envs)
+  baseline:
+    matrix:
+      task: ${base.tasks}
+      method: ${baseline.methods}
+    cmd: python -m stages.baseline --task ${item.task} --method ${item.method}
+    deps:
+    - stages/baseline.py
+    - nodeil/methods/__init__.py  # the method registry (fit_method, budgets.factor_per_task)
+    - nodeil/methods/base.py
+    - nodeil/methods/${item.method}.py
+    - nodeil/methods/bc.py  # the MLP policy BCO and GAIL build on
+    - nodeil/methods/regress.py
+    - nodeil/methods/policy_env.py
+    - nodeil/pool.py  # GAIL's worker processes
+    - nodeil/models
+    - nodeil/train
+    - nodeil/data
+    - nodeil/tasks
+    - nodeil/envs
+    - artifacts/${item.task}/demos
+    - artifacts/${item.task}/segment
+    params:
+    - base.seed
+    - segment
+    - ${item.method}
+    - budgets
+    outs:
+    - artifacts/${item.task}/methods/${item.method}
+    metrics:
+    - metrics/${item.task}/${item.method}.json:
+        cache: false
   gp_il:
     foreach: ${base.tasks}
     do:
       cmd: python -m stages.gp_il --task ${item}
       deps:
       - stages/gp_il.py
-      - nodeil/budgets.py  # budgets.factor_per_task
+      - nodeil/methods/__init__.py  # budgets.factor_per_task
+      - nodeil/methods/base.py
       - nodeil/tasks
       - nodeil/models
       - nodeil/train
@@ -243,7 +197,7 @@ stages:
       - gp_il
       - budgets
       outs:
-      - artifacts/${item}/gp_il
+      - artifacts/${item}/methods/gp_il
       metrics:
       - metrics/${item}/gp_il.json:
           cache: false
@@ -263,10 +217,7 @@ stages:
       - artifacts/${item}/segment
       - artifacts/${item}/control
       - artifacts/${item}/dynamics
-      - artifacts/${item}/bc
-      - artifacts/${item}/bco
-      - artifacts/${item}/gail
-      - artifacts/${item}/gp_il
+      - artifacts/${item}/methods  # every baseline's model (nodeil.methods.artifact_map)
       params:
       - base.seed
       - segment
@@ -294,10 +245,7 @@ stages:
       - artifacts/${item}/segment
       - artifacts/${item}/control
       - artifacts/${item}/dynamics
-      - artifacts/${item}/bc
-      - artifacts/${item}/bco
-      - artifacts/${item}/gail
-      - artifacts/${item}/gp_il
+      - artifacts/${item}/methods  # every baseline's model (nodeil.methods.artifact_map)
       - metrics/${item}/evaluate_episodes.csv
       params:
       - base.seed
@@ -366,7 +314,6 @@ stages:
       deps:
       - stages/curves.py
       - nodeil/curves.py
-      - nodeil/budgets.py  # budgets.factor_per_task
       - nodeil/evaluate
       - nodeil/pool.py  # the stage's worker processes
       - nodeil/methods
@@ -378,11 +325,12 @@ stages:
       - nodeil/experts  # the feedback expert picks the validation seeds it solves
       - artifacts/${item}/demos
       - artifacts/${item}/segment
-      # factor 1 of each curve is the baseline stage's own model (Table II's), rolled out, not refit
-      - artifacts/${item}/bc
-      - artifacts/${item}/bco
-      - artifacts/${item}/gail
-      - artifacts/${item}/gp_il
+      # factor 1 of each curve is the baseline stage's own model (Table II's), rolled out, not refit:
+      # the models of curves.methods, named as their params sections are below
+      - artifacts/${item}/methods/bc
+      - artifacts/${item}/methods/bco
+      - artifacts/${item}/methods/gail
+      - artifacts/${item}/methods/gp_il
       - metrics/${item}/bc.json
       - metrics/${item}/bco.json
       - metrics/${item}/gail.json
@@ -414,7 +362,6 @@ stages:
       deps:
       - stages/sweep.py
       - nodeil/sweep.py
-      - nodeil/budgets.py  # budgets.factor_per_task
       - nodeil/evaluate
       - nodeil/pool.py  # the stage's worker processes
       - nodeil/methods
@@ -457,10 +404,7 @@ stages:
       - artifacts/${item}/demos
       - artifacts/${item}/segment
       - artifacts/${item}/control
-      - artifacts/${item}/bc
-      - artifacts/${item}/bco
-      - artifacts/${item}/gail
-      - artifacts/${item}/gp_il
+      - artifacts/${item}/methods  # every baseline's model (nodeil.methods.artifact_map)
       params:
       - base.seed
       - evaluate.methods

@@ -28,9 +28,9 @@ def main() -> None:
     import torch
 
     import nodeil.envs  # noqa: F401  (installs fast_pose)
-    from nodeil.config import load_params
     from nodeil.envs import fast_pose
     from nodeil.experts.feedback import make_feedback_env, run_feedback_episode
+    from nodeil.registries import load_params
     from nodeil.tasks import get_task
 
     torch.set_num_threads(1)

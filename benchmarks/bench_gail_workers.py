@@ -29,11 +29,11 @@ def main() -> None:
 
     import torch
 
-    from nodeil.config import load_params
     from nodeil.data.demos import Demo
     from nodeil.data.segment import segment_demo
     from nodeil.experts.collect import collect
     from nodeil.methods.gail import fit_gail
+    from nodeil.registries import load_params
     from nodeil.tasks import get_task
 
     torch.set_num_threads(1)

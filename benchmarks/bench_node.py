@@ -52,7 +52,7 @@ PAPER, REFERENCE = "paper: dopri5 + adjoint", "dopri5, direct backprop"
 
 def _default_setting() -> str:
     """The SETTINGS row that profiles/default.yaml's control solver is."""
-    from nodeil.config import load_params
+    from nodeil.registries import load_params
 
     solver = load_params(Path(__file__).resolve().parents[1] / "profiles" / "default.yaml").control.solver
     for name, cfg in SETTINGS.items():

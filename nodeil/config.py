@@ -5,12 +5,13 @@ out-of-range values *before any work starts*, naming the dotted key, the bad val
 allowed; ``nodeil.registries.check_names`` then checks the task and method names against the
 registries (every stage runs both in ``nodeil.stage.begin``). This module imports nothing else
 of nodeil: every other module may import it. Field docstrings live in ``metadata["help"]`` so the schema documents itself
-(``python -m nodeil.config`` prints it).
+(``python -m nodeil.registries`` prints it, method sections included).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -27,12 +28,15 @@ class ParamsError(ValueError):
     """A params.yaml problem, with the dotted key path in the message."""
 
 
-def _f(default: Any, help: str, *, lo: float | None = None, hi: float | None = None,
+def option(default: Any, help: str, *, lo: float | None = None, hi: float | None = None,
        lo_open: bool = False, hi_open: bool = False) -> Any:
     meta = {"help": help, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: default.copy(), metadata=meta)
     return field(default=default, metadata=meta)
+
+
+_f = option  # the schema's shorthand; method modules import ``option`` for their sections
 
 
 SolverName = Literal["dopri5", "rk4", "euler", "midpoint", "bosh3"]
@@ -215,7 +219,7 @@ class CurvesConfig:
     """The baselines' learning curves (nodeil.curves): success on validation episodes that no split
     tests on, against each method's budget scaled by ``factors``."""
 
-    methods: list[str] = _f(["bc", "bco", "gail", "gp_il"], "methods whose budget curve is measured (those with a budget in nodeil.budgets.BUDGET_KEYS)")
+    methods: list[str] = _f(["bc", "bco", "gail", "gp_il"], "methods whose budget curve is measured (those whose registry record has a budget)")
     factors: list[float] = _f([0.5, 1.0, 2.0], "budgets as multiples of each method's profile budget; must hold 1.0 (the profile's own) and one above it, which tells whether the curve flattened there")
     split: int = _f(0, "the split whose train demos every point fits on (its test demos are never used)", lo=0)
     episodes: int = _f(6, "validation episodes per point: fresh seeds, kept where the task's feedback expert succeeds", lo=1)
@@ -223,69 +227,9 @@ class CurvesConfig:
 
 
 @dataclass(frozen=True)
-class GPILConfig:
-    """GP-IL: NODE-IL's Control-NODE trained through a Gaussian-process dynamics model (the paper
-    states no GP details: kernel, subsample and budgets here are ours)."""
-
-    n_points: int = _f(200, "transitions per (split, skill) GP, subsampled from its train demos (exact GP: O(n^3) time, O(n^2) memory per output)", lo=2)
-    iterations: int = _f(60, "Adam steps on the exact marginal likelihood (kernel hyperparameters)", lo=0)
-    lr: float = _f(0.1, "Adam learning rate of the hyperparameter fit", lo=0, lo_open=True)
-    noise_floor: float = _f(1e-4, "lower bound of the GP noise variance (standardised targets): keeps the kernel matrix well conditioned", lo=0, lo_open=True)
-    control_iterations: int = _f(300, "Control-NODE iterations through the GP; 0 = control.optim.iterations (the rest of the Control-NODE config is control.*)", lo=0)
-    table4_horizon: int = _f(8, "Table IV: open-loop steps of each held-out window the dynamics models roll out", lo=1)
-    table4_windows: int = _f(256, "Table IV: held-out windows per (split, skill), seeded subsample (0 = all)", lo=0)
-    timing_iterations: int = _f(10, "Table IV: Dynamic-NODE training iterations timed beside the GP fit (its training time = per-iteration time x its iterations)", lo=1)
-
-
-@dataclass(frozen=True)
-class BCConfig:
-    hidden: int = _f(256, "hidden width of the MLP (ManiSkill's BC baseline: 256)", lo=1)
-    layers: int = _f(3, "hidden layers (ManiSkill's BC baseline: 3)", lo=1)
-    action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP position targets as offsets from the current TCP (NODE-IL's frame); absolute: raw u")
-    hidden_state_parts: list[str] = _f([], "state parts the policy does not see (dropped from its input)")
-    input_noise: float = _f(0.0, "std of Gaussian noise on the standardised training inputs (targets unchanged); 0 = plain BC", lo=0)
-    switch_oversample: int = _f(1, "repeat each gripper-switch step this many times in the training set (1 = plain BC)", lo=1)
-    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training (one MLP per split, all splits batched)"})
-
-
-@dataclass(frozen=True)
-class BCOConfig:
-    explore_steps: int = _f(2000, "pre-demonstration exploration: simulator steps of random TCP-pose actions (shared by all splits; fresh seeds)", lo=1)
-    explore_episode_steps: int = _f(50, "exploration episode length before the next reset", lo=1)
-    explore_pos_noise: float = _f(0.03, "exploration: TCP target offset from the current TCP, uniform per axis in +-this (m)", lo=0)
-    explore_rot_noise: float = _f(0.1, "exploration: TCP target rotation, uniform per axis in +-this (rad)", lo=0)
-    explore_gripper_flip: float = _f(0.05, "exploration: per-step probability that the gripper command flips", lo=0, hi=1)
-    alpha: int = _f(1, "BCO(alpha): post-demonstration iterations (policy explores, inverse model refit, demos relabelled, BC refit)", lo=0)
-    alpha_steps: int = _f(300, "simulator steps per split per post-demonstration iteration (train demo seeds)", lo=1)
-    alpha_pos_noise: float = _f(0.01, "post-demonstration exploration: Gaussian noise std on the policy's TCP target (m)", lo=0)
-    inverse_hidden: int = _f(256, "hidden width of the inverse dynamics MLP", lo=1)
-    inverse_layers: int = _f(3, "hidden layers of the inverse dynamics MLP", lo=1)
-    inverse_optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "inverse-model training"})
-    policy: BCConfig = field(default_factory=BCConfig, metadata={"help": "the BC step on the inferred actions"})
-
-
-@dataclass(frozen=True)
-class GAILConfig:
-    algo: Literal["ppo", "sac"] = _f("ppo", "generator optimiser (imitation's main path: PPO; the paper: SAC)")
-    total_timesteps: int = _f(2048, "generator environment steps per split", lo=1)
-    gen_train_timesteps: int = _f(256, "generator steps per adversarial round (PPO: its rollout length n_steps)", lo=1)
-    batch_size: int = _f(64, "generator minibatch size", lo=1)
-    learning_rate: float = _f(3e-4, "generator learning rate", lo=0, lo_open=True)
-    demo_batch_size: int = _f(256, "expert transitions per discriminator update", lo=1)
-    n_disc_updates_per_round: int = _f(4, "discriminator updates per round", lo=1)
-    max_episode_steps: int = _f(100, "online episode length (fixed horizon: no early termination)", lo=1)
-    action_frame: Literal["relative", "absolute"] = _f("relative", "relative: a moves the TCP target from the current TCP; absolute: a = u")
-    pos_scale: float = _f(0.07, "relative frame: metres of TCP offset per unit action (demos' largest step: ~7 cm)", lo=0, lo_open=True)
-    rot_scale: float = _f(0.07, "relative frame: quaternion change per unit action", lo=0, lo_open=True)
-    hidden: int = _f(256, "hidden width of the policy / value / discriminator MLPs", lo=1)
-    layers: int = _f(2, "hidden layers of those MLPs", lo=1)
-    workers: int = _f(1, "processes fitting the splits side by side (one torch thread each; the generators do not depend on it)", lo=1)
-
-
-@dataclass(frozen=True)
 class BudgetsConfig:
     """Per-task baseline budgets, chosen where the task's learning curve (the curves stage)
-    flattens: the method's budget keys (nodeil.budgets.BUDGET_KEYS) times a factor for that task.
+    flattens: the method's budget keys (its record's Budget, nodeil.methods) times a factor for that task.
     Every stage that fits the method (its own, curves, sweep) uses the scaled budget, and the
     curves stage's factors are multiples of it."""
 
@@ -293,7 +237,21 @@ class BudgetsConfig:
 
 
 @dataclass(frozen=True)
+class BaselineConfig:
+    """The baseline stage: a dvc matrix of task x method (``baseline@<task>-<method>``), each fitting
+    one method's model for every split. A method listed here is fitted by that stage (methods whose
+    record names a stage of their own, NODE-IL and GP-IL, are fitted there)."""
+
+    methods: list[str] = _f(["bc", "bco", "gail"], "methods the baseline stage fits (registry names; their record's stage is 'baseline')")
+
+
+@dataclass(frozen=True)
 class Params:
+    """The pipeline's sections. Each registered method with a params section of its own (its
+    record's ``config``: bc, bco, gail, gp_il, ...) adds one more, under its name: ``params_type``
+    builds that class from the method registry's sections (``nodeil.registries`` passes them), so
+    this module needs no method by name."""
+
     base: BaseConfig = field(default_factory=BaseConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     demos: DemosConfig = field(default_factory=DemosConfig)
@@ -304,13 +262,49 @@ class Params:
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     videos: VideosConfig = field(default_factory=VideosConfig)
     ablate: AblateConfig = field(default_factory=AblateConfig)
-    bc: BCConfig = field(default_factory=BCConfig)
-    bco: BCOConfig = field(default_factory=BCOConfig)
-    gail: GAILConfig = field(default_factory=GAILConfig)
-    gp_il: GPILConfig = field(default_factory=GPILConfig)
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     curves: CurvesConfig = field(default_factory=CurvesConfig)
     budgets: BudgetsConfig = field(default_factory=BudgetsConfig)
+
+    if typing.TYPE_CHECKING:  # the method sections are fields of the class params_type builds
+        def __getattr__(self, name: str) -> Any: ...
+
+    def __reduce__(self) -> tuple:
+        # the class params_type builds is not importable by name: pickle (the worker pools) rebuilds
+        # it from the method sections' classes, which are
+        extra = {f.name: (typing.cast(type, f.type).__module__, typing.cast(type, f.type).__qualname__)
+                 for f in dataclasses.fields(self) if f.name not in _CORE_SECTIONS}
+        return (_rebuild, (extra, to_dict(self)))
+
+
+_CORE_SECTIONS = frozenset(f.name for f in dataclasses.fields(Params))
+
+
+@functools.cache
+def _params_class(sections: tuple[tuple[str, type], ...]) -> type[Params]:
+    if not sections:
+        return Params
+    clash = [n for n, _ in sections if n in _CORE_SECTIONS]
+    if clash:
+        raise ValueError(f"method section {clash[0]!r} has the name of a pipeline section; rename the method")
+    cls = dataclasses.make_dataclass("Params", [(n, c, field(default_factory=c)) for n, c in sections], bases=(Params,),
+                                     frozen=True)
+    cls.__module__ = __name__
+    return cls
+
+
+def params_type(method_sections: dict[str, type] | None = None) -> type[Params]:
+    """``Params`` with one more section per entry of ``method_sections`` ({name: dataclass}; the
+    registry's ``nodeil.methods.method_sections()``), the same class for the same sections."""
+    return _params_class(tuple(sorted((method_sections or {}).items())))
+
+
+def _rebuild(extra: dict[str, tuple[str, str]], data: dict) -> Params:
+    import importlib
+
+    sections = {name: getattr(importlib.import_module(mod), qual) for name, (mod, qual) in extra.items()}
+    return _build(params_type(sections), data, "")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -402,7 +396,7 @@ def _build(cls: type, data: dict, path: str) -> Any:
         default = f.default if f.default is not dataclasses.MISSING else "see the schema"
         raise ParamsError(f"missing key {where + missing[0]!r} ({f.metadata.get('help', 'a section')}; schema default: "
                           f"{default!r}); every key must be set, the profiles in profiles/ are complete files "
-                          f"(the schema: python -m nodeil.config)")
+                          f"(the schema: python -m nodeil.registries)")
     kwargs = {}
     for name, value in data.items():
         sub = f"{path}.{name}" if path else name
@@ -453,15 +447,18 @@ def _validate_semantics(p: Params) -> None:
             raise ParamsError(f"{key}: {n} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")
 
 
-def params_from_dict(data: dict) -> Params:
+def params_from_dict(data: dict, method_sections: dict[str, type] | None = None) -> Params:
+    """Params from a mapping of sections, checked (``method_sections``: as ``params_type``)."""
     if not isinstance(data, dict):
         raise ParamsError(f"params must be a mapping of sections, got {type(data).__name__}")
-    p = _build(Params, data, "")
+    p = _build(params_type(method_sections), data, "")
     _validate_semantics(p)
     return p
 
 
-def load_params(path: str | Path = "params.yaml") -> Params:
+def load_params(path: str | Path = "params.yaml", method_sections: dict[str, type] | None = None) -> Params:
+    """params.yaml, checked against the schema (``method_sections``: as ``params_type``; a stage
+    loads through ``nodeil.registries.load_checked``, which passes the registry's)."""
     path = Path(path)
     if not path.exists():
         raise ParamsError(f"{path}: params file not found")
@@ -469,7 +466,7 @@ def load_params(path: str | Path = "params.yaml") -> Params:
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as e:
         raise ParamsError(f"{path}: not valid YAML: {e}") from e
-    return params_from_dict(data)
+    return params_from_dict(data, method_sections)
 
 
 def to_dict(obj: Any) -> Any:
@@ -503,6 +500,3 @@ def describe(cls: type = Params, prefix: str = "") -> list[str]:
             lines.append(f"{key}: {_type_name(hints[f.name])} — {f.metadata.get('help', '')}")
     return lines
 
-
-if __name__ == "__main__":
-    print("\n".join(describe()))

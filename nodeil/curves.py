@@ -18,13 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from nodeil.budgets import BUDGET_KEYS
+from nodeil.methods import fit_method, get_method
 
-BUDGET_UNITS = {"bc": "training iterations", "bco": "exploration environment steps",
-                "gail": "generator environment steps", "gp_il": "Control-NODE iterations (GP points scaled alike)"}
-#: the fit metric that is each method's training objective (lower is better), plotted beside success
-OBJECTIVES = {"bc": "val_loss_best", "bco": "val_loss_best", "gail": "final_disc_loss",
-              "gp_il": "control_val_loss_best"}
 #: validation seeds start here: disjoint from the demos' (1000 + 100000 * seed + attempt) and from
 #: BCO's exploration seeds (50_000_000 + ...)
 CURVE_SEED_BASE = 60_000_000
@@ -89,7 +84,6 @@ def fit_point(method: str, task_name: str, demos: list, bounds: list, split: dic
               out) -> tuple[dict[str, str], dict[str, float]]:
     """One refit curve point, as one job: fit ``method`` on ``split``'s train demos with params ``p``;
     (its artifacts as strings, the fit's metrics). The fit sees one split, so its policy is member 0."""
-    from nodeil.methods import fit_method
     from nodeil.tasks import get_task
 
     fit = fit_method(method, get_task(task_name), demos, bounds, [split], p, seed, out)
@@ -100,14 +94,17 @@ def summarize_curve(method: str, factors: list[float], budgets: list[int], succe
                     fit_metrics: list[dict[str, float]], tolerance: float) -> dict[str, Any]:
     """The curves.json record of one method. Factor 1's fit metrics are the baseline stage's (the
     Table II model: its objective is over every split it fitted), the others' the refit's."""
-    objective = OBJECTIVES[method]
+    b = get_method(method).budget  # keys, unit and training objective (lower is better), plotted beside success
+    if b is None:
+        raise KeyError(f"method {method!r} has no learning-curve budget (its record's budget is None)")
+    objective = b.objective
     points = [{"factor": f, "budget": b, "success_rate": s, "objective": float(m.get(objective, float("nan"))),
                "train_seconds": float(m.get("train_seconds", float("nan"))),
                "model": "table2" if np.isclose(f, 1.0) else "refit"}
               for f, b, s, m in sorted(zip(factors, budgets, success, fit_metrics))]
     at_one = next(pt for pt in points if np.isclose(pt["factor"], 1.0))
     verdict = budget_verdict(factors, success, tolerance)
-    return {"budget_key": BUDGET_KEYS[method][0], "unit": BUDGET_UNITS[method], "objective": objective,
+    return {"budget_key": b.keys[0], "unit": b.unit, "objective": objective,
             "profile_budget": at_one["budget"], "profile_success_rate": at_one["success_rate"],
             "best_success_rate": max(pt["success_rate"] for pt in points),
             "verdict": verdict, "budget_limited": verdict != "flat", "points": points}

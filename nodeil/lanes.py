@@ -31,7 +31,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from nodeil.timings import stage_seconds
+from nodeil.timings import split_stage_name, stage_seconds
 
 LOG_DIR = Path("logs")
 #: seconds assumed for a stage that has no recorded wall time yet
@@ -39,13 +39,14 @@ DEFAULT_STAGE_SECONDS = 60.0
 
 
 def task_targets(stage_names: list[str], tasks: list[str]) -> dict[str, list[str]]:
-    """``{task: [stage@task, ...]}`` for the tasks in ``tasks`` order; stages without an ``@task``
-    suffix (the report) are left for the final ``dvc repro``."""
+    """``{task: [stage@task, ...]}`` for the tasks in ``tasks`` order (a matrix instance
+    ``baseline@task-method`` is its task's); stages without an ``@task`` suffix (the report) are
+    left for the final ``dvc repro``."""
     by_task: dict[str, list[str]] = defaultdict(list)
     for name in stage_names:
-        stage, sep, item = name.partition("@")
-        if sep and item in tasks:
-            by_task[item].append(name)
+        task = split_stage_name(name)[1]
+        if task in tasks:
+            by_task[task].append(name)
     return {t: by_task[t] for t in tasks if by_task[t]}
 
 
@@ -124,7 +125,7 @@ def dvc_stage_graph(tasks: list[str]) -> dict[str, set[str]]:
 
 def _run_lane(queue: StageQueue, results: dict[str, tuple[int, float]], procs: dict[str, subprocess.Popen]) -> None:
     while (stage := queue.take()) is not None:
-        task = stage.partition("@")[2]
+        task = split_stage_name(stage)[1]
         t0 = time.monotonic()
         print(f"[lanes] {stage} ...", flush=True)
         with queue.cond:
@@ -177,7 +178,7 @@ def run_lanes(lanes: int, tasks: list[str]) -> int:
     failed = sorted(s for s, (rc, _) in results.items() if rc != 0)
     if failed:
         for s in failed:
-            tail = (LOG_DIR / f"repro_{s.partition('@')[2]}.log").read_text().splitlines()[-15:]
+            tail = (LOG_DIR / f"repro_{split_stage_name(s)[1]}.log").read_text().splitlines()[-15:]
             print(f"[lanes] {s} failed; the end of its log:\n  " + "\n  ".join(tail), file=sys.stderr)
         print(f"[lanes] {len(failed)} stage(s) failed: {', '.join(failed)}; fix and rerun (finished stages are kept)",
               file=sys.stderr)

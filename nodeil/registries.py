@@ -1,22 +1,25 @@
 """The names params.yaml holds, checked against the registries: tasks, methods, learning-curve budgets.
 
 ``nodeil.config`` is the schema every module imports, so it cannot import the registries (they
-import its sections); these checks live one level up and run at every stage's start
-(``nodeil.stage.begin``), right after the schema's, before any work.
+import its sections); the method sections and these checks live one level up and run at every
+stage's start (``nodeil.stage.begin``), right after the schema's, before any work.
+``python -m nodeil.registries`` prints the whole schema.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
-from nodeil.config import Params, ParamsError, load_params
+from nodeil import config
+from nodeil.config import Params, ParamsError, describe, params_type
+from nodeil.methods import budget_methods, get_method, method_names, method_sections
+from nodeil.tasks import task_names
 
 
 def check_names(p: Params) -> Params:
     """Raise ParamsError naming the key and the allowed names for any unknown task or method; ``p`` back."""
-    from nodeil.budgets import BUDGET_KEYS
-    from nodeil.methods import method_names
-    from nodeil.tasks import task_names
+    with_budget = budget_methods()
 
     if not p.base.tasks:
         raise ParamsError("base.tasks: the task list is empty; allowed tasks: " + ", ".join(task_names()))
@@ -32,6 +35,15 @@ def check_names(p: Params) -> Params:
         for i, m in enumerate(methods):
             if m not in method_names():
                 raise ParamsError(f"{key}[{i}]: unknown method {m!r}; allowed: {', '.join(method_names())}")
+    fitted_here = [m for m in method_names() if get_method(m).stage == "baseline"]
+    for i, m in enumerate(p.baseline.methods):
+        if m not in fitted_here:
+            raise ParamsError(f"baseline.methods[{i}]: {m!r} is not a method the baseline stage fits; allowed: "
+                              f"{', '.join(fitted_here)} (NODE-IL and GP-IL have stages of their own)")
+    for i, m in enumerate(p.evaluate.methods):  # its model must come from a stage that runs
+        if get_method(m).stage == "baseline" and m not in p.baseline.methods:
+            raise ParamsError(f"evaluate.methods[{i}]: {m!r} is not fitted: add it to baseline.methods (now "
+                              f"{', '.join(p.baseline.methods) or 'empty'})")
     for i, m in enumerate(p.videos.methods):  # the videos stage films episodes the evaluate stage ran
         if m not in p.evaluate.methods:
             raise ParamsError(f"videos.methods[{i}]: {m!r} is not evaluated; allowed (evaluate.methods): "
@@ -44,18 +56,43 @@ def check_names(p: Params) -> Params:
         if t not in task_names():
             raise ParamsError(f"budgets.factor_per_task: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
         for m in per_method:
-            if m not in BUDGET_KEYS:
+            if m not in with_budget:
                 raise ParamsError(f"budgets.factor_per_task.{t}: {m!r} has no budget to scale; allowed: "
-                                  f"{', '.join(sorted(BUDGET_KEYS))}")
+                                  f"{', '.join(sorted(with_budget))}")
     if not p.curves.methods:
-        raise ParamsError("curves.methods: the method list is empty; allowed: " + ", ".join(sorted(BUDGET_KEYS)))
+        raise ParamsError("curves.methods: the method list is empty; allowed: " + ", ".join(sorted(with_budget)))
     for i, m in enumerate(p.curves.methods):
-        if m not in BUDGET_KEYS:
+        if m not in with_budget:
             raise ParamsError(f"curves.methods[{i}]: {m!r} has no learning-curve budget; allowed: "
-                              f"{', '.join(sorted(BUDGET_KEYS))}")
+                              f"{', '.join(sorted(with_budget))}")
     return p
 
 
+def load_params(path: str | Path = "params.yaml") -> Params:
+    """params.yaml checked against the schema with every registered method's section (names unchecked)."""
+    return config.load_params(path, method_sections())
+
+
+def params_from_dict(data: dict[str, Any]) -> Params:
+    """As ``load_params``, from a mapping of sections."""
+    return config.params_from_dict(data, method_sections())
+
+
 def load_checked(path: str | Path = "params.yaml") -> Params:
-    """``load_params`` (the schema) and ``check_names`` (the registries): what a stage runs on."""
+    """``load_params`` (the schema, with every registered method's section) and ``check_names``
+    (the registries): what a stage runs on."""
     return check_names(load_params(path))
+
+
+def checked_from_dict(data: dict[str, Any]) -> Params:
+    """As ``load_checked``, from a mapping of sections."""
+    return check_names(params_from_dict(data))
+
+
+def schema() -> type[Params]:
+    """The params class of this checkout: the pipeline's sections and every registered method's."""
+    return params_type(method_sections())
+
+
+if __name__ == "__main__":  # python -m nodeil.registries: every params key, its type and what it does
+    print("\n".join(describe(schema())))

@@ -26,7 +26,12 @@ class StageContext:
     t0: float
 
     def art(self, stage: str) -> Path:
-        return Path("artifacts") / self.task_name / stage
+        return self.task_artifacts / stage
+
+    @property
+    def task_artifacts(self) -> Path:
+        """artifacts/<task>/: what ``nodeil.methods.artifact_map`` finds the trained methods under."""
+        return Path("artifacts") / self.task_name
 
     def metrics_path(self, stage: str) -> Path:
         return Path("metrics") / self.task_name / f"{stage}.json"
@@ -46,11 +51,12 @@ class StageContext:
 DVC_YAML = Path(__file__).resolve().parents[1] / "dvc.yaml"
 
 
-def declared_params(stage: str, dvc_yaml: Path | None = None) -> list[str]:
+def declared_params(stage: str, dvc_yaml: Path | None = None, item: dict[str, str] | None = None) -> list[str]:
     """The params keys (sections or dotted keys) that dvc.yaml declares for ``stage``.
 
     One list, read from the file DVC reads, so the MLflow ``params_hash`` tag describes exactly
-    what DVC tracks (the stages used to keep their own copy, and two of them disagreed).
+    what DVC tracks (the stages used to keep their own copy, and two of them disagreed). A matrix
+    stage's keys may name its item (``${item.method}``): ``item`` fills them in ({"method": "bc"}).
     """
     import yaml
 
@@ -59,7 +65,13 @@ def declared_params(stage: str, dvc_yaml: Path | None = None) -> list[str]:
     if stage not in stages:
         raise KeyError(f"{path} has no stage {stage!r}; stages: {', '.join(stages)}")
     body = stages[stage].get("do", stages[stage])
-    return [k if isinstance(k, str) else next(iter(k)) for k in body.get("params", [])]
+    keys = [k if isinstance(k, str) else next(iter(k)) for k in body.get("params", [])]
+    for name, value in (item or {}).items():
+        keys = [k.replace(f"${{item.{name}}}", value) for k in keys]
+    unresolved = [k for k in keys if "${" in k]
+    if unresolved:
+        raise KeyError(f"{path}: stage {stage!r} declares {unresolved[0]!r}; pass its item ({{name: value}})")
+    return keys
 
 
 def select_params(p: Params, keys: list[str]) -> dict[str, Any]:
@@ -73,8 +85,11 @@ def select_params(p: Params, keys: list[str]) -> dict[str, Any]:
     return out
 
 
-def begin(stage: str, argv: list[str] | None = None) -> StageContext:
+def begin(stage: str, argv: list[str] | None = None, method: str | None = None) -> StageContext:
     """Parse --task, load + validate params.yaml (failing before any work), seed everything.
+
+    ``method``: the method a matrix stage's instance fits (stage baseline): the context is named
+    after it (its metrics file metrics/<task>/<method>.json) and fills ``${item.method}`` in.
 
     The params keys dvc.yaml declares for the stage (``declared_params``) are logged to MLflow and
     hashed into the run's ``params_hash`` tag; base.profile is logged beside them as a label.
@@ -104,9 +119,9 @@ def begin(stage: str, argv: list[str] | None = None) -> StageContext:
     np.random.seed(p.base.seed)
     torch.manual_seed(p.base.seed)
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
-    chosen = select_params(p, declared_params(stage))
+    chosen = select_params(p, declared_params(stage, item={"method": method} if method else None))
     flat = {**flatten(chosen), "base.profile": p.base.profile}
-    return StageContext(stage, args.task or "all", p, flat, params_hash(chosen), time.time())
+    return StageContext(method or stage, args.task or "all", p, flat, params_hash(chosen), time.time())
 
 
 def training_data(ctx: StageContext, task):

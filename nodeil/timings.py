@@ -142,13 +142,33 @@ def load(root: Path = TIMINGS_DIR) -> dict[str, dict[str, Any]]:
     return out
 
 
+def split_stage_name(name: str) -> tuple[str, str, str | None]:
+    """(stage, task, method) of a dvc stage name: ``evaluate@peg_insertion`` (a per-task stage) or
+    ``baseline@peg_insertion-bc`` (the task x method matrix; task names hold no '-'). A stage
+    without an item (the report) has task ''."""
+    stage, _, item = name.partition("@")
+    task, _, method = item.partition("-")
+    return stage, task, method or None
+
+
+def stage_name(file_stem: str, task: str) -> str:
+    """The dvc stage whose timings file is timings/<task>/<file_stem>.json: a matrix instance's file is
+    named after its method (as its metrics file is), every other stage's after the stage."""
+    from nodeil.methods import get_method, method_names
+
+    if file_stem in method_names() and get_method(file_stem).stage == "baseline":
+        return f"baseline@{task}-{file_stem}"
+    return f"{file_stem}@{task}"
+
+
 def stage_seconds(stages: list[str], root: Path = TIMINGS_DIR) -> dict[str, float]:
-    """Each ``stage@task``'s last wall time: from timings/, else from the committed snapshot."""
+    """Each stage's (``stage@task``, ``baseline@task-method``) last wall time: from timings/, else
+    from the committed snapshot."""
     committed = _read_json(STAGE_SECONDS)
     out = {}
     for name in stages:
-        stage, _, task = name.partition("@")
-        seconds = _read_json(root / task / f"{stage}.json").get("wall_seconds", committed.get(name))
+        stage, task, method = split_stage_name(name)
+        seconds = _read_json(root / task / f"{method or stage}.json").get("wall_seconds", committed.get(name))
         if isinstance(seconds, (int, float)):
             out[name] = float(seconds)
     return out
@@ -156,7 +176,7 @@ def stage_seconds(stages: list[str], root: Path = TIMINGS_DIR) -> dict[str, floa
 
 def snapshot(root: Path = TIMINGS_DIR, path: Path = STAGE_SECONDS) -> dict[str, float]:
     """Write every stage's wall time under ``root`` to ``path`` (sorted, rounded to 0.1 s)."""
-    times = {f"{stage}@{task}": round(float(t["wall_seconds"]), 1) for task, stages in load(root).items()
+    times = {stage_name(stage, task): round(float(t["wall_seconds"]), 1) for task, stages in load(root).items()
              for stage, t in stages.items() if isinstance(t.get("wall_seconds"), (int, float))}
     write_json(path, dict(sorted(times.items())))
     return times

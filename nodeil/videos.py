@@ -13,7 +13,7 @@ named and labelled by what it shows (``filmed_success``), beside what the evalua
 (``evaluate_success``), and the metrics count where the two differ.
 
 SAPIEN's CPU renderer takes about 0.1 s a frame at any resolution, far more than an env step, so
-the rollout is filmed every ``stride`` steps (``RenderEvery``), plus its last state.
+the rollout is filmed every ``stride`` steps (``nodeil.evaluate.video.RenderEvery``), plus its last state.
 """
 
 from __future__ import annotations
@@ -21,11 +21,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-
-#: the placeholder frame RenderEvery returns on steps it does not film (dropped from the video)
-_SKIPPED = np.zeros((0, 0, 3), np.uint8)
 
 
 def pick_episodes(episodes, methods: list[str]) -> list[dict[str, Any]]:
@@ -35,8 +31,8 @@ def pick_episodes(episodes, methods: list[str]) -> list[dict[str, Any]]:
     for method in methods:
         rows = episodes[episodes["method"] == method]
         rows = rows.sort_values("split", kind="stable")
-        for outcome, wanted in (("success", 1.0), ("failure", 0.0)):
-            hit = rows[(rows["success"] >= 0.5) == (wanted >= 0.5)]
+        succeeded = rows["success"] >= 0.5
+        for outcome, hit in (("success", rows[succeeded]), ("failure", rows[~succeeded])):
             if len(hit):
                 r = hit.iloc[0]
                 picks.append({"method": method, "outcome": outcome, "split": int(r["split"]), "seed": int(r["seed"]),
@@ -50,53 +46,21 @@ def stride_for(max_steps: int, max_frames: int) -> int:
     return max(1, -(-int(max_steps) // max(1, int(max_frames) - 1)))
 
 
-class RenderEvery(gym.Wrapper):
-    """An env whose ``render()`` renders only every ``stride``-th call (the first included) and
-    returns an empty placeholder otherwise; ``keep`` drops the placeholders from a frame list."""
-
-    def __init__(self, env, stride: int):
-        super().__init__(env)
-        self.stride, self.calls = int(stride), 0
-
-    def render(self):
-        self.calls += 1
-        if (self.calls - 1) % self.stride:
-            return _SKIPPED
-        return self.env.render()
-
-    @staticmethod
-    def keep(frames: list) -> list[np.ndarray]:
-        return [np.asarray(f, np.uint8) for f in frames if np.asarray(f).size]
-
-
 def film_job(task_name: str, method: str, artifacts: dict[str, str], pick: dict[str, Any], opts, stride: int,
              sheet_frames: int, out_dir: str) -> dict[str, Any]:
     """One video as a JobPool job: re-run ``pick``'s episode on a fresh render env, write the MP4
     (named by what it shows), and return its record with ``sheet_frames`` frames for the sheet."""
-    import imageio.v2 as imageio
-
-    from nodeil.evaluate.rollout import rollout
-    from nodeil.experts.recording import POLICY_CONTROL_MODE
-    from nodeil.io import atomic_path
+    from nodeil.evaluate.video import film_rollout
     from nodeil.methods import load_policy
     from nodeil.tasks import get_task
 
     task = get_task(task_name)
     policy = load_policy(method, {k: Path(v) for k, v in artifacts.items()}, task, pick["split"])
-    env = RenderEvery(task.make_env(POLICY_CONTROL_MODE, opts.max_steps + 10, render=True), stride)
-    try:
-        frames: list = []
-        rec = rollout(task, env, policy, pick["seed"], opts, frames=frames)
-        last: Any = env.unwrapped.render()  # the final state, whatever the stride
-        frames.append(last.cpu().numpy() if hasattr(last, "cpu") else np.asarray(last))
-    finally:
-        env.close()
-    frames = [f[0] if f.ndim == 4 else f for f in RenderEvery.keep(frames)]
-    shown = "success" if rec.success else "failure"
-    path = Path(out_dir) / f"{method}_{shown}_split{pick['split']}_seed{pick['seed']}.mp4"
-    with atomic_path(path) as tmp:
-        # real time: 20 control steps a second, filmed every `stride`
-        imageio.mimwrite(tmp, frames, fps=max(1.0, 20.0 / stride), format="FFMPEG")
+
+    def named(rec) -> Path:  # by what it shows: the seed on a fresh env need not end as evaluate's episode did
+        return Path(out_dir) / f"{method}_{'success' if rec.success else 'failure'}_split{pick['split']}_seed{pick['seed']}.mp4"
+
+    rec, frames, path = film_rollout(task, policy, pick["seed"], opts, named, stride, last_state=True)
     idx = np.unique(np.linspace(0, len(frames) - 1, sheet_frames).round().astype(int))
     return {**pick, "video": path.name, "filmed_success": float(rec.success), "filmed_length": int(rec.length),
             "filmed_failure": rec.failure, "frames": len(frames), "sheet": [frames[i][::4, ::4] for i in idx]}

@@ -81,6 +81,8 @@ sweep:                   # Fig. 5 (paper: 10 ... 70 demos, 5 splits, every test 
   methods: [node_il, bc, gail, bco, gp_il]
   splits: 1
   episodes_per_split: 4
+baseline:                # stage baseline@<task>-<method> (a dvc matrix): the methods it fits
+  methods: [bc, bco, gail]
 bc:                      # paper: ManiSkill's BC baseline (MLP 3 x 256, Adam 3e-4, batch 1024, 1M iterations)
   hidden: 128            # paper: 256
   layers: 3

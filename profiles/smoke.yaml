@@ -41,6 +41,7 @@ evaluate: {methods: [node_il, bc, gail, bco, gp_il], max_steps_factor: 1.0, vide
 videos: {methods: [node_il, bc, gail, bco, gp_il], max_frames: 3, sheet_frames: 2}
 ablate: {tasks: [peg_insertion], noise_sigmas: [0.2], splits: 2, without_dynamics: true, episodes_per_split: 0}
 sweep: {train_demos: [1], methods: [node_il, bc, gail, bco, gp_il], splits: 1, episodes_per_split: 1}
+baseline: {methods: [bc, bco, gail]}
 bc:
   hidden: 16
   layers: 2

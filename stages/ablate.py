@@ -9,6 +9,7 @@ import pandas as pd
 from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.evaluate.run import submit_evaluation, summarize
 from nodeil.io import atomic_path, write_json
+from nodeil.methods import artifact_map
 from nodeil.methods.node_il import fit_control
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
@@ -24,7 +25,7 @@ def main() -> None:
     cap = p.ablate.episodes_per_split or p.evaluate.episodes_per_split or None
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][:cap] for s in splits[: p.ablate.splits]}
     opts = RolloutOptions.from_params(p, demos)
-    full = {"control": ctx.art("control") / "control_node.pt"}
+    full = artifact_map(ctx.task_artifacts, ["node_il"])
     variants = [(f"noise_sigma={s:g}", full, s) for s in p.ablate.noise_sigmas]
     summary, rows = {}, []
     with JobPool(p.evaluate.workers) as pool:

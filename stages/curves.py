@@ -12,11 +12,11 @@ import math
 
 import pandas as pd
 
-from nodeil.budgets import budget, scaled_params, task_budgets
 from nodeil.curves import candidate_seeds, expert_solved, fit_point, summarize_curve
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, aggregate
 from nodeil.evaluate.run import evaluate_one_split
 from nodeil.io import atomic_path, read_json, write_json
+from nodeil.methods import artifact_map, budget, scaled_params, task_budgets
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
@@ -65,7 +65,7 @@ def main() -> None:
                 budgets[method, f] = budget(pf, method, task.name)
                 if math.isclose(f, 1.0):
                     fit_metrics[method, f] = read_json(ctx.metrics_path(method), f"{method} metrics")
-                    rollouts[method, f] = pool.submit(evaluate_one_split, task.name, method, {method: str(ctx.art(method))},
+                    rollouts[method, f] = pool.submit(evaluate_one_split, task.name, method, {k: str(v) for k, v in artifact_map(ctx.task_artifacts, [method]).items()},
                                                       split["split"], seeds, opts, 0.0, eval_seed)
                 else:
                     fits[method, f] = pool.submit(fit_point, method, task.name, demos, bounds, split, pf, p.base.seed,

@@ -8,7 +8,7 @@ from nodeil.evaluate.rollout import RolloutOptions, aggregate
 from nodeil.evaluate.run import submit_evaluation, summarize
 from nodeil.evaluate.video import render_video_job
 from nodeil.io import atomic_path, write_json
-from nodeil.methods import load_policy
+from nodeil.methods import artifact_map, load_policy
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
@@ -20,9 +20,7 @@ def main() -> None:
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("evaluate")
-    # NODE-IL's two checkpoint files, plus every other method's directory artifacts/<task>/<method>/
-    artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt",
-                 **{m: ctx.art(m) for m in p.evaluate.methods if m != "node_il"}}
+    artifacts = artifact_map(ctx.task_artifacts, p.evaluate.methods)  # what each method's record loads
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][: p.evaluate.episodes_per_split or None] for s in splits}
     opts = RolloutOptions.from_params(p, demos)
     for method in p.evaluate.methods:  # a broken checkpoint fails here, not after the other methods' episodes

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from nodeil.io import write_json
-from nodeil.methods import load_policy
+from nodeil.methods import artifact_map, load_policy
 from nodeil.model_store import log_policy_model, project_requirements, register, state_columns
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
@@ -45,8 +45,7 @@ def main() -> None:
     ctx = begin("register")
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
-    artifacts = {"node_il": {"control": ctx.art("control") / "control_node.pt"},
-                 **{m: {m: ctx.art(m)} for m in p.evaluate.methods if m != "node_il"}}
+    artifacts = {m: artifact_map(ctx.task_artifacts, [m]) for m in p.evaluate.methods}
     pins = project_requirements(ROOT)
     record: dict = {}
     for method in p.evaluate.methods:

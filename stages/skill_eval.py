@@ -3,7 +3,7 @@
 from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.evaluate.skill_eval import evaluate_skills, skill_success
 from nodeil.io import write_json
-from nodeil.methods import load_policy
+from nodeil.methods import artifact_map, load_policy
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
@@ -13,12 +13,11 @@ def main() -> None:
     ctx = begin("skill_eval")
     p, task = ctx.params, get_task(ctx.task_name)
     demos, _, splits = training_data(ctx, task)
-    artifacts = {"control": ctx.art("control") / "control_node.pt", "dynamics": ctx.art("dynamics") / "dynamic_node.pt"}
     seeds = [demos[i].seed for i in splits[0]["test"]][: p.evaluate.episodes_per_split or None]
     opts = RolloutOptions.from_params(p, demos)
     summary: dict = {"split": 0, "skills": list(task.skills)}
     for method in ["node_il"]:  # the method under study; a baseline is one entry away (and minutes per task)
-        policy = load_policy(method, artifacts, task, 0)
+        policy = load_policy(method, artifact_map(ctx.task_artifacts, [method]), task, 0)
         summary[method] = skill_success(evaluate_skills(task, policy, seeds, opts), len(task.skills))
         with start_run(task.name, "skill_eval", ctx.flat, ctx.hash, method=method, split=0) as run:
             run.log_metrics(summary[method])

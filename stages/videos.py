@@ -4,6 +4,7 @@ import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.io import write_json
+from nodeil.methods import artifact_map
 from nodeil.methods import labels as method_labels
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
@@ -22,9 +23,7 @@ def main() -> None:
     picks = pick_episodes(episodes, p.videos.methods)
     opts = RolloutOptions.from_params(p, demos)
     stride = stride_for(opts.max_steps, p.videos.max_frames)
-    artifacts = {"control": str(ctx.art("control") / "control_node.pt"),
-                 "dynamics": str(ctx.art("dynamics") / "dynamic_node.pt"),
-                 **{m: str(ctx.art(m)) for m in p.videos.methods if m != "node_il"}}
+    artifacts = {k: str(v) for k, v in artifact_map(ctx.task_artifacts, p.videos.methods).items()}
     with JobPool(p.evaluate.workers) as pool:  # the longest (failures: up to the step limit) first
         jobs = [pool.submit(film_job, task.name, pk["method"], artifacts, pk, opts, stride, p.videos.sheet_frames, str(out))
                 for pk in sorted(picks, key=lambda pk: -pk["evaluate_length"])]

@@ -14,10 +14,12 @@ import numpy as np
 import pytest
 import torch
 
-from nodeil.config import BCConfig, BCOConfig, GAILConfig, OptimConfig
+from nodeil.config import OptimConfig
 from nodeil.data.demos import Demo
 from nodeil.methods import load_policy
-from nodeil.methods.bc import MLPPolicy, fit_bc
+from nodeil.methods.bc import BCConfig, MLPPolicy, fit_bc
+from nodeil.methods.bco import BCOConfig
+from nodeil.methods.gail import GAILConfig
 from nodeil.methods.policy_env import ActionFrame
 from nodeil.methods.regress import CheckpointError
 from nodeil.tasks.base import StatePart, Task
@@ -324,9 +326,8 @@ def test_gail_splits_fitted_side_by_side_give_the_same_checkpoint(peg, peg_data,
 def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_path):
     """The registry's contract, for every method it holds (a new one is tested the moment it
     registers): fit on 2 Peg Insertion demos with the smoke budgets, load split 0 as a Policy, act."""
-    from nodeil.config import load_params
-    from nodeil.curves import OBJECTIVES
     from nodeil.methods import Policy, fit_method, get_method
+    from nodeil.registries import load_params
 
     demos, bounds, splits = peg_data
     p = load_params("profiles/smoke.yaml")
@@ -334,8 +335,8 @@ def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_
     assert fit.artifacts and all(Path(v).exists() for v in fit.artifacts.values())
     assert fit.history.iteration and np.isfinite(fit.history.train_loss).all()
     assert np.isfinite(fit.metrics["train_seconds"])
-    if method in OBJECTIVES:  # the learning curves' training objective is among the fit's metrics
-        assert np.isfinite(fit.metrics[OBJECTIVES[method]])
+    if get_method(method).budget is not None:  # the learning curves' training objective is among the fit's metrics
+        assert np.isfinite(fit.metrics[get_method(method).budget.objective])
     policy = get_method(method).load(fit.artifacts, peg, 0)
     assert isinstance(policy, Policy)  # act, plan and state_std (a runtime-checkable Protocol)
     x = demos[0].states[0]

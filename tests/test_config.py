@@ -5,8 +5,8 @@ import copy
 import pytest
 import yaml
 
-from nodeil.config import ParamsError, load_params, params_from_dict
-from nodeil.registries import check_names
+from nodeil.config import ParamsError
+from nodeil.registries import check_names, load_params, params_from_dict
 
 
 @pytest.fixture
@@ -181,3 +181,43 @@ def test_switching_profile_validates_first_and_importing_the_module_changes_noth
         profile.switch("nope", root)
     profile.switch("smoke", root)
     assert (root / "params.yaml").read_bytes() == (root / "profiles" / "smoke.yaml").read_bytes()
+
+
+def test_method_sections_come_from_the_method_registry(base):
+    """The schema's method part is the registry's: each registered method with a params section
+    adds it (the pipeline's sections name no method), and a section of no method is refused."""
+    import dataclasses
+
+    from nodeil.config import Params, params_type
+    from nodeil.methods import get_method, method_names, method_sections
+
+    core = {f.name for f in dataclasses.fields(Params)}
+    assert not core & set(method_names())  # config.py names no method
+    assert set(method_sections()) == {m for m in method_names() if get_method(m).config is not None} >= {"bc", "gail"}
+    p = load_params("params.yaml")
+    for name, cls in method_sections().items():
+        assert isinstance(getattr(p, name), cls)
+    assert type(p) is params_type(method_sections())  # one class per set of sections
+    with pytest.raises(ParamsError, match=r"unknown key 'dagger'; allowed keys: .*\bbc\b.*\bgp_il\b"):
+        params_from_dict({**base, "dagger": {"beta": 0.5}})
+    with pytest.raises(ParamsError, match=r"unknown key 'bc'"):  # the schema alone knows no method
+        from nodeil.config import params_from_dict as core_params
+
+        core_params(base)
+
+
+def test_params_survive_pickling_for_the_worker_pools():
+    """The pools send params to spawned workers: the class params_type builds is rebuilt there."""
+    import pickle
+
+    p = load_params("profiles/smoke.yaml")
+    q = pickle.loads(pickle.dumps(p))
+    assert q == p and type(q) is type(p) and q.gail == p.gail
+
+
+def test_baseline_methods_are_methods_the_baseline_stage_fits(base):
+    with pytest.raises(ParamsError, match=r"baseline.methods\[0\]: 'node_il' is not a method the baseline stage "
+                                          r"fits; allowed: bc, bco, gail"):
+        check_names(params_from_dict(_mutate(base, "baseline.methods", ["node_il"])))
+    with pytest.raises(ParamsError, match=r"evaluate.methods\[\d\]: 'gail' is not fitted: add it to baseline.methods"):
+        check_names(params_from_dict(_mutate(base, "baseline.methods", ["bc", "bco"])))

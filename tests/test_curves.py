@@ -7,8 +7,6 @@ import dataclasses
 
 import pytest
 
-from nodeil.budgets import BUDGET_KEYS, budget, scaled_params, task_budgets
-from nodeil.config import load_params
 from nodeil.curves import (
     CURVE_SEED_BASE,
     budget_limited,
@@ -16,6 +14,8 @@ from nodeil.curves import (
     candidate_seeds,
     summarize_curve,
 )
+from nodeil.methods import budget, budget_methods, get_method, scaled_params, task_budgets
+from nodeil.registries import load_params
 from nodeil.report.tables import BUDGET_MARK, budget_note, ranking_notes, table_rows
 
 
@@ -25,7 +25,8 @@ def p():
 
 
 def test_scaling_multiplies_exactly_the_budget_keys(p):
-    for method, keys in BUDGET_KEYS.items():
+    for method in budget_methods():
+        keys = get_method(method).budget.keys
         q = scaled_params(p, method, 2.0, "peg_insertion")
         for other in ("bc", "bco", "gail", "gp_il", "control", "dynamics"):
             if other != method:
@@ -55,8 +56,8 @@ def test_task_budgets_scale_only_the_named_task_and_apply_once(p):
 
 
 def test_task_budget_errors_name_the_key_and_the_allowed_values(p):
-    from nodeil.config import ParamsError, params_from_dict, to_dict
-    from nodeil.registries import check_names
+    from nodeil.config import ParamsError, to_dict
+    from nodeil.registries import check_names, params_from_dict
 
     def with_table(table):
         return {**to_dict(p), "budgets": {"factor_per_task": table}}

@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nodeil.config import load_params
 from nodeil.experts.collect import ExpertTooWeakError, collect
 from nodeil.experts.measure import prepare_expert
+from nodeil.registries import load_params
 
 
 def test_rl_expert_trains_saves_and_feeds_the_demos_stage(tmp_path, peg):

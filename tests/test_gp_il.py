@@ -11,10 +11,18 @@ import pytest
 import torch
 from synthetic_demos import random_walk_demos
 
-from nodeil.config import ControlConfig, DynamicsConfig, GPILConfig, OptimConfig
+from nodeil.config import ControlConfig, DynamicsConfig, OptimConfig
 from nodeil.data.demos import Demo
 from nodeil.methods import load_policy
-from nodeil.methods.gp_il import CONTROL_FILE, GP_FILE, fit_gp_il, load_gp, open_loop_errors, table4
+from nodeil.methods.gp_il import (
+    CONTROL_FILE,
+    GP_FILE,
+    GPILConfig,
+    fit_gp_il,
+    load_gp,
+    open_loop_errors,
+    table4,
+)
 from nodeil.methods.node_il import CheckpointError, fit_dynamics
 from nodeil.models.gp import GPDynamics, GPFitOptions, _Hyper, fit_gp_dynamics, neg_mll
 

@@ -11,6 +11,11 @@ def test_each_task_gets_its_own_stages_and_the_report_is_left_for_the_end():
     assert not any("report" in t for ts in got.values() for t in ts)
 
 
+def test_a_matrix_instance_belongs_to_its_task():
+    got = task_targets(["baseline@peg-bc", "baseline@kits-gail", "evaluate@peg", "report"], ["peg", "kits"])
+    assert got == {"peg": ["baseline@peg-bc", "evaluate@peg"], "kits": ["baseline@kits-gail"]}
+
+
 def test_tasks_outside_base_tasks_are_not_run():
     assert task_targets(["expert@peg", "expert@old_task"], ["peg"]) == {"peg": ["expert@peg"]}
 

@@ -45,6 +45,10 @@ def test_every_stage_wrote_its_outputs(repo):
         assert f"[{stage}:peg_insertion] wrote" in out
         assert (root / "metrics" / "peg_insertion" / f"{stage}.json").exists()
     assert (root / "artifacts/peg_insertion/demos/trajectory.h5").exists()
+    # the baselines are one matrix stage (task x baseline.methods), their models under methods/
+    for m in ("bc", "bco", "gail"):
+        assert f"Running stage 'baseline@peg_insertion-{m}'" in out
+    assert {d.name for d in (root / "artifacts/peg_insertion/methods").iterdir()} == {"bc", "bco", "gail", "gp_il"}
     # the demos as a ManiSkill trajectory file that ManiSkill's replay tool replays
     ms = json.loads((root / "metrics/peg_insertion/maniskill.json").read_text())
     assert ms["reproduced_bit_for_bit"] == 1.0 and ms["replay_env_states_success"] == 1.0 and ms["replay_env_states_episodes"] == 1
@@ -286,3 +290,41 @@ def test_sigkill_mid_stage_then_repro_completes_with_identical_results(repo):
     after = json.loads(path.read_text())
     for k in ("val_loss_best", "val_first_action_pos_mm"):
         assert after[k] == before[k]
+
+
+def test_a_new_method_is_its_module_and_its_params_section(repo):
+    """A sixth method (tests/toy_method.py: nearest-neighbour replay) is one new module in
+    nodeil/methods/ and params.yaml edits (its section, its name in the method lists), nothing else:
+    dvc repro fits it in the baseline matrix and it appears in evaluate, the sweep and the report,
+    without rerunning any other method's fit. (Last in this file: it leaves the method in.)"""
+    root, env, _ = repo
+    before = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
+    shutil.copyfile(REPO / "tests" / "toy_method.py", root / "nodeil/methods/nearest.py")
+    params = (root / "params.yaml").read_text()
+    lists = "methods: [node_il, bc, gail, bco, gp_il]"
+    edited = (params.replace("baseline: {methods: [bc, bco, gail]}", "baseline: {methods: [bc, bco, gail, nearest]}")
+              .replace(f"evaluate: {{{lists}", "evaluate: {methods: [node_il, bc, gail, bco, gp_il, nearest]")
+              .replace(f"sweep: {{train_demos: [1], {lists}", "sweep: {train_demos: [1], methods: [node_il, bc, gail, bco, gp_il, nearest]")
+              + "nearest: {neighbours: 1}\n")
+    assert edited.count("nearest") == 4, edited
+    (root / "params.yaml").write_text(edited)
+    changed = sorted(_run("git status --porcelain --untracked-files=all", root, env).splitlines())
+    assert changed == [" M params.yaml", "?? nodeil/methods/nearest.py"], changed
+    assert "baseline@peg_insertion-nearest" in _run("dvc stage list", root, env)
+    out = _run("dvc repro", root, env)
+    ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
+    assert "baseline@peg_insertion-nearest" in ran, out[-3000:]
+    assert not ran & {"baseline@peg_insertion-bc", "baseline@peg_insertion-bco", "baseline@peg_insertion-gail",
+                      "gp_il@peg_insertion", "dynamics@peg_insertion", "control@peg_insertion"}, ran
+    assert (root / "artifacts/peg_insertion/methods/nearest/nearest.npz").exists()
+    fit = json.loads((root / "metrics/peg_insertion/nearest.json").read_text())
+    assert fit["loo_target_mse"] >= 0
+    after = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
+    assert set(after) == set(before) | {"nearest"} and 0 <= after["nearest"]["success_rate_mean"] <= 1
+    assert {m: after[m] for m in before} == before  # the other methods' episodes are unchanged
+    sweep = json.loads((root / "metrics/peg_insertion/sweep.json").read_text())
+    assert "nearest" in sweep["points"]
+    table = (root / "reports/table2_success.md").read_text()
+    assert "1-NN" in table and table.index("GP-IL") < table.index("1-NN") < table.index("NODE-IL"), table
+    summary = json.loads((root / "summary.json").read_text())
+    assert summary["peg"]["nearest"] == round(after["nearest"]["success_rate_mean"], 4)

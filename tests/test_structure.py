@@ -8,6 +8,8 @@ nodeil.tasks.geometry or in a state-feedback expert would bring that cost back s
 import subprocess
 import sys
 
+import pytest
+
 _WITHOUT_SIMULATOR = """
 import sys
 import nodeil.tasks as t
@@ -54,18 +56,23 @@ def test_every_stage_declares_params_by_key_and_they_resolve():
     Every declared key exists in the schema, so begin() logs and hashes exactly what DVC tracks."""
     import yaml
 
-    from nodeil.config import load_params
+    from nodeil.registries import load_params
     from nodeil.stage import declared_params, select_params
 
     stages = yaml.safe_load(open("dvc.yaml"))["stages"]
     p = load_params("params.yaml")
     for name, body in stages.items():
-        keys = declared_params(name)
-        assert keys, name
-        values = select_params(p, keys)  # raises AttributeError on a key the schema lacks
-        assert set(values) == set(keys)
-        if "foreach" in body:  # per-task
-            assert not {"base", "base.tasks", "base.torch_threads", "base.profile"} & set(keys), (name, keys)
+        # a matrix stage (baseline: task x method) declares its method's section as ${item.method}
+        items = [{"method": m} for m in p.baseline.methods] if "matrix" in body else [None]
+        for item in items:
+            keys = declared_params(name, item=item)
+            assert keys, name
+            values = select_params(p, keys)  # raises AttributeError on a key the schema lacks
+            assert set(values) == set(keys)
+            if "foreach" in body or "matrix" in body:  # per-task
+                assert not {"base", "base.tasks", "base.torch_threads", "base.profile"} & set(keys), (name, keys)
+    with pytest.raises(KeyError, match=r"\$\{item.method\}"):  # a matrix stage's keys need its item
+        declared_params("baseline")
 
 
 def _nodeil_imports() -> dict[str, set[str]]:
@@ -108,7 +115,11 @@ def test_no_import_circles():
     """No nodeil module imports (at any depth, lazily or not) a module that imports it back."""
     graph = _nodeil_imports()
     assert {"nodeil.config", "nodeil.methods", "nodeil.tasks", "nodeil.tasks.base"} <= set(graph)
-    assert "nodeil.methods.bc" in graph["nodeil.methods"]  # the walk sees function-level imports
+    assert "nodeil.methods" in graph["nodeil.timings"]  # the walk sees function-level imports
+    # the registry imports its method modules with importlib (invisible to this walk), so none of
+    # them may import the registry: that would be a circle the walk cannot see
+    back = sorted(m for m in graph if m.startswith("nodeil.methods.") and "nodeil.methods" in graph[m])
+    assert not back, f"method modules importing the registry nodeil.methods: {back}"
 
     def path(src: str, dst: str) -> list[str] | None:  # a shortest import chain src -> ... -> dst
         prev, frontier = {src: src}, [src]

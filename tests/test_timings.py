@@ -86,20 +86,26 @@ def test_stage_seconds_prefer_this_checkout_then_the_committed_snapshot(tmp_path
     monkeypatch.setattr(timings, "STAGE_SECONDS", snap)
     (tmp_path / "timings/peg").mkdir(parents=True)
     (tmp_path / "timings/peg/demos.json").write_text('{"wall_seconds": 80.5}')
-    got = timings.stage_seconds(["demos@peg", "control@peg", "sweep@peg"], tmp_path / "timings")
-    assert got == {"demos@peg": 80.5, "control@peg": 300.0}
+    (tmp_path / "timings/peg/gail.json").write_text('{"wall_seconds": 12.0}')  # baseline@peg-gail's
+    got = timings.stage_seconds(["demos@peg", "control@peg", "sweep@peg", "baseline@peg-gail"], tmp_path / "timings")
+    assert got == {"demos@peg": 80.5, "control@peg": 300.0, "baseline@peg-gail": 12.0}
+    assert timings.split_stage_name("baseline@peg_insertion-bc") == ("baseline", "peg_insertion", "bc")
+    assert timings.split_stage_name("evaluate@peg_insertion") == ("evaluate", "peg_insertion", None)
+    assert timings.split_stage_name("report") == ("report", "", None)
 
 
 def test_snapshot_and_report(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    for task, stage, s in (("peg_insertion", "demos", 80.04), ("peg_insertion", "control", 250.0), ("hanging", "demos", 9.0)):
+    for task, stage, s in (("peg_insertion", "demos", 80.04), ("peg_insertion", "control", 250.0), ("hanging", "demos", 9.0),
+                           ("hanging", "bco", 20.0)):  # a baseline matrix instance's file is named after its method
         timings.separate([], stage_file=Path(f"metrics/{task}/{stage}.json"), wall_seconds=s)
     got = timings.snapshot(path=tmp_path / "snap.json")
-    assert got == {"control@peg_insertion": 250.0, "demos@hanging": 9.0, "demos@peg_insertion": 80.0}
+    assert got == {"control@peg_insertion": 250.0, "demos@hanging": 9.0, "demos@peg_insertion": 80.0,
+                   "baseline@hanging-bco": 20.0}
     assert list(json.loads((tmp_path / "snap.json").read_text())) == sorted(got)
     text = timings.report().read_text()
     assert "Per-stage wall time" in text and re.search(r"\|\s*peg_insertion\s*\|\s*control\s*\|", text)
-    assert Path("timings/stage_times.csv").read_text().splitlines()[-1] == "all,total,339.0"
+    assert Path("timings/stage_times.csv").read_text().splitlines()[-1] == "all,total,359.0"
 
 
 def test_committed_stage_snapshot_covers_every_default_stage():
@@ -110,11 +116,18 @@ def test_committed_stage_snapshot_covers_every_default_stage():
     stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
     params = yaml.safe_load((REPO / "params.yaml").read_text())
     missing = []
+    def values(ref: str) -> list[str]:  # ${base.tasks}, ${ablate.tasks}, ${baseline.methods}
+        section, key = ref.strip("${}").split(".")
+        return params[section][key]
+
     for stage, body in stages.items():
-        if "foreach" not in body:
+        if "foreach" in body:
+            names = [f"{stage}@{t}" for t in values(body["foreach"])]
+        elif "matrix" in body:  # baseline@<task>-<method>
+            names = [f"{stage}@{t}-{m}" for t in values(body["matrix"]["task"]) for m in values(body["matrix"]["method"])]
+        else:
             continue
-        section, key = body["foreach"].strip("${}").split(".")  # ${base.tasks}, ${ablate.tasks}
-        missing += [f"{stage}@{t}" for t in params[section][key] if f"{stage}@{t}" not in snap]
+        missing += [n for n in names if n not in snap]
     assert not missing, f"nodeil/stage_seconds.json lacks {missing}: run `python -m nodeil.timings snapshot`"
 
 

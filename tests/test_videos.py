@@ -5,7 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from nodeil.videos import RenderEvery, contact_sheet, pick_episodes, stride_for, summary
+from nodeil.evaluate.video import RenderEvery
+from nodeil.videos import contact_sheet, pick_episodes, stride_for, summary
 
 
 def test_pick_episodes_takes_the_first_success_and_failure_split_0_first():

@@ -65,35 +65,31 @@ def quaternion_apply(quaternion: torch.Tensor, point: torch.Tensor) -> torch.Ten
 
 
 def _pose_ok(*poses) -> bool:
-    from mani_skill.utils.structs.pose import Pose
-
-    return (all(type(p) is Pose for p in poses) and _numpy_ok(*(p.raw_pose for p in poses))
+    # ManiSkill's Pose class, held at install(): an import per call cost a lookup in the hot path
+    pose_cls = _ORIGINAL.get("pose_cls")
+    return (all(type(p) is pose_cls for p in poses) and _numpy_ok(*(p.raw_pose for p in poses))
             and all(p.raw_pose.shape == poses[0].raw_pose.shape and p.raw_pose.dim() == 2 for p in poses))
 
 
 def pose_mul(self, other):
     """``Pose.__mul__``: q = standardize(q1 q2), p = p1 + q1 p2 q1^-1, as ManiSkill computes them."""
     if _pose_ok(self, other):
-        from mani_skill.utils.structs.pose import Pose
-
         a, b = self.raw_pose.numpy(), other.raw_pose.numpy()
         q = _raw_multiply_np(a[:, 3:], b[:, 3:])
         q = np.where(q[..., 0:1] < 0, -q, q)  # standardize_quaternion
         p = a[:, :3] + _apply_np(a[:, 3:], b[:, :3])
-        return Pose(raw_pose=torch.from_numpy(np.hstack([p, q])))
+        return type(self)(raw_pose=torch.from_numpy(np.hstack([p, q])))
     return _ORIGINAL["pose_mul"](self, other)  # type: ignore[operator]
 
 
 def pose_inv(self):
     """``Pose.inv``: the conjugate quaternion, and the position -p rotated by it."""
     if _pose_ok(self):
-        from mani_skill.utils.structs.pose import Pose
-
         raw = self.raw_pose.numpy()
         inverted = raw.copy()
         inverted[..., 4:] = -inverted[..., 4:]
         inverted[..., :3] = _apply_np(inverted[..., 3:], -raw[..., :3])
-        return Pose(raw_pose=torch.from_numpy(inverted))
+        return type(self)(raw_pose=torch.from_numpy(inverted))
     return _ORIGINAL["pose_inv"](self)  # type: ignore[operator]
 
 
@@ -109,7 +105,7 @@ def install() -> None:
     if _ORIGINAL:
         return
     _ORIGINAL.update(quaternion_raw_multiply=rc.quaternion_raw_multiply, quaternion_apply=rc.quaternion_apply,
-                     pose_mul=Pose.__mul__, pose_inv=Pose.inv)
+                     pose_mul=Pose.__mul__, pose_inv=Pose.inv, pose_cls=Pose)
     _rebind({rc.quaternion_raw_multiply: quaternion_raw_multiply, rc.quaternion_apply: quaternion_apply})
     Pose.__mul__, Pose.inv = pose_mul, pose_inv  # type: ignore[method-assign]
 

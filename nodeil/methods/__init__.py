@@ -1,158 +1,80 @@
 """Method registry: every imitation method the pipeline can fit and evaluate, one record each.
 
-A record (``Method``) holds the method's name, its label in the paper's tables, how to fit it
-(``fit(task, demos, bounds, splits, params, seed, out) -> FitResult``: one model per split in
-``splits``, its files under ``out``) and how to load one split's trained model as a ``Policy``.
-Evaluate, ablate, skill_eval, the sweep, the learning curves, the baseline stage and the report
-all go through this table, so a method is named here once.
+A method is one module of this package that defines ``METHOD`` (a ``nodeil.methods.base.Method``):
+its params section (``config``, a dataclass), how to fit it (``fit(task, demos, bounds, splits,
+params, seed, out) -> FitResult``: one model per split, its files under ``out``), how to load one
+split's trained model as a ``Policy``, its learning-curve ``Budget`` and its label in the tables.
+The registry finds the modules by that attribute, so a new method is its module plus its params
+section: the schema takes the section from the record (``method_sections``), the baseline stage
+(the task x method matrix over ``baseline.methods``), evaluate, the sweep, the learning curves and
+the report all go through this table, and contract tests are parametrized over ``method_names()``.
 
-The implementations are imported inside the record's functions: the stages that only read a
-name (most of them, and ``nodeil.registries``) never pay for torch models they do not use, and
-the implementation modules never import this registry back.
+Helper modules without ``METHOD`` (``base``, ``regress``, ``policy_env``) are imported and skipped.
+This module imports no method module by name (it finds them with ``pkgutil``), and no method
+module imports it back.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+import dataclasses
+import functools
+import importlib
+import pkgutil
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
-import numpy as np
+from nodeil.methods.base import Budget, FitResult, Method, Policy
 
-from nodeil.budgets import task_budgets
-
-
-@runtime_checkable
-class Policy(Protocol):
-    """What a trained model is to a rollout (``nodeil.evaluate.rollout``)."""
-
-    def act(self, x: np.ndarray, skill: int) -> np.ndarray:
-        """u (8,): the raw TCP-pose action (normalised position, wxyz quaternion, gripper) for state x in
-        skill; the quaternion need not be unit (``Task.env_action`` normalises it)."""
-        ...
-
-    def plan(self, x: np.ndarray, skill: int) -> np.ndarray:
-        """(N, 8): the actions the policy plans from x (N = 1 for single-step policies); plan[0] is act's."""
-        ...
-
-    def state_std(self, skill: int) -> np.ndarray:
-        """The per-dimension state scale the noise ablation perturbs in (the model's own standardisation)."""
-        ...
+__all__ = ["Budget", "FitResult", "Method", "Policy", "artifact_map", "budget", "budget_methods", "fit_method",
+           "get_method", "labels", "load_policy", "method_names", "method_sections", "scaled_params", "task_budgets"]
 
 
-@dataclass(frozen=True)
-class FitResult:
-    artifacts: dict[str, Path]  #: what ``Method.load`` takes (file or directory paths by key)
-    metrics: dict[str, float]   #: the fit's metrics, its training objective among them
-    history: Any                #: the last fit's loss curves (nodeil.train.loop.History)
-
-
-@dataclass(frozen=True)
-class Method:
-    name: str
-    label: str                  #: as the paper's tables name it
-    fit: Callable[..., FitResult]
-    load: Callable[[dict[str, Path], Any, int], Policy]
-    history_title: str = ""     #: what the loss plot's train / val curves are, when not plain losses
-
-
-def _dir(artifacts: dict[str, Path], method: str) -> Path:
-    if method not in artifacts:
-        raise KeyError(f"no artifact directory for method {method!r} (got {sorted(artifacts)}); the evaluate stage "
-                       f"passes artifacts/<task>/<method>/ for every method in evaluate.methods")
-    return Path(artifacts[method])
-
-
-# ---- NODE-IL: artifacts are its two checkpoint files ("control", "dynamics") ------------------
-def _fit_node_il(task: Any, demos: list, bounds: list, splits: list[dict], p: Any, seed: int, out: Path) -> FitResult:
-    from nodeil.methods.node_il import fit_control, fit_dynamics
-
-    dyn, ctrl = out / "dynamic_node.pt", out / "control_node.pt"
-    _, dmetrics = fit_dynamics(task, demos, bounds, splits, p.dynamics, p.control.action_frame == "relative", seed, dyn)
-    hist, cmetrics = fit_control(task, demos, bounds, splits, p.control, dyn, seed, ctrl)
-    return FitResult({"control": ctrl, "dynamics": dyn}, {**{f"dynamics_{k}": v for k, v in dmetrics.items()}, **cmetrics},
-                     hist)
-
-
-def _load_node_il(artifacts: dict[str, Path], task: Any, split: int) -> Policy:
-    from nodeil.methods.node_il import NodeILPolicy
-
-    return NodeILPolicy(task, artifacts["control"], split)
-
-
-# ---- the baselines: artifacts are their directories artifacts/<task>/<method>/ ---------------
-def _fit_bc(task: Any, demos: list, bounds: list, splits: list[dict], p: Any, seed: int, out: Path) -> FitResult:
-    from nodeil.methods.bc import CHECKPOINT, fit_bc
-
-    hist, metrics = fit_bc(task, demos, bounds, splits, p.bc, seed, out / CHECKPOINT)
-    return FitResult({"bc": out}, metrics, hist)
-
-
-def _load_bc(artifacts: dict[str, Path], task: Any, split: int) -> Policy:
-    from nodeil.methods.bc import CHECKPOINT, MLPPolicy
-
-    return MLPPolicy(task, _dir(artifacts, "bc") / CHECKPOINT, split)
-
-
-def _fit_bco(task: Any, demos: list, bounds: list, splits: list[dict], p: Any, seed: int, out: Path) -> FitResult:
-    from nodeil.methods.bco import CHECKPOINT, fit_bco
-
-    hist, metrics = fit_bco(task, demos, bounds, splits, p.bco, seed, out / CHECKPOINT, p.segment.gripper_settle_tol,
-                            p.segment.distance_threshold)
-    return FitResult({"bco": out}, metrics, hist)
-
-
-def _load_bco(artifacts: dict[str, Path], task: Any, split: int) -> Policy:
-    from nodeil.methods.bco import CHECKPOINT, load_bco_policy
-
-    return load_bco_policy(task, _dir(artifacts, "bco") / CHECKPOINT, split)
-
-
-def _fit_gail(task: Any, demos: list, bounds: list, splits: list[dict], p: Any, seed: int, out: Path) -> FitResult:
-    from nodeil.methods.gail import CHECKPOINT, fit_gail
-
-    hist, metrics = fit_gail(task, demos, bounds, splits, p.gail, seed, out / CHECKPOINT, p.segment.gripper_settle_tol,
-                             p.segment.distance_threshold)
-    return FitResult({"gail": out}, metrics, hist)
-
-
-def _load_gail(artifacts: dict[str, Path], task: Any, split: int) -> Policy:
-    from nodeil.methods.gail import CHECKPOINT, GAILPolicy
-
-    return GAILPolicy(task, _dir(artifacts, "gail") / CHECKPOINT, split)
-
-
-def _fit_gp_il(task: Any, demos: list, bounds: list, splits: list[dict], p: Any, seed: int, out: Path) -> FitResult:
-    from nodeil.methods.gp_il import fit_gp_il
-
-    _, hist, metrics = fit_gp_il(task, demos, bounds, splits, p.gp_il, p.control, seed, out)
-    return FitResult({"gp_il": out}, metrics, hist)
-
-
-def _load_gp_il(artifacts: dict[str, Path], task: Any, split: int) -> Policy:
-    from nodeil.methods.gp_il import load_gp_il_policy
-
-    return load_gp_il_policy(task, _dir(artifacts, "gp_il"), split)
-
-
-METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("node_il", "NODE-IL", _fit_node_il, _load_node_il),
-    Method("bc", "BC", _fit_bc, _load_bc),
-    Method("gail", "GAIL", _fit_gail, _load_gail, "train: discriminator loss, val: action MSE"),
-    Method("bco", "BCO", _fit_bco, _load_bco),
-    Method("gp_il", "GP-IL", _fit_gp_il, _load_gp_il),
-)}
+@functools.cache
+def _registry() -> dict[str, Method]:
+    found: dict[str, Method] = {}
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        record = getattr(module, "METHOD", None)
+        if record is None:
+            continue
+        if not isinstance(record, Method):
+            raise TypeError(f"{module.__name__}.METHOD is a {type(record).__name__}, not a nodeil.methods.base.Method")
+        if record.name in found:
+            raise ValueError(f"method {record.name!r} is registered twice ({module.__name__} and another module)")
+        found[record.name] = record
+    return found
 
 
 def method_names() -> list[str]:
-    return sorted(METHODS)
+    return sorted(_registry())
 
 
 def get_method(name: str) -> Method:
-    if name not in METHODS:
+    methods = _registry()
+    if name not in methods:
         raise KeyError(f"unknown method {name!r}; allowed: {', '.join(method_names())}")
-    return METHODS[name]
+    return methods[name]
+
+
+def method_sections() -> dict[str, type]:
+    """{section name: dataclass} of every method that has its own params section (the schema's method part)."""
+    return {name: m.config for name, m in sorted(_registry().items()) if m.config is not None}
+
+
+def labels() -> dict[str, str]:
+    """{name: label} in the tables' column order (the paper's: BC, GAIL, BCO, GP-IL, NODE-IL; new methods before NODE-IL)."""
+    return {m.name: m.label for m in sorted(_registry().values(), key=lambda m: (m.column, m.name))}
+
+
+def artifact_map(task_dir: str | Path, methods: list[str]) -> dict[str, Path]:
+    """What ``load_policy`` takes for each of ``methods`` of the task whose artifacts are under
+    ``task_dir`` (artifacts/<task>/), merged into one map (the keys are distinct by construction)."""
+    out: dict[str, Path] = {}
+    for name in methods:
+        out.update(get_method(name).artifact_paths(Path(task_dir)))
+    return out
 
 
 def load_policy(method: str, artifacts: dict[str, Path], task: Any, split: int) -> Policy:
@@ -169,7 +91,57 @@ def fit_method(method: str, task: Any, demos: list, bounds: list, splits: list[d
     return m.fit(task, demos, bounds, splits, p, seed, out)
 
 
-def labels() -> dict[str, str]:
-    """{name: label} in the tables' column order (the paper's: BC, GAIL, BCO, GP-IL, NODE-IL)."""
-    order = ("bc", "gail", "bco", "gp_il", "node_il")
-    return {n: METHODS[n].label for n in sorted(METHODS, key=lambda n: order.index(n) if n in order else len(order))}
+# ---- budgets: what the learning curves and budgets.factor_per_task scale -------------------------
+def budget_methods() -> list[str]:
+    """The methods with a learning-curve budget (``Method.budget``)."""
+    return [n for n in method_names() if get_method(n).budget is not None]
+
+
+def _budget(method: str) -> Budget:
+    b = get_method(method).budget if method in _registry() else None
+    if b is None:
+        raise KeyError(f"method {method!r} has no learning-curve budget; allowed: {', '.join(budget_methods())}")
+    return b
+
+
+def _get(obj: Any, dotted: str) -> Any:
+    for part in dotted.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _replace(obj: Any, dotted: str, value: Any) -> Any:
+    head, _, rest = dotted.partition(".")
+    return dataclasses.replace(obj, **{head: _replace(getattr(obj, head), rest, value) if rest else value})
+
+
+def resolved_budget(p: Any, method: str, key: str, task_name: str) -> int:
+    """The value of one budget key as the method's fit uses it (``Budget.resolve``)."""
+    b = _budget(method)
+    return b.resolve(p, key, task_name) if b.resolve is not None else int(_get(getattr(p, method), key))
+
+
+def scaled_params(p: Any, method: str, factor: float, task_name: str) -> Any:
+    """``p`` with ``method``'s budget keys multiplied by ``factor``, as the section takes them
+    (``Budget.rounded``: e.g. GAIL's generator steps in whole adversarial rounds)."""
+    b = _budget(method)
+    section = getattr(p, method)
+    for key in b.keys:
+        section = _replace(section, key, b.rounded(key, resolved_budget(p, method, key, task_name) * factor, section))
+    return dataclasses.replace(p, **{method: section})
+
+
+def task_budgets(p: Any, task_name: str) -> Any:
+    """``p`` with the task's ``budgets.factor_per_task`` applied to each named method's budget keys
+    (as ``scaled_params``) and the table emptied, so applying it twice is applying it once: every
+    fit goes through it (``fit_method``), and the curves stage applies it first so that its
+    factor 1 is the task's budget."""
+    factors = p.budgets.factor_per_task.get(task_name, {})
+    for method, factor in sorted(factors.items()):
+        p = scaled_params(p, method, factor, task_name)
+    return dataclasses.replace(p, budgets=dataclasses.replace(p.budgets, factor_per_task={}))
+
+
+def budget(p: Any, method: str, task_name: str) -> int:
+    """The curve's x value for params ``p``: the first budget key, resolved."""
+    return resolved_budget(p, method, _budget(method).keys[0], task_name)

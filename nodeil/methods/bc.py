@@ -13,15 +13,17 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
 
-from nodeil.config import BCConfig
+from nodeil.config import OptimConfig, option
 from nodeil.data.demos import Demo, gripper_switches
 from nodeil.data.features import STD_FLOOR, action_offset
+from nodeil.methods.base import Budget, FitResult, Method, method_dir
 from nodeil.methods.regress import (
     EnsembleRegressor,
     MemberData,
@@ -33,6 +35,18 @@ from nodeil.methods.regress import (
 )
 from nodeil.tasks.base import ACTION_DIM, Task
 from nodeil.train.loop import History
+
+
+@dataclass(frozen=True)
+class BCConfig:
+    hidden: int = option(256, "hidden width of the MLP (ManiSkill's BC baseline: 256)", lo=1)
+    layers: int = option(3, "hidden layers (ManiSkill's BC baseline: 3)", lo=1)
+    action_frame: Literal["relative", "absolute"] = option("relative", "relative: TCP position targets as offsets from the current TCP (NODE-IL's frame); absolute: raw u")
+    hidden_state_parts: list[str] = option([], "state parts the policy does not see (dropped from its input)")
+    input_noise: float = option(0.0, "std of Gaussian noise on the standardised training inputs (targets unchanged); 0 = plain BC", lo=0)
+    switch_oversample: int = option(1, "repeat each gripper-switch step this many times in the training set (1 = plain BC)", lo=1)
+    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training (one MLP per split, all splits batched)"})
+
 
 CHECKPOINT = "bc.pt"
 GRIPPER = [ACTION_DIM - 1]
@@ -163,3 +177,17 @@ class MLPPolicy:
     def state_std(self, skill: int) -> np.ndarray:
         """(D,) the split's train-state std (one for all skills: one network serves them all)."""
         return self._std.copy()
+
+
+# ---- the registry record (nodeil.methods): artifacts are the directory artifacts/<task>/methods/bc/ ----
+def _fit(task: Task, demos: list[Demo], bounds, splits, p: Any, seed: int, out: Path) -> FitResult:
+    hist, metrics = fit_bc(task, demos, bounds, splits, p.bc, seed, out / CHECKPOINT)
+    return FitResult({"bc": out}, metrics, hist)
+
+
+def _load(artifacts: dict[str, Path], task: Task, split: int) -> MLPPolicy:
+    return MLPPolicy(task, method_dir(artifacts, "bc") / CHECKPOINT, split)
+
+
+METHOD = Method("bc", "BC", _fit, _load, config=BCConfig, column=10,
+                budget=Budget(("optim.iterations",), "training iterations", "val_loss_best"))

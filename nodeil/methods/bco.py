@@ -17,18 +17,38 @@ per split (ensemble members), as for BC.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from nodeil.config import BCOConfig
+from nodeil.config import OptimConfig, option
 from nodeil.data.demos import Demo
 from nodeil.data.features import STD_FLOOR, action_offset
-from nodeil.methods.bc import GRIPPER, MLPPolicy, kept_dims, member_data, policy_payload
+from nodeil.methods.base import Budget, FitResult, Method, method_dir
+from nodeil.methods.bc import GRIPPER, BCConfig, MLPPolicy, kept_dims, member_data, policy_payload
 from nodeil.methods.policy_env import ActionFrame, PolicyEnv
 from nodeil.methods.regress import EnsembleRegressor, MemberData, fit_regressor, save_checkpoint
 from nodeil.tasks.base import Task
 from nodeil.train.loop import History
+
+
+@dataclass(frozen=True)
+class BCOConfig:
+    explore_steps: int = option(2000, "pre-demonstration exploration: simulator steps of random TCP-pose actions (shared by all splits; fresh seeds)", lo=1)
+    explore_episode_steps: int = option(50, "exploration episode length before the next reset", lo=1)
+    explore_pos_noise: float = option(0.03, "exploration: TCP target offset from the current TCP, uniform per axis in +-this (m)", lo=0)
+    explore_rot_noise: float = option(0.1, "exploration: TCP target rotation, uniform per axis in +-this (rad)", lo=0)
+    explore_gripper_flip: float = option(0.05, "exploration: per-step probability that the gripper command flips", lo=0, hi=1)
+    alpha: int = option(1, "BCO(alpha): post-demonstration iterations (policy explores, inverse model refit, demos relabelled, BC refit)", lo=0)
+    alpha_steps: int = option(300, "simulator steps per split per post-demonstration iteration (train demo seeds)", lo=1)
+    alpha_pos_noise: float = option(0.01, "post-demonstration exploration: Gaussian noise std on the policy's TCP target (m)", lo=0)
+    inverse_hidden: int = option(256, "hidden width of the inverse dynamics MLP", lo=1)
+    inverse_layers: int = option(3, "hidden layers of the inverse dynamics MLP", lo=1)
+    inverse_optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "inverse-model training"})
+    policy: BCConfig = field(default_factory=BCConfig, metadata={"help": "the BC step on the inferred actions"})
+
 
 CHECKPOINT = "bco.pt"
 #: fresh exploration seeds start here: far above the demos' seed_base + attempt range
@@ -236,3 +256,18 @@ def _label_errors(task: Task, demos: list[Demo], splits, labels: list[list[np.nd
 def load_bco_policy(task: Task, path: Path, split: int) -> MLPPolicy:
     return MLPPolicy(task, path, split, kind="bco_policy")
 
+
+
+# ---- the registry record (nodeil.methods): artifacts are the directory artifacts/<task>/methods/bco/ ----
+def _fit(task: Task, demos: list[Demo], bounds, splits, p: Any, seed: int, out: Path) -> FitResult:
+    hist, metrics = fit_bco(task, demos, bounds, splits, p.bco, seed, out / CHECKPOINT, p.segment.gripper_settle_tol,
+                            p.segment.distance_threshold)
+    return FitResult({"bco": out}, metrics, hist)
+
+
+def _load(artifacts: dict[str, Path], task: Task, split: int) -> MLPPolicy:
+    return load_bco_policy(task, method_dir(artifacts, "bco") / CHECKPOINT, split)
+
+
+METHOD = Method("bco", "BCO", _fit, _load, config=BCOConfig, column=30,
+                budget=Budget(("explore_steps", "alpha_steps"), "exploration environment steps", "val_loss_best"))

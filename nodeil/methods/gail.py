@@ -19,20 +19,41 @@ from __future__ import annotations
 import dataclasses
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
 
-from nodeil.config import GAILConfig
+from nodeil.config import option
 from nodeil.data.demos import Demo
 from nodeil.data.features import STD_FLOOR
+from nodeil.methods.base import Budget, FitResult, Method, method_dir
 from nodeil.methods.bc import step_skills
 from nodeil.methods.policy_env import ActionFrame, PolicyEnv, skill_onehot
 from nodeil.methods.regress import load_checkpoint, save_checkpoint
 from nodeil.tasks.base import Task
 from nodeil.train.loop import History, notify
+
+
+@dataclass(frozen=True)
+class GAILConfig:
+    algo: Literal["ppo", "sac"] = option("ppo", "generator optimiser (imitation's main path: PPO; the paper: SAC)")
+    total_timesteps: int = option(2048, "generator environment steps per split", lo=1)
+    gen_train_timesteps: int = option(256, "generator steps per adversarial round (PPO: its rollout length n_steps)", lo=1)
+    batch_size: int = option(64, "generator minibatch size", lo=1)
+    learning_rate: float = option(3e-4, "generator learning rate", lo=0, lo_open=True)
+    demo_batch_size: int = option(256, "expert transitions per discriminator update", lo=1)
+    n_disc_updates_per_round: int = option(4, "discriminator updates per round", lo=1)
+    max_episode_steps: int = option(100, "online episode length (fixed horizon: no early termination)", lo=1)
+    action_frame: Literal["relative", "absolute"] = option("relative", "relative: a moves the TCP target from the current TCP; absolute: a = u")
+    pos_scale: float = option(0.07, "relative frame: metres of TCP offset per unit action (demos' largest step: ~7 cm)", lo=0, lo_open=True)
+    rot_scale: float = option(0.07, "relative frame: quaternion change per unit action", lo=0, lo_open=True)
+    hidden: int = option(256, "hidden width of the policy / value / discriminator MLPs", lo=1)
+    layers: int = option(2, "hidden layers of those MLPs", lo=1)
+    workers: int = option(1, "processes fitting the splits side by side (one torch thread each; the generators do not depend on it)", lo=1)
+
 
 CHECKPOINT = "gail.pt"
 
@@ -221,3 +242,25 @@ class GAILPolicy:
 
     def state_std(self, skill: int) -> np.ndarray:
         return self.std.copy()
+
+
+# ---- the registry record (nodeil.methods): artifacts are the directory artifacts/<task>/methods/gail/ ----
+def _fit(task: Task, demos: list[Demo], bounds, splits, p: Any, seed: int, out: Path) -> FitResult:
+    hist, metrics = fit_gail(task, demos, bounds, splits, p.gail, seed, out / CHECKPOINT, p.segment.gripper_settle_tol,
+                             p.segment.distance_threshold)
+    return FitResult({"gail": out}, metrics, hist)
+
+
+def _load(artifacts: dict[str, Path], task: Task, split: int) -> GAILPolicy:
+    return GAILPolicy(task, method_dir(artifacts, "gail") / CHECKPOINT, split)
+
+
+def _whole_rounds(key: str, value: float, section: GAILConfig) -> int:
+    """Generator steps in whole adversarial rounds of ``gen_train_timesteps`` (at least one)."""
+    rounds = section.gen_train_timesteps
+    return max(1, int(round(value / rounds))) * rounds
+
+
+METHOD = Method("gail", "GAIL", _fit, _load, config=GAILConfig, column=20,
+                history_title="train: discriminator loss, val: action MSE",
+                budget=Budget(("total_timesteps",), "generator environment steps", "final_disc_loss", _whole_rounds))

@@ -15,16 +15,18 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from nodeil.config import DynamicsConfig, GPILConfig, OptimConfig, SolverConfig
+from nodeil.config import DynamicsConfig, OptimConfig, SolverConfig, option
 from nodeil.data.demos import Demo
 from nodeil.data.features import EnsembleFeatures, MemberStats
 from nodeil.data.windows import member_windows, stack_members
+from nodeil.methods.base import Budget, FitResult, Method, method_dir
 from nodeil.methods.node_il import (
     CheckpointError,
     NodeILPolicy,
@@ -39,6 +41,22 @@ from nodeil.methods.node_il import (
 from nodeil.models.gp import GPDynamics, GPFitOptions, fit_gp_dynamics
 from nodeil.tasks.base import ACTION_DIM, Task
 from nodeil.train.loop import History
+
+
+@dataclass(frozen=True)
+class GPILConfig:
+    """GP-IL: NODE-IL's Control-NODE trained through a Gaussian-process dynamics model (the paper
+    states no GP details: kernel, subsample and budgets here are ours)."""
+
+    n_points: int = option(200, "transitions per (split, skill) GP, subsampled from its train demos (exact GP: O(n^3) time, O(n^2) memory per output)", lo=2)
+    iterations: int = option(60, "Adam steps on the exact marginal likelihood (kernel hyperparameters)", lo=0)
+    lr: float = option(0.1, "Adam learning rate of the hyperparameter fit", lo=0, lo_open=True)
+    noise_floor: float = option(1e-4, "lower bound of the GP noise variance (standardised targets): keeps the kernel matrix well conditioned", lo=0, lo_open=True)
+    control_iterations: int = option(300, "Control-NODE iterations through the GP; 0 = control.optim.iterations (the rest of the Control-NODE config is control.*)", lo=0)
+    table4_horizon: int = option(8, "Table IV: open-loop steps of each held-out window the dynamics models roll out", lo=1)
+    table4_windows: int = option(256, "Table IV: held-out windows per (split, skill), seeded subsample (0 = all)", lo=0)
+    timing_iterations: int = option(10, "Table IV: Dynamic-NODE training iterations timed beside the GP fit (its training time = per-iteration time x its iterations)", lo=1)
+
 
 GP_FILE = "gp_dynamics.pt"
 CONTROL_FILE = "control_node.pt"
@@ -246,3 +264,31 @@ def table4(task: Task, demos: list[Demo], bounds, splits, dynamics_path: Path, g
     out["gp.step_ms"] = _step_latency_ms(gp.select([0]), x1, u1)
     out["members"] = len(members)
     return out
+
+
+# ---- the registry record (nodeil.methods): artifacts are the directory artifacts/<task>/methods/gp_il/;
+# fitted by its own stage (stages/gp_il.py), which reads control.* and writes Table IV beside it
+def _fit(task: Task, demos: list[Demo], bounds, splits, p: Any, seed: int, out: Path) -> FitResult:
+    _, hist, metrics = fit_gp_il(task, demos, bounds, splits, p.gp_il, p.control, seed, out)
+    return FitResult({"gp_il": out}, metrics, hist)
+
+
+def _load(artifacts: dict[str, Path], task: Task, split: int) -> Any:
+    return load_gp_il_policy(task, method_dir(artifacts, "gp_il"), split)
+
+
+def _rounded(key: str, value: float, section: GPILConfig) -> int:
+    return max(2 if key == "n_points" else 1, int(round(value)))  # a GP needs two points
+
+
+def _resolve(p: Any, key: str, task_name: str) -> int:
+    """control_iterations 0 means the Control-NODE's own iterations for the task."""
+    value = int(getattr(p.gp_il, key))
+    if key == "control_iterations" and value == 0:
+        value = p.control.for_task(task_name).optim.iterations
+    return value
+
+
+METHOD = Method("gp_il", "GP-IL", _fit, _load, config=GPILConfig, stage="gp_il", column=40,
+                budget=Budget(("control_iterations", "n_points"), "Control-NODE iterations (GP points scaled alike)",
+                              "control_val_loss_best", _rounded, _resolve))

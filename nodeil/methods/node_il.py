@@ -21,6 +21,7 @@ from nodeil.data.demos import Demo
 from nodeil.data.features import EnsembleFeatures, MemberStats
 from nodeil.data.windows import Windows, member_windows, stack_members
 from nodeil.io import atomic_path, load_torch
+from nodeil.methods.base import FitResult, Method
 from nodeil.models.nodes import ControlNODE, DynamicNODE
 from nodeil.tasks.base import ACTION_DIM, Task
 from nodeil.train.loop import History, fit
@@ -360,3 +361,21 @@ class NodeILPolicy:
 
     def state_std(self, skill: int) -> np.ndarray:
         return self.feat.std_x[self.index[skill], 0].double().numpy()
+
+
+# ---- the registry record (nodeil.methods): NODE-IL reads the pipeline's dynamics.* and control.*
+# sections, is fitted by the dynamics and control stages, and its policy is the Control-NODE file
+def _fit(task: Task, demos: list[Demo], bounds, splits, p: Any, seed: int, out: Path) -> FitResult:
+    dyn, ctrl = out / "dynamic_node.pt", out / "control_node.pt"
+    _, dmetrics = fit_dynamics(task, demos, bounds, splits, p.dynamics, p.control.action_frame == "relative", seed, dyn)
+    hist, cmetrics = fit_control(task, demos, bounds, splits, p.control, dyn, seed, ctrl)
+    return FitResult({"control": ctrl, "dynamics": dyn}, {**{f"dynamics_{k}": v for k, v in dmetrics.items()}, **cmetrics},
+                     hist)
+
+
+def _load(artifacts: dict[str, Path], task: Task, split: int) -> NodeILPolicy:
+    return NodeILPolicy(task, artifacts["control"], split)
+
+
+METHOD = Method("node_il", "NODE-IL", _fit, _load, stage="control", column=90,
+                artifacts=lambda task_dir: {"control": task_dir / "control" / "control_node.pt"})

@@ -36,7 +36,7 @@ ACTION_DIM = 8
 class StatePart:
     name: str
     dim: int
-    kind: str  # "pos", "quat", "scalar"
+    kind: str  # "pose" (position + wxyz quaternion), "pos", "twist" (linear + angular velocity), "scalar"
 
 
 class Task(ABC):
