@@ -29,7 +29,7 @@ class ParamsError(ValueError):
 
 
 def option(default: Any, help: str, *, lo: float | None = None, hi: float | None = None,
-       lo_open: bool = False, hi_open: bool = False) -> Any:
+           lo_open: bool = False, hi_open: bool = False) -> Any:
     meta = {"help": help, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: default.copy(), metadata=meta)

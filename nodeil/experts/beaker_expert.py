@@ -15,6 +15,7 @@ import numpy as np
 import sapien
 
 from nodeil.tasks.base import Task
+from nodeil.tasks.geometry import slerp
 
 CARRY_STEPS = 40  # 2 s at 20 Hz
 POUR_STEPS = 35
@@ -37,17 +38,6 @@ def min_jerk(s: float) -> float:
     return s**3 * (10 - 15 * s + 6 * s**2)
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
-    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
-    if np.dot(q0, q1) < 0:
-        q1 = -q1
-    d = np.clip(np.dot(q0, q1), -1.0, 1.0)
-    ang = np.arccos(d)
-    if ang < 1e-6:
-        return q0
-    return (np.sin((1 - s) * ang) * q0 + np.sin(s * ang) * q1) / np.sin(ang)
-
-
 def _step(task: Task, env: Any, pose: sapien.Pose) -> None:
     u = np.concatenate([task.normalize_pos(np.asarray(pose.p)), np.asarray(pose.q), [GRIPPER_CLOSED]])
     env.step(task.env_action(env, u))
@@ -65,7 +55,7 @@ def pour_into_beaker(task: Task, env: Any, seed: int) -> bool:
     for t in range(1, CARRY_STEPS + 1):
         s = min_jerk(t / CARRY_STEPS)
         _step(task, env, sapien.Pose(p=(1 - s) * np.asarray(start.p) + s * np.asarray(pre.p),
-                                     q=_slerp(start.q, pre.q, s)))
+                                     q=slerp(start.q, pre.q, s)))
     for t in range(1, POUR_STEPS + 1):
         _step(task, env, tilt_about_lip(pre, lip, np.radians(POUR_ANGLE_DEG) * min_jerk(t / POUR_STEPS)))
     end = tilt_about_lip(pre, lip, np.radians(POUR_ANGLE_DEG))

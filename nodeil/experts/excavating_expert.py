@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from nodeil.tasks.excavating import DIG_PITCH_DEG, LIFT_PITCH_DEG, SCOOP_DEPTH, quat_to_matrix, scoop_quat
+from nodeil.tasks.geometry import slerp_unit
 
 #: max TCP displacement per control step (m) in each segment: fast in free space, slow in the bed
 STEP_APPROACH, STEP_DIG, STEP_DRAG, STEP_SCOOP, STEP_LIFT = 0.012, 0.005, 0.005, 0.004, 0.008
@@ -34,18 +35,6 @@ SCOOP_UP = np.array([0.01, 0.0, 0.02])
 SETTLE_PREDIG, SETTLE_DIG, HOLD_END = 2, 3, 4
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
-    if np.dot(q0, q1) < 0:
-        q1 = -q1
-    d = float(np.clip(np.dot(q0, q1), -1.0, 1.0))
-    if d > 0.9995:
-        q = q0 + s * (q1 - q0)
-    else:
-        th = np.arccos(d)
-        q = (np.sin((1 - s) * th) * q0 + np.sin(s * th) * q1) / np.sin(th)
-    return q / np.linalg.norm(q)
-
-
 def _segment(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, max_step: float,
              min_steps: int = 3, pivot: np.ndarray | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Min-jerk interpolation of the TCP from (p0, q0) to (p1, q1); the peak step is <= max_step.
@@ -63,7 +52,7 @@ def _segment(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, max
     for i in range(1, n + 1):
         s = i / n
         s = 10 * s**3 - 15 * s**4 + 6 * s**5
-        out.append((p0 + s * (p1 - p0), _slerp(q0, q1, s)))
+        out.append((p0 + s * (p1 - p0), slerp_unit(q0, q1, s)))
     return out
 
 

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from nodeil.tasks.base import Task
+from nodeil.tasks.geometry import slerp_unit
 from nodeil.tasks.hanging import release_tcp_quat
 
 # mean TCP speeds in m per control step (20 Hz); a min-jerk profile peaks at 1.9x its mean
@@ -26,18 +27,6 @@ MAX_SETTLE_STEPS = 40
 EXTRA_STEPS = 2  # steps recorded after the first success, so an open-loop replay has a margin
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
-    if q0 @ q1 < 0:
-        q1 = -q1
-    d = float(np.clip(q0 @ q1, -1.0, 1.0))
-    if d > 0.9995:
-        q = q0 + s * (q1 - q0)
-    else:
-        th = np.arccos(d)
-        q = (np.sin((1 - s) * th) * q0 + np.sin(s * th) * q1) / np.sin(th)
-    return q / np.linalg.norm(q)
-
-
 def _min_jerk(n: int) -> np.ndarray:
     s = np.arange(1, n + 1) / n
     return 10 * s**3 - 15 * s**4 + 6 * s**5
@@ -46,7 +35,7 @@ def _min_jerk(n: int) -> np.ndarray:
 def _segment(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray, speed: float,
              min_steps: int = 4) -> list[tuple[np.ndarray, np.ndarray]]:
     n = max(min_steps, int(np.ceil(np.linalg.norm(p1 - p0) / speed)))
-    return [(p0 + s * (p1 - p0), _slerp(q0, q1, s)) for s in _min_jerk(n)]
+    return [(p0 + s * (p1 - p0), slerp_unit(q0, q1, s)) for s in _min_jerk(n)]
 
 
 def solve_hanging(task: Task, env: Any, seed: int) -> bool:

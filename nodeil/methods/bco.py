@@ -31,6 +31,7 @@ from nodeil.methods.bc import GRIPPER, BCConfig, MLPPolicy, kept_dims, member_da
 from nodeil.methods.policy_env import ActionFrame, PolicyEnv
 from nodeil.methods.regress import EnsembleRegressor, MemberData, fit_regressor, save_checkpoint
 from nodeil.tasks.base import Task
+from nodeil.tasks.geometry import quat_mul
 from nodeil.train.loop import History
 
 
@@ -63,13 +64,6 @@ def fresh_seeds(n: int, seed: int, exclude: set[int]) -> list[int]:
     return seeds
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
 def _small_rotation(rv: np.ndarray) -> np.ndarray:
     angle = float(np.linalg.norm(rv))
     if angle < 1e-12:
@@ -82,7 +76,7 @@ def random_action(task: Task, x: np.ndarray, psi: float, cfg: BCOConfig, rng: np
     and flips with probability ``explore_gripper_flip`` (so both finger states get explored)."""
     tcp = x[task.part_slice("tcp_pose")]
     p = tcp[:3] + rng.uniform(-cfg.explore_pos_noise, cfg.explore_pos_noise, 3)
-    q = _quat_mul(tcp[3:7], _small_rotation(rng.uniform(-cfg.explore_rot_noise, cfg.explore_rot_noise, 3)))
+    q = quat_mul(tcp[3:7], _small_rotation(rng.uniform(-cfg.explore_rot_noise, cfg.explore_rot_noise, 3)))
     q = task._aligned("tcp_pose", q / np.linalg.norm(q))  # the demos' quaternion sign convention
     if rng.random() < cfg.explore_gripper_flip:
         psi = -psi

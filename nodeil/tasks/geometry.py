@@ -62,6 +62,21 @@ def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
     return (np.sin((1 - s) * ang) * q0 + np.sin(s * ang) * q1) / np.sin(ang)
 
 
+def slerp_unit(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+    """``slerp`` renormalised to a unit quaternion, and a linear blend where the arc is under ~1.8 deg
+    (cos > 0.9995), where slerp's 1 / sin(angle) loses precision: the scripted planners' interpolation."""
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    if np.dot(q0, q1) < 0:
+        q1 = -q1
+    d = float(np.clip(np.dot(q0, q1), -1.0, 1.0))
+    if d > 0.9995:
+        q = q0 + s * (q1 - q0)
+    else:
+        th = np.arccos(d)
+        q = (np.sin((1 - s) * th) * q0 + np.sin(s * th) * q1) / np.sin(th)
+    return q / np.linalg.norm(q)
+
+
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b of wxyz quaternions (..., 4)."""
     aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
