@@ -17,6 +17,13 @@ from nodeil.methods import budget_methods, get_method, method_names, method_sect
 from nodeil.tasks import task_names
 
 
+def baseline_stage_methods() -> list[str]:
+    """The methods the baseline stage fits: every record whose ``stage`` is ``baseline`` (NODE-IL and
+    GP-IL have stages of their own). Read by the baseline stage's ``--method`` choices, the checks of
+    ``baseline.methods`` and ``evaluate.methods`` below and ``nodeil.timings.stage_name``."""
+    return [m for m in method_names() if get_method(m).stage == "baseline"]
+
+
 def check_names(p: Params) -> Params:
     """Raise ParamsError naming the key and the allowed names for any unknown task or method; ``p`` back."""
     with_budget = budget_methods()
@@ -35,13 +42,13 @@ def check_names(p: Params) -> Params:
         for i, m in enumerate(methods):
             if m not in method_names():
                 raise ParamsError(f"{key}[{i}]: unknown method {m!r}; allowed: {', '.join(method_names())}")
-    fitted_here = [m for m in method_names() if get_method(m).stage == "baseline"]
+    fitted_here = baseline_stage_methods()
     for i, m in enumerate(p.baseline.methods):
         if m not in fitted_here:
             raise ParamsError(f"baseline.methods[{i}]: {m!r} is not a method the baseline stage fits; allowed: "
                               f"{', '.join(fitted_here)} (NODE-IL and GP-IL have stages of their own)")
     for i, m in enumerate(p.evaluate.methods):  # its model must come from a stage that runs
-        if get_method(m).stage == "baseline" and m not in p.baseline.methods:
+        if m in fitted_here and m not in p.baseline.methods:
             raise ParamsError(f"evaluate.methods[{i}]: {m!r} is not fitted: add it to baseline.methods (now "
                               f"{', '.join(p.baseline.methods) or 'empty'})")
     for i, m in enumerate(p.videos.methods):  # the videos stage films episodes the evaluate stage ran

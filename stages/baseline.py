@@ -10,7 +10,8 @@ training history to MLflow like the NODE-IL stages do. Nothing here names a meth
 import argparse
 
 from nodeil.io import write_json
-from nodeil.methods import get_method, method_names
+from nodeil.methods import get_method
+from nodeil.registries import baseline_stage_methods
 from nodeil.stage import begin, log_history, plot_history, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
@@ -18,8 +19,7 @@ from nodeil.tracking import start_run
 
 def main() -> None:
     ap = argparse.ArgumentParser(add_help=False)
-    # every method whose record is fitted here (NODE-IL and GP-IL have stages of their own)
-    ap.add_argument("--method", required=True, choices=[m for m in method_names() if get_method(m).stage == "baseline"])
+    ap.add_argument("--method", required=True, choices=baseline_stage_methods())
     args, rest = ap.parse_known_args()
     ctx = begin("baseline", rest, method=args.method)
     import torch

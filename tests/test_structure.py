@@ -115,7 +115,7 @@ def test_no_import_circles():
     """No nodeil module imports (at any depth, lazily or not) a module that imports it back."""
     graph = _nodeil_imports()
     assert {"nodeil.config", "nodeil.methods", "nodeil.tasks", "nodeil.tasks.base"} <= set(graph)
-    assert "nodeil.methods" in graph["nodeil.timings"]  # the walk sees function-level imports
+    assert "nodeil.registries" in graph["nodeil.timings"]  # the walk sees function-level imports
     # the registry imports its method modules with importlib (invisible to this walk), so none of
     # them may import the registry: that would be a circle the walk cannot see
     back = sorted(m for m in graph if m.startswith("nodeil.methods.") and "nodeil.methods" in graph[m])
