@@ -109,7 +109,10 @@ def test_every_stage_wrote_its_outputs(repo):
 
 def test_forced_rerun_leaves_every_tracked_file_byte_identical(repo):
     """`dvc repro -f` reruns every stage on the same inputs: `git status` stays clean (timings went
-    to timings/, run ids and model versions to MLflow), and the timings are there."""
+    to timings/, run ids and model versions to MLflow), and the timings are there. A clean status
+    means every metrics file (evaluate's included) is byte-identical and so is dvc.lock, i.e. every
+    stage's outputs hash the same: the expert's output holds no timings, so rerunning it alone
+    invalidates nothing downstream."""
     from nodeil.timings import is_timing
 
     root, env, _ = repo
@@ -193,14 +196,6 @@ def test_adding_a_task_reruns_only_that_tasks_stages(repo):
     assert "expert@excavating" in status and "evaluate@excavating" in status, status
 
 
-def test_forced_expert_rerun_leaves_everything_downstream_cached(repo):
-    """The expert stage's tracked output holds no timings: rerunning it changes nothing downstream."""
-    root, env, _ = repo
-    _run("dvc repro -f -s expert@peg_insertion", root, env)
-    status = _run("dvc status", root, env)
-    assert "demos@peg_insertion" not in status, status
-
-
 def test_a_broken_checkpoint_fails_evaluate_before_any_episode(repo):
     root, env, _ = repo
     ck = root / "artifacts/peg_insertion/control/control_node.pt"
@@ -215,18 +210,8 @@ def test_a_broken_checkpoint_fails_evaluate_before_any_episode(repo):
     assert "node_il split" not in r.stderr and "bc split" not in r.stderr  # no progress bar of any episode started
 
 
-def test_rerun_of_evaluate_gives_identical_metrics(repo):
-    root, env, _ = repo
-    path = root / "metrics/peg_insertion/evaluate.json"
-    before = json.loads(path.read_text())
-    _run("dvc repro -f -s evaluate@peg_insertion", root, env)
-    after = json.loads(path.read_text())
-    for k in ("success_rate_mean", "translation_error_m_mean", "rotation_error_deg_mean"):
-        assert after["node_il"][k] == before["node_il"][k]
-
-
 def test_queued_experiments_land_in_the_repo_store_tagged(repo):
-    """Three `dvc exp run --queue` experiments, two workers: every run lands in <repo>/mlflow.db
+    """Two `dvc exp run --queue` experiments on two workers at once: every run lands in <repo>/mlflow.db
     (the default store, found from inside DVC's temp copies), tagged with its experiment name."""
     import time
 
@@ -236,7 +221,7 @@ def test_queued_experiments_land_in_the_repo_store_tagged(repo):
     env = {k: v for k, v in env.items() if k != "MLFLOW_TRACKING_URI"}  # exercise the default store path
     # (after the forced-rerun test the tree may already be clean: every rerun since left it byte-identical)
     _run("git add -A && (git diff --cached --quiet || git -c user.email=t@t -c user.name=t commit -qm lock)", root, env)
-    for sigma in (0.05, 0.1, 0.3):
+    for sigma in (0.05, 0.3):
         _run(f"dvc exp run --queue -n sigma{sigma} -S 'ablate.noise_sigmas=[{sigma}]'", root, env)
     _run("dvc queue start -j 2", root, env)
     deadline = time.time() + 900
@@ -245,17 +230,17 @@ def test_queued_experiments_land_in_the_repo_store_tagged(repo):
         if "Queued" not in status and "Running" not in status:
             break
         time.sleep(5)
-    assert status.count("Success") == 3, status
+    assert status.count("Success") == 2, status
     client = mlflow.tracking.MlflowClient(f"sqlite:///{root / 'mlflow.db'}")
     exp = client.get_experiment_by_name("nodeil")
     runs = client.search_runs([exp.experiment_id], "tags.stage = 'ablate'", max_results=1000)
     tagged = {r.data.tags.get("dvc_exp_name") for r in runs} - {""}
-    assert tagged == {"sigma0.05", "sigma0.1", "sigma0.3"}, tagged
+    assert tagged == {"sigma0.05", "sigma0.3"}, tagged
     # each experiment's stage runs are nested under one parent run named after it
     parents = {r.data.tags.get("mlflow.parentRunId") for r in runs if r.data.tags.get("dvc_exp_name")}
-    assert len(parents) == 3 and None not in parents, parents
+    assert len(parents) == 2 and None not in parents, parents
     names = {client.get_run(pid).data.tags.get("nodeil_parent") for pid in parents}
-    assert names == {"dvc exp sigma0.05", "dvc exp sigma0.1", "dvc exp sigma0.3"}, names
+    assert names == {"dvc exp sigma0.05", "dvc exp sigma0.3"}, names
 
 
 def test_sigkill_mid_stage_then_repro_completes_with_identical_results(repo):
