@@ -4,6 +4,12 @@
 # logs / hashes the same keys to MLflow), so editing control.* re-runs control, evaluate, ablate,
 # report; per-task stages declare base.seed (never base.tasks / torch_threads / profile).
 # Generated layout; edit freely.
+# Run cache: DVC saves a run in its run cache, and restores it without running when the same deps
+# and params come back (a reverted edit, a repeated `dvc exp run`), only if every output it does not
+# cache is a metric or a plot (dvc/stage/__init__.py, no_cache_outs). So the git-tracked files of a
+# stage (metrics/: JSON metrics, per-episode CSVs, PNGs) are declared under metrics: or plots:, with
+# their `dvc plots show` properties. Only register and report keep a plain uncached out
+# (registry/<task>.json, reports/) and rerun, in seconds; tests/test_structure.py checks this.
 stages:
   expert:
     foreach: ${base.tasks}
@@ -42,6 +48,7 @@ stages:
       - demos
       outs:
       - artifacts/${item}/demos
+      plots:  # (git-tracked files are plots or metrics, never plain outs: see "run cache" below)
       - metrics/${item}/snapshot_initial.png:
           cache: false
       - metrics/${item}/snapshot_final.png:
@@ -224,8 +231,14 @@ stages:
       - evaluate
       outs:
       - artifacts/${item}/evaluate
+      plots:
       - metrics/${item}/evaluate_episodes.csv:
           cache: false
+          title: "${item}: translation error of every test episode, every method (evaluate stage)"
+          template: scatter
+          x: seed
+          y: translation_error_m
+          y_label: translation error (m)
       metrics:
       - metrics/${item}/evaluate.json:
           cache: false
@@ -254,6 +267,7 @@ stages:
       - videos
       outs:
       - artifacts/${item}/videos
+      plots:  # the contact sheet
       - metrics/${item}/videos.png:
           cache: false
       metrics:
@@ -280,8 +294,14 @@ stages:
       - ablate
       outs:
       - artifacts/${item}/ablate
+      plots:
       - metrics/${item}/ablate_episodes.csv:
           cache: false
+          title: "${item}: translation error of every ablation episode, every variant (ablate stage)"
+          template: scatter
+          x: seed
+          y: translation_error_m
+          y_label: translation error (m)
       metrics:
       - metrics/${item}/ablate.json:
           cache: false
@@ -350,8 +370,15 @@ stages:
       - budgets
       outs:
       - artifacts/${item}/curves
+      plots:
       - metrics/${item}/curves.csv:
           cache: false
+          title: "${item}: the baselines' validation success against their budget (curves stage)"
+          template: scatter
+          x: budget
+          y: success_rate
+          x_label: budget (x the profile's; units in metrics/<task>/curves.json)
+          y_label: validation success rate
       metrics:
       - metrics/${item}/curves.json:
           cache: false
@@ -386,8 +413,14 @@ stages:
       - budgets
       outs:
       - artifacts/${item}/sweep
+      plots:
       - metrics/${item}/sweep_episodes.csv:
           cache: false
+          title: "${item}: success of every sweep episode against the train demos (Fig. 5's sweep)"
+          template: scatter
+          x: n_train
+          y: success
+          y_label: success (0 / 1)
       metrics:
       - metrics/${item}/sweep.json:
           cache: false
@@ -408,7 +441,7 @@ stages:
       params:
       - base.seed
       - evaluate.methods
-      outs:
+      outs:  # a plain uncached out: DVC never restores this stage from its run cache (it takes seconds)
       - registry/${item}.json:
           cache: false
   report:
@@ -425,46 +458,9 @@ stages:
     - control.optim.iterations
     - control.solver
     - sweep
-    outs:
+    outs:  # a plain uncached out: DVC never restores this stage from its run cache (it takes seconds)
     - reports:
         cache: false
     metrics:
     - summary.json:  # {task: {method: Table II success}}; README: dvc exp show recipes
         cache: false
-# `dvc plots show` / `dvc plots diff <rev>` (one series per task file; the report's figures draw
-# the same data per method). Adding a task: add its files here (the stages need nothing).
-plots:
-  - baselines_learning_curves:
-      title: Baselines' validation success against their budget (curves stage)
-      template: scatter
-      x: budget
-      x_label: budget (x the profile's; units in metrics/<task>/curves.json)
-      y_label: validation success rate
-      y:
-        metrics/peg_insertion/curves.csv: success_rate
-        metrics/kits_assembling/curves.csv: success_rate
-        metrics/beaker_filling/curves.csv: success_rate
-        metrics/excavating/curves.csv: success_rate
-        metrics/hanging/curves.csv: success_rate
-  - test_translation_error:
-      title: Translation error of every test episode, every method (evaluate stage)
-      template: scatter
-      x: seed
-      y_label: translation error (m)
-      y:
-        metrics/peg_insertion/evaluate_episodes.csv: translation_error_m
-        metrics/kits_assembling/evaluate_episodes.csv: translation_error_m
-        metrics/beaker_filling/evaluate_episodes.csv: translation_error_m
-        metrics/excavating/evaluate_episodes.csv: translation_error_m
-        metrics/hanging/evaluate_episodes.csv: translation_error_m
-  - data_efficiency:
-      title: Success of every sweep episode against the train demos (Fig. 5's sweep)
-      template: scatter
-      x: n_train
-      y_label: success (0 / 1)
-      y:
-        metrics/peg_insertion/sweep_episodes.csv: success
-        metrics/kits_assembling/sweep_episodes.csv: success
-        metrics/beaker_filling/sweep_episodes.csv: success
-        metrics/excavating/sweep_episodes.csv: success
-        metrics/hanging/sweep_episodes.csv: success

@@ -178,7 +178,12 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
                        "register@peg_insertion", "videos@peg_insertion", "report"}, out
     finally:
         (root / "params.yaml").write_text(params)
-        _run("dvc repro", root, env)  # back to the original params (restored from DVC's run cache)
+        back = _run("dvc repro", root, env)
+    # back to the original params: every stage that reran comes back from DVC's run cache without
+    # running, but register and report, the two with a plain uncached output (dvc.yaml's header)
+    reran = {line.split("'")[1] for line in back.splitlines() if line.startswith("Running stage")}
+    assert reran == {"register@peg_insertion", "report"}, back
+    assert "Stage 'evaluate@peg_insertion' is cached" in back and "Stage 'videos@peg_insertion' is cached" in back, back
 
 
 def test_adding_a_task_reruns_only_that_tasks_stages(repo):

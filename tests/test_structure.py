@@ -75,6 +75,21 @@ def test_every_stage_declares_params_by_key_and_they_resolve():
         declared_params("baseline")
 
 
+def test_only_register_and_report_lose_the_run_cache():
+    """DVC keeps a stage's run in its run cache (and restores it without running when its deps and
+    params come back) only if every output it does not cache is a metric or a plot. A git-tracked
+    CSV or PNG declared as a plain ``outs:`` entry silently turned that off for demos, evaluate,
+    videos, ablate, curves and sweep (a reverted edit reran them). Only register and report, which
+    take seconds, may keep a plain uncached output; the pipeline test checks the restore itself."""
+    import yaml
+
+    stages = yaml.safe_load(open("dvc.yaml"))["stages"]
+    plain_uncached = {name: [path for out in body.get("outs", []) if isinstance(out, dict)
+                             for path, spec in out.items() if spec and spec.get("cache") is False]
+                      for name, stage in stages.items() for body in [stage.get("do", stage)]}
+    assert {name for name, paths in plain_uncached.items() if paths} == {"register", "report"}, plain_uncached
+
+
 def _nodeil_imports() -> dict[str, set[str]]:
     """Every nodeil module and the nodeil modules it imports anywhere in its body (function-level
     imports included: a lazy import is still a dependency, and a circle through one is a layering
