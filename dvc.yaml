@@ -48,7 +48,7 @@ stages:
       - demos
       outs:
       - artifacts/${item}/demos
-      plots:  # (git-tracked files are plots or metrics, never plain outs: see "run cache" below)
+      plots:  # (git-tracked files are plots or metrics, never plain outs: see "Run cache" above)
       - metrics/${item}/snapshot_initial.png:
           cache: false
       - metrics/${item}/snapshot_final.png:
