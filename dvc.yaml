@@ -242,6 +242,76 @@ stages:
       metrics:
       - metrics/${item}/evaluate.json:
           cache: false
+  validate:  # every tuned choice is made on these rollouts: validation demos + fresh seeds, never a test seed
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.validate --task ${item}
+      deps:
+      - stages/validate.py
+      - nodeil/evaluate
+      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/methods
+      - nodeil/experts  # the feedback expert picks the fresh seeds it solves
+      - nodeil/tasks
+      - nodeil/envs
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      - artifacts/${item}/control
+      - artifacts/${item}/dynamics
+      - artifacts/${item}/methods  # every baseline's model (nodeil.methods.artifact_map)
+      params:
+      - base.seed
+      - demos.max_episode_steps
+      - demos.tail_steps
+      - segment
+      - evaluate
+      - validate
+      plots:
+      - metrics/${item}/validate_episodes.csv:
+          cache: false
+          title: "${item}: translation error of every validation episode (validate stage; never a test seed)"
+          template: scatter
+          x: seed
+          y: translation_error_m
+          y_label: translation error (m)
+      metrics:
+      - metrics/${item}/validate.json:
+          cache: false
+  fresh:  # Table II beyond the demo seeds: reported beside it, never used for a choice
+    foreach: ${base.tasks}
+    do:
+      cmd: python -m stages.fresh --task ${item}
+      deps:
+      - stages/fresh.py
+      - nodeil/evaluate
+      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/methods
+      - nodeil/experts  # the feedback expert picks the fresh seeds it solves
+      - nodeil/tasks
+      - nodeil/envs
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      - artifacts/${item}/control
+      - artifacts/${item}/dynamics
+      - artifacts/${item}/methods  # every baseline's model (nodeil.methods.artifact_map)
+      params:
+      - base.seed
+      - demos.max_episode_steps
+      - demos.tail_steps
+      - segment
+      - evaluate
+      - fresh
+      plots:
+      - metrics/${item}/fresh_episodes.csv:
+          cache: false
+          title: "${item}: translation error of every fresh-seed episode, every method (fresh stage)"
+          template: scatter
+          x: seed
+          y: translation_error_m
+          y_label: translation error (m)
+      metrics:
+      - metrics/${item}/fresh.json:
+          cache: false
   videos:
     foreach: ${base.tasks}
     do:

@@ -205,6 +205,27 @@ class AblateConfig:
 
 
 @dataclass(frozen=True)
+class ValidateConfig:
+    """Closed-loop validation (stage validate, nodeil.evaluate.seeds): each split's policies on its
+    validation demos' initial states and on fresh expert-solved seeds in no split; never a test
+    seed. Every tuned departure of the default profile is chosen on these rollouts."""
+
+    methods: list[str] = _f(["node_il"], "methods validated (a subset of evaluate.methods; the baselines' budgets are chosen by the curves stage)")
+    val_demo_episodes: int = _f(0, "validation demos rolled out per split (the first of each split's val list; 0 = all)", lo=0)
+    fresh_episodes: int = _f(5, "fresh expert-solved seeds (in no split) rolled out by every split's policy; 0 = none", lo=0)
+
+
+@dataclass(frozen=True)
+class FreshConfig:
+    """Table II beyond the demo seeds (stage fresh): each split's policy on fresh expert-solved
+    initial states that are in no split, no demo and neither the validate nor the curves stage's
+    seeds; reported beside Table II, never used for a choice."""
+
+    methods: list[str] = _f(["node_il"], "methods rolled out (a subset of evaluate.methods)")
+    episodes_per_split: int = _f(10, "fresh seeds per split (distinct across splits: a task gets n_splits x this)", lo=1)
+
+
+@dataclass(frozen=True)
 class SweepConfig:
     """Data efficiency (paper Fig. 5): retrain every method on nested subsets of each split's train demos."""
 
@@ -260,6 +281,8 @@ class Params:
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    validate: ValidateConfig = field(default_factory=ValidateConfig)
+    fresh: FreshConfig = field(default_factory=FreshConfig)
     videos: VideosConfig = field(default_factory=VideosConfig)
     ablate: AblateConfig = field(default_factory=AblateConfig)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
@@ -442,6 +465,9 @@ def _validate_semantics(p: Params) -> None:
                           f"above 1 (without one nothing tells whether the curve flattened), e.g. [0.5, 1.0, 2.0]")
     if p.curves.split >= p.base.n_splits:
         raise ParamsError(f"curves.split: {p.curves.split} is not a split; allowed: [0, {p.base.n_splits - 1}]")
+    if n_val == 0 and p.validate.fresh_episodes == 0:
+        raise ParamsError(f"validate.fresh_episodes: 0 with base.val_fraction={p.base.val_fraction} (no validation "
+                          f"demos) leaves the validate stage no episode; allowed: [1, inf) here")
     for key, n in (("ablate.splits", p.ablate.splits), ("sweep.splits", p.sweep.splits)):
         if n > p.base.n_splits:
             raise ParamsError(f"{key}: {n} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")

@@ -20,15 +20,6 @@ import numpy as np
 
 from nodeil.methods import fit_method, get_method
 
-#: validation seeds start here: disjoint from the demos' (1000 + 100000 * seed + attempt) and from
-#: BCO's exploration seeds (50_000_000 + ...)
-CURVE_SEED_BASE = 60_000_000
-
-
-def candidate_seeds(base_seed: int, n: int) -> list[int]:
-    """The first ``n`` seeds of the validation range for ``base.seed``."""
-    return [CURVE_SEED_BASE + 10_000 * base_seed + i for i in range(n)]
-
 
 def budget_verdict(factors: list[float], success: list[float], tolerance: float) -> str:
     """What a curve says of the profile's budget (factor 1):
@@ -63,21 +54,6 @@ def budget_verdict(factors: list[float], success: list[float], tolerance: float)
 def budget_limited(factors: list[float], success: list[float], tolerance: float) -> bool:
     """Whether the curve leaves the profile's budget budget-limited (``budget_verdict`` is not "flat")."""
     return budget_verdict(factors, success, tolerance) != "flat"
-
-
-def expert_solved(task_name: str, seeds: list[int], max_episode_steps: int, tail_steps: int) -> list[bool]:
-    """One job: whether the task's feedback expert succeeds from each of ``seeds``, on an env of its
-    own (a reused env carries simulator state between episodes: the answer would then depend on
-    which worker ran the job before)."""
-    from nodeil.experts.feedback import make_feedback_env, run_feedback_episode
-    from nodeil.tasks import get_task
-
-    task = get_task(task_name)
-    env = make_feedback_env(task, max_episode_steps + tail_steps + 1)
-    try:
-        return [bool(run_feedback_episode(task, env, s, max_episode_steps, 0.0, tail_steps).success) for s in seeds]
-    finally:
-        env.close()
 
 
 def fit_point(method: str, task_name: str, demos: list, bounds: list, split: dict, p: Any, seed: int,

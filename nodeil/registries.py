@@ -51,10 +51,12 @@ def check_names(p: Params) -> Params:
         if m in fitted_here and m not in p.baseline.methods:
             raise ParamsError(f"evaluate.methods[{i}]: {m!r} is not fitted: add it to baseline.methods (now "
                               f"{', '.join(p.baseline.methods) or 'empty'})")
-    for i, m in enumerate(p.videos.methods):  # the videos stage films episodes the evaluate stage ran
-        if m not in p.evaluate.methods:
-            raise ParamsError(f"videos.methods[{i}]: {m!r} is not evaluated; allowed (evaluate.methods): "
-                              f"{', '.join(p.evaluate.methods)}")
+    for key, methods in (("videos.methods", p.videos.methods),  # films episodes the evaluate stage ran
+                         ("validate.methods", p.validate.methods), ("fresh.methods", p.fresh.methods)):
+        for i, m in enumerate(methods):  # rolled out from the models the evaluate stage tests
+            if m not in p.evaluate.methods:
+                raise ParamsError(f"{key}[{i}]: {m!r} is not evaluated; allowed (evaluate.methods): "
+                                  f"{', '.join(p.evaluate.methods)}")
     for key in ("action_weight_per_task", "iterations_per_task", "switch_oversample_per_task"):
         for t in getattr(p.control, key):
             if t not in task_names():

@@ -66,6 +66,13 @@ evaluate:
   stall_steps: 40        # end stalled (at-rest) failing episodes early; paper: run to the limit
   max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
   episodes_per_split: 10 # test episodes evaluated per split (paper: 0 = all 30)
+validate:                # stage validate: what every departure is chosen on (never a test seed)
+  methods: [node_il]
+  val_demo_episodes: 0   # 0 = each split's every validation demo (10 in this profile)
+  fresh_episodes: 5      # fresh expert-solved seeds in no split, rolled out by every split's policy
+fresh:                   # stage fresh: Table II beyond the demo seeds (reported, never used for a choice)
+  methods: [node_il, bc, gail, bco, gp_il]
+  episodes_per_split: 8  # 24 fresh seeds per task
 videos:                  # stage videos: a success and a failure per method where evaluate had both (fresh env per video)
   methods: [node_il, bc, gail, bco, gp_il]
   max_frames: 50         # filmed every ceil(step limit / 49) env steps (SAPIEN's CPU renderer: ~0.1 s a frame)

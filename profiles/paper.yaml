@@ -65,6 +65,13 @@ evaluate:
   stall_steps: 0
   max_tcp_step: 0.0
   episodes_per_split: 0   # every test episode
+validate:
+  methods: [node_il]
+  val_demo_episodes: 0
+  fresh_episodes: 10
+fresh:
+  methods: [node_il, bc, gail, bco, gp_il]
+  episodes_per_split: 20
 videos:
   methods: [node_il, bc, gail, bco, gp_il]
   max_frames: 300

@@ -68,6 +68,13 @@ evaluate:
   stall_steps: 40        # end stalled (at-rest) failing episodes early; paper: run to the limit
   max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
   episodes_per_split: 0  # every test episode (30 per split), as the paper
+validate:
+  methods: [node_il]
+  val_demo_episodes: 0
+  fresh_episodes: 10
+fresh:
+  methods: [node_il, bc, gail, bco, gp_il]
+  episodes_per_split: 10  # 50 fresh seeds per task
 videos:
   methods: [node_il, bc, gail, bco, gp_il]
   max_frames: 300

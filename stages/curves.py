@@ -12,34 +12,16 @@ import math
 
 import pandas as pd
 
-from nodeil.curves import candidate_seeds, expert_solved, fit_point, summarize_curve
+from nodeil.curves import fit_point, summarize_curve
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, aggregate
 from nodeil.evaluate.run import evaluate_one_split
+from nodeil.evaluate.seeds import CURVE_SEED_BASE, solved_seeds
 from nodeil.io import atomic_path, read_json, write_json
 from nodeil.methods import artifact_map, budget, scaled_params, task_budgets
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
-
-
-def validation_seeds(pool: JobPool, p, task_name: str) -> list[int]:
-    """The first ``curves.episodes`` seeds of the validation range that the expert solves (each
-    batch of candidates checked as one job per worker)."""
-    n, tried = p.curves.episodes, 0
-    found: list[int] = []
-    while len(found) < n:
-        if tried >= 4 * n + 8:
-            raise SystemExit(f"[curves:{task_name}] the feedback expert solved {len(found)} of {tried} validation seeds "
-                             f"(needed {n}): check the expert (the demos stage's expert_success_rate)")
-        batch = candidate_seeds(p.base.seed, tried + 2 * (n - len(found)))[tried:]
-        workers = max(1, pool.workers)
-        parts = [part for part in (batch[i::workers] for i in range(workers)) if part]
-        jobs = [pool.submit(expert_solved, task_name, part, p.demos.max_episode_steps, p.demos.tail_steps) for part in parts]
-        verdict = {s: ok for part, job in zip(parts, jobs) for s, ok in zip(part, job.result())}
-        found += [s for s in batch if verdict[s]]
-        tried += len(batch)
-    return sorted(found[:n])
 
 
 def main() -> None:
@@ -55,9 +37,7 @@ def main() -> None:
     with JobPool(p.evaluate.workers) as pool:
         # queue order keeps both workers busy: the seed search first (the rollouts wait on it), then
         # the refits; factor 1 is the baseline stage's own model of this split, rolled out, not refit
-        seeds = validation_seeds(pool, p, task.name)
-        if set(seeds) & {d.seed for d in demos}:
-            raise SystemExit(f"[curves:{task.name}] validation seeds overlap demo seeds: change nodeil.curves.CURVE_SEED_BASE")
+        seeds = solved_seeds(pool, task.name, CURVE_SEED_BASE, p, p.curves.episodes, "curves", {d.seed for d in demos})
         fits, rollouts, fit_metrics, budgets = {}, {}, {}, {}
         for method in p.curves.methods:
             for f in p.curves.factors:

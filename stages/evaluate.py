@@ -2,12 +2,10 @@
 
 from pathlib import Path
 
-import pandas as pd
-
-from nodeil.evaluate.rollout import RolloutOptions, aggregate
-from nodeil.evaluate.run import submit_evaluation, summarize
+from nodeil.evaluate.rollout import RolloutOptions
+from nodeil.evaluate.run import record_rollouts, submit_evaluation
 from nodeil.evaluate.video import render_video_job
-from nodeil.io import atomic_path, write_json
+from nodeil.io import write_json
 from nodeil.methods import artifact_map, load_policy
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
@@ -25,7 +23,6 @@ def main() -> None:
     opts = RolloutOptions.from_params(p, demos)
     for method in p.evaluate.methods:  # a broken checkpoint fails here, not after the other methods' episodes
         load_policy(method, artifacts, task, splits[0]["split"])
-    rows, summary = [], {}
     with JobPool(p.evaluate.workers) as pool:  # every (method, split) job queued at once on one pool
         video_job = None
         if p.evaluate.video_episodes:  # first in the queue: one worker renders while the other evaluates
@@ -36,15 +33,7 @@ def main() -> None:
                    for m in p.evaluate.methods}
         results = {m: job.result() for m, job in pending.items()}
         videos = [Path(v) for v in video_job.result()] if video_job is not None else []
-    for method, per_split in results.items():
-        for k, recs in per_split.items():
-            with start_run(task.name, "evaluate", ctx.flat, ctx.hash, method=method, split=k) as run:
-                run.log_metrics(aggregate(recs))
-            rows += [{"method": method, "split": k, **r.to_dict()} for r in recs]
-        summary[method] = summarize(per_split)
-    episodes_csv = ctx.metrics_path("evaluate").with_name("evaluate_episodes.csv")
-    with atomic_path(episodes_csv) as tmp:
-        pd.DataFrame(rows).to_csv(tmp, index=False)
+    episodes_csv, summary = record_rollouts(ctx, results)
     write_json(ctx.metrics_path("evaluate"), summary)
     with start_run(task.name, "evaluate", ctx.flat, ctx.hash) as run:
         run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})
@@ -54,5 +43,5 @@ def main() -> None:
     ctx.done([episodes_csv, ctx.metrics_path("evaluate"), *videos])
 
 
-if __name__ == "__main__":  # spawned evaluation workers re-import this module
+if __name__ == "__main__":
     main()

@@ -5,29 +5,35 @@ for byte."""
 
 from pathlib import Path
 
-import pandas as pd
-
 from nodeil.io import atomic_path, write_json
 from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise
 from nodeil.report.piece import write_curves_section
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
+    ABLATION_NOTE,
+    BOOTSTRAP,
     FAILURE_NOTE,
     METHOD_LABELS,
     PM,
     SKILL_NOTE,
     TASK_LABELS,
+    VALIDATION_NOTE,
+    WILSON,
     _write,
     ablation_rows,
     budget_note,
+    contradiction_section,
     failure_rows,
+    fresh_note,
+    fresh_rows,
     load_metrics,
     paper_tables,
-    ranking_notes,
+    same_episodes_success,
     skill_rows,
     summary_metrics,
     table4_rows,
     table_rows,
+    validation_rows,
 )
 from nodeil.stage import begin
 from nodeil.tasks import get_task
@@ -45,12 +51,14 @@ def main() -> None:
     metrics = load_metrics(Path("metrics"))
     tasks = p.base.tasks
     hp = [t for t in tasks if get_task(t).high_precision]
+    ablated = [t for t in hp if "ablate" in metrics.get(t, {})]
     md = []
     md.append(_write(table_rows(metrics, "success_rate", "table2_success", tasks, 2, mark_budget=True), out,
-                     "table2_success", "Table II — success rate", PM + ". " + budget_note(metrics, tasks)))
-    notes = ranking_notes(metrics, tasks)
-    md.append("Where our success ranking differs from the paper's:\n\n" + ("\n".join(f"- {n}" for n in notes) or "- nowhere")
-              + "\n")
+                     "table2_success", "Table II — success rate", f"{PM}. {WILSON}. {budget_note(metrics, tasks)}"))
+    md.append(_write(fresh_rows(metrics, tasks), out, "table2_fresh", "Table II on fresh seeds",
+                     fresh_note(metrics, tasks)))
+    md.append(_write(validation_rows(metrics, tasks), out, "validation", "Validation rollouts (NODE-IL; what chose the "
+                     "departures)", VALIDATION_NOTE))
     md.append(_write(failure_rows(metrics, tasks), out, "failures", "How the test episodes ended", FAILURE_NOTE))
     curves_md = write_curves_section(metrics, tasks, out)  # curves.{md,csv}, fig_curves.png
     if curves_md:
@@ -59,7 +67,8 @@ def main() -> None:
     if len(skills):
         md.append(_write(skills, out, "skills", "Skill-only success", SKILL_NOTE))
     md.append(_write(table_rows(metrics, "translation_error_m", "table3_translation_error_m", hp, 3), out,
-                     "table3_translation_error", "Table III — translation error (m), high-precision tasks", PM))
+                     "table3_translation_error", "Table III — translation error (m), high-precision tasks",
+                     f"{PM}. {BOOTSTRAP}."))
     t4 = table4_rows(metrics, tasks)
     if len(t4):
         md.append(_write(t4, out, "table4_dynamics", "Table IV — Dynamic-NODE vs GP dynamics", PM + ". Open-loop: "
@@ -67,15 +76,14 @@ def main() -> None:
                          "the evaluate stage. Training and per-step inference times, measured side by side in one process, "
                          "are in timings/README.md (`python -m nodeil.timings`): timings differ on every run, so no "
                          "tracked file holds them."))
-    md.append(_write(ablation_rows(metrics, [t for t in hp if "ablate" in metrics.get(t, {})]), out, "table5_ablation", "Table V — ablation", PM))
-    episodes = {t: pd.read_csv(Path("metrics") / t / "evaluate_episodes.csv") for t in hp}  # Fig. 4: as the paper's
+    md.append(_write(ablation_rows(metrics, ablated), out, "table5_ablation", "Table V — ablation", ABLATION_NOTE))
+    episodes = {t: metrics[t]["evaluate_episodes"] for t in hp}  # Fig. 4: as the paper's
     fig3_grid({t: (Path("metrics") / t / "snapshot_initial.png", Path("metrics") / t / "snapshot_final.png") for t in tasks},
               TASK_LABELS, out / "fig3_tasks.png")
     fig5_data_efficiency(metrics, tasks, TASK_LABELS, out / "fig5_data_efficiency.png", METHOD_LABELS,
                          paper_tables()["table2_success"])
     fig4_errors(episodes, out / "fig4_errors.png", TASK_LABELS, METHOD_LABELS)
-    fig6_noise({t: metrics.get(t, {}).get("ablate", {}) for t in hp},
-               {t: metrics[t]["evaluate"]["node_il"] for t in hp if "node_il" in metrics.get(t, {}).get("evaluate", {})},
+    fig6_noise({t: metrics[t]["ablate"] for t in ablated}, {t: same_episodes_success(metrics, t) for t in ablated},
                paper_tables()["table5_ablation"], out / "fig6_noise.png", TASK_LABELS)
     sheets = []  # each task's contact sheet of its videos stage (metrics/<task>/videos.png)
     for t in tasks:
@@ -94,8 +102,10 @@ def main() -> None:
               f"{p.base.n_splits} random splits with train fraction {p.base.train_fraction}, dynamics "
               f"{p.dynamics.optim.iterations} / control {p.control.optim.iterations} iterations, solver "
               f"{p.control.solver.method} (adjoint: {p.control.solver.adjoint}).\n\n"
-              f"± is the {PM}. {geometry} Observation noise σ is in units of each state dimension's training std.\n\n"
-              + "![Figure 3](fig3_tasks.png)\n\n" + "\n".join(md)
+              f"± is the {PM}; [ ] a 95 % interval over all n episodes: Wilson for success rates, a percentile "
+              f"bootstrap of the mean for errors (definitions under each table). {geometry} Observation noise σ "
+              "is in units of each state dimension's training std.\n\n" + contradiction_section(metrics, tasks, ablated)
+              + "\n## Tables and figures\n\n![Figure 3](fig3_tasks.png)\n\n" + "\n".join(md)
               + "\n![Figure 4](fig4_errors.png)\n\n![Figure 5](fig5_data_efficiency.png)\n\n"
               + f"Figure 5: points below the full train set retrain on {p.sweep.splits} split(s) and evaluate "
               + f"{p.sweep.episodes_per_split or 'all'} test episode(s) per split; each curve's rightmost point is the "
@@ -107,8 +117,8 @@ def main() -> None:
         tmp.write_text(readme)
     write_json(SUMMARY, summary_metrics(metrics, tasks))
     with start_run("all", "report", ctx.flat, ctx.hash) as run:
-        for f in ("README.md", "table2_success.csv", "fig3_tasks.png", "fig4_errors.png", "fig5_data_efficiency.png",
-                  "fig6_noise.png", "fig_curves.png"):
+        for f in ("README.md", "table2_success.csv", "table2_fresh.csv", "fig3_tasks.png", "fig4_errors.png",
+                  "fig5_data_efficiency.png", "fig6_noise.png", "fig_curves.png"):
             run.log_artifact(out / f)
     ctx.done([out, SUMMARY])
 

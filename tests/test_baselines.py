@@ -151,9 +151,8 @@ def test_switch_oversample_repeats_exactly_the_gripper_switch_steps(toy):
     from nodeil.methods.bc import member_data
 
     demos, bounds = toy  # one switch per demo: step T/2 opens -> closes
-    dims = np.arange(TOY.state_dim)
-    plain = member_data(TOY, demos, bounds, [0, 1, 2], dims, True)
-    over = member_data(TOY, demos, bounds, [0, 1, 2], dims, True, switch_oversample=5)
+    plain = member_data(TOY, demos, bounds, [0, 1, 2], [], True)
+    over = member_data(TOY, demos, bounds, [0, 1, 2], [], True, switch_oversample=5)
     assert len(over.inputs) == len(plain.inputs) + 3 * 4
     assert (over.targets[len(plain.targets):, -1] == -1.0).all()  # the repeats are the closing steps
 
@@ -218,7 +217,7 @@ def test_bco_core_recovers_a_known_linear_policy(toy):
     model, _ = bco._fit_per_split_labels(TOY, demos, bounds, SPLITS, cfg, 0, labels)
     steps = np.mean([np.linalg.norm(np.diff(d.states[:, :3], axis=0), axis=1).mean() for d in demos])
     for e, split in enumerate(SPLITS):
-        pol = bco._MemberPolicy(TOY, model, e, np.arange(TOY.state_dim), True)
+        pol = bco._MemberPolicy(TOY, model, e, [], True)
         err, _ = _policy_errors(pol, demos, split["test"])
         assert err < 0.4 * steps, (err, steps)  # labels err by ~3 mm, BC on them adds ~3 mm
 

@@ -1,5 +1,4 @@
-"""The baselines' learning curves: budget scaling, the budget-limited rule, validation seeds that no
-demo uses, the curves record, and Table II's marks."""
+"""The baselines' learning curves: budget scaling, the budget-limited rule, the curves record, and Table II's marks."""
 
 from __future__ import annotations
 
@@ -7,13 +6,7 @@ import dataclasses
 
 import pytest
 
-from nodeil.curves import (
-    CURVE_SEED_BASE,
-    budget_limited,
-    budget_verdict,
-    candidate_seeds,
-    summarize_curve,
-)
+from nodeil.curves import budget_limited, budget_verdict, summarize_curve
 from nodeil.methods import budget, budget_methods, get_method, scaled_params, task_budgets
 from nodeil.registries import load_params
 from nodeil.report.tables import BUDGET_MARK, budget_note, ranking_notes, table_rows
@@ -111,16 +104,6 @@ def test_budget_verdict_rule(factors, success, verdict):
 def test_budget_limited_needs_the_profile_budget():
     with pytest.raises(ValueError, match="lack the profile's own budget"):
         budget_limited([0.5, 2.0], [0.1, 0.2], 0.1)
-
-
-def test_validation_seeds_are_never_demo_or_exploration_seeds(p):
-    from nodeil.methods.bco import FRESH_SEED_BASE
-
-    seeds = candidate_seeds(p.base.seed, 100)
-    demo_seeds = range(1000 + 100_000 * p.base.seed, 1000 + 100_000 * p.base.seed + p.demos.max_attempts)
-    assert not set(seeds) & set(demo_seeds)
-    assert not set(seeds) & set(range(FRESH_SEED_BASE, FRESH_SEED_BASE + 10_000 * 10))
-    assert seeds[0] == CURVE_SEED_BASE and candidate_seeds(1, 1)[0] != seeds[0]
 
 
 def _record(limited_bc: bool) -> dict:

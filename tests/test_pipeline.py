@@ -41,7 +41,7 @@ def repo(tmp_path_factory):
 def test_every_stage_wrote_its_outputs(repo):
     root, _, out = repo
     for stage in ("expert", "demos", "maniskill", "segment", "dynamics", "control", "bc", "bco", "gail", "gp_il",
-                  "evaluate", "videos", "ablate", "skill_eval", "curves", "sweep"):
+                  "evaluate", "validate", "fresh", "videos", "ablate", "skill_eval", "curves", "sweep"):
         assert f"[{stage}:peg_insertion] wrote" in out
         assert (root / "metrics" / "peg_insertion" / f"{stage}.json").exists()
     assert (root / "artifacts/peg_insertion/demos/trajectory.h5").exists()

@@ -40,11 +40,13 @@ def test_episode_record_extras_round_trip_and_aggregate():
 
 
 def test_ranking_notes_name_only_tasks_where_the_order_differs():
+    """Without per-episode records (hand-built metrics) a method is a point at its mean."""
     ev = {"node_il": {"success_rate_mean": 0.1}, "gp_il": {"success_rate_mean": 0.5}}
     same = {"node_il": {"success_rate_mean": 0.9}, "gp_il": {"success_rate_mean": 0.5}}
     notes = ranking_notes({"peg_insertion": {"evaluate": ev}, "kits_assembling": {"evaluate": same}},
                           ["peg_insertion", "kits_assembling"])
-    assert notes == ["Peg Insertion: ours GP-IL 0.50 > NODE-IL 0.10; paper NODE-IL 0.88 > GP-IL 0.47."]
+    assert notes == ["Peg Insertion: ours GP-IL 0.50, NODE-IL 0.10; paper NODE-IL 0.88 > GP-IL 0.47. Reversed (our "
+                     "intervals apart, the paper's order the other way): GP-IL > NODE-IL."]
 
 
 class _HoldPolicy:

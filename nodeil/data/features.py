@@ -8,6 +8,7 @@ g (G,) skill goal from ``task.goal``. Learned models only ever see standardised 
 * control outputs   (u - off(x_0) - mean_d) / std_d            (what Control-NODE emits)
   with off(x_0) = the planning state's normalised TCP position in "relative" frame, 0 otherwise
 * goal features     (g - [tcp(x_0), 0] - mean_g) / std_g        (relative) or (g - mean_g) / std_g
+  with g - [tcp(x_0), 0] = Task.goal_in_frame (the frame BC, BCO and GAIL see the goal in, too)
 
 Statistics come from the member's *train* demos only; the gripper flag psi is left unscaled. Std is floored (STD_FLOOR) so that
 near-constant dimensions (e.g. a fixed hole height) do not amplify noise.
@@ -37,13 +38,6 @@ def action_offset(task: Task, x: np.ndarray, relative: bool) -> np.ndarray:
     return off
 
 
-def goal_offset(task: Task, x: np.ndarray, goal_dim: int, relative: bool) -> np.ndarray:
-    off = np.zeros((*x.shape[:-1], goal_dim))
-    if relative:
-        off[..., :3] = x[..., task.part_slice("tcp_pose")][..., :3]
-    return off
-
-
 @dataclass
 class MemberStats:
     """Arrays of shape (D,), (8,), (8,), (G,) ... for one (split, skill) member."""
@@ -67,7 +61,7 @@ class MemberStats:
         mx, sx = _stats(states)
         mu, su = _stats(actions)
         md, sd = _stats(actions - action_offset(task, states, relative) if plan_offsets is None else plan_offsets)
-        mg, sg = _stats(g - goal_offset(task, states, g.shape[-1], relative))
+        mg, sg = _stats(task.goal_in_frame(g, states, relative))
         # psi is already a +-1 flag and is constant within most skills: standardising it by a
         # floored std would turn a switch into a +-200 target; keep it as is
         mu[-1], su[-1], md[-1], sd[-1] = 0.0, 1.0, 0.0, 1.0
@@ -98,6 +92,7 @@ class EnsembleFeatures(torch.nn.Module):
     def __init__(self, task: Task, stats: list[MemberStats], relative: bool):
         super().__init__()
         self.relative = relative
+        self.task = task
         self.tcp = task.part_slice("tcp_pose")
         c = (task.workspace_high + task.workspace_low) / 2
         h = (task.workspace_high - task.workspace_low) / 2
@@ -123,8 +118,8 @@ class EnsembleFeatures(torch.nn.Module):
         return off
 
     def goal(self, g: torch.Tensor, x0: torch.Tensor) -> torch.Tensor:
-        if self.relative:
-            g = torch.cat([g[..., :3] - x0[..., self.tcp][..., :3], g[..., 3:]], dim=-1)
+        # the frame every policy's goal is declared in (Task.goal_in_frame: the baselines see the same g)
+        g = self.task.goal_in_frame(g, x0, self.relative)
         return (g - self._bcast(self.mean_g, g)) / self._bcast(self.std_g, g)
 
     def action(self, u: torch.Tensor) -> torch.Tensor:

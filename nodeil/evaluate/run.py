@@ -79,3 +79,28 @@ def summarize(per_split: dict[int, list[EpisodeRecord]]) -> dict[str, float]:
     out["n_splits"] = len(aggs)
     out["episodes_per_split"] = int(np.mean([a["n_episodes"] for a in aggs]))
     return out
+
+
+def record_rollouts(ctx, results: dict[str, dict[int, list[EpisodeRecord]]],
+                    columns: dict[int, dict] | None = None) -> tuple[Path, dict]:
+    """What every rollout stage (evaluate, validate, fresh) keeps of its episodes: one MLflow run per
+    (method, split), the per-episode CSV ``metrics/<task>/<stage>_episodes.csv`` and the per-method
+    summary (mean +- std over splits); (the CSV's path, the summary) back. ``columns``: extra
+    per-episode columns by seed (the validate stage's ``source``)."""
+    import pandas as pd
+
+    from nodeil.evaluate.rollout import aggregate
+    from nodeil.io import atomic_path
+    from nodeil.tracking import start_run
+
+    rows, summary = [], {}
+    for method, per_split in results.items():
+        for k, recs in per_split.items():
+            with start_run(ctx.task_name, ctx.name, ctx.flat, ctx.hash, method=method, split=k) as run:
+                run.log_metrics(aggregate(recs))
+            rows += [{"method": method, "split": k, **r.to_dict(), **(columns or {}).get(r.seed, {})} for r in recs]
+        summary[method] = summarize(per_split)
+    episodes_csv = ctx.metrics_path(ctx.name).with_name(f"{ctx.name}_episodes.csv")
+    with atomic_path(episodes_csv) as tmp:
+        pd.DataFrame(rows).to_csv(tmp, index=False)
+    return episodes_csv, summary

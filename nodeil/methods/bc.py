@@ -1,12 +1,15 @@
-"""BC: supervised state -> action regression on the demonstrations.
+"""BC: supervised (state, goal) -> action regression on the demonstrations.
 
 One MLP per split with the skill as a one-hot input (not one per (split, skill)): the grasp
 skill is only a few steps per demo, too few to fit a network alone, while the reach and insert
 skills share most of what a policy must know about the arm; the one-hot still lets it act
-differently per skill. Inputs: the state x with ``hidden_state_parts`` removed, plus the skill
-one-hot. Targets: u with its position slots taken relative to the current TCP (``relative``:
-the same frame NODE-IL's Control-NODE uses) or absolute. Both are standardised with the split's
-train statistics; the gripper flag psi is regressed as +-1 unscaled.
+differently per skill. Inputs (``Task.policy_observation``): the state x with
+``hidden_state_parts`` removed, the skill's goal g (its position slots relative to the current
+TCP in the ``relative`` frame) and the skill one-hot. Why the goal: every method gets the same
+inputs as NODE-IL's Control-NODE, (x, g); a BC denied g would measure the input feature, not the
+method. Targets: u with its position slots taken relative to the current TCP (``relative``: the
+same frame NODE-IL's Control-NODE uses) or absolute. Inputs and targets are standardised with
+the split's train statistics; the gripper flag psi is regressed as +-1 unscaled.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from nodeil.data.demos import Demo, gripper_switches
 from nodeil.data.features import STD_FLOOR, action_offset
 from nodeil.methods.base import Budget, FitResult, Method, method_dir
 from nodeil.methods.regress import (
+    CheckpointError,
     EnsembleRegressor,
     MemberData,
     fit_regressor,
@@ -63,19 +67,11 @@ def step_skills(bounds: list[tuple[int, int]], n_steps: int) -> np.ndarray:
     return labels
 
 
-def kept_dims(task: Task, hidden_parts: list[str]) -> np.ndarray:
-    """Indices of the state dims the policy sees (hidden parts dropped: e.g. the TCP velocity,
-    which invites "keep moving as you move" causal confusion, see node_il.input_mask)."""
-    drop = np.zeros(task.state_dim, dtype=bool)
-    for name in hidden_parts:
-        drop[task.part_slice(name)] = True
-    return np.flatnonzero(~drop)
-
-
-def policy_inputs(task: Task, x: np.ndarray, skills: np.ndarray, dims: np.ndarray) -> np.ndarray:
-    """x (n, D), skills (n,) -> (n, len(dims) + n_skills)."""
-    onehot = np.eye(len(task.skills))[skills]
-    return np.concatenate([x[:, dims], onehot], axis=1)
+def policy_inputs(task: Task, x: np.ndarray, skills: np.ndarray, hidden_parts: list[str], relative: bool
+                  ) -> np.ndarray:
+    """x (n, D), skills (n,) -> (n, len(kept dims) + goal_dim + n_skills): ``Task.policy_observation``,
+    the goal in the frame of the policy's action (``relative``)."""
+    return task.policy_observation(x, skills, hidden_parts, relative)
 
 
 def to_target(task: Task, x: np.ndarray, u: np.ndarray, relative: bool) -> np.ndarray:
@@ -86,7 +82,7 @@ def from_target(task: Task, x: np.ndarray, y: np.ndarray, relative: bool) -> np.
     return y + action_offset(task, x, relative)
 
 
-def member_data(task: Task, demos: list[Demo], bounds, indices: list[int], dims: np.ndarray, relative: bool,
+def member_data(task: Task, demos: list[Demo], bounds, indices: list[int], hidden_parts: list[str], relative: bool,
                 actions: list[np.ndarray] | None = None, switch_oversample: int = 1) -> MemberData:
     """BC samples of the demos ``indices``; ``actions`` replaces the demos' own (BCO's inferred labels).
 
@@ -100,7 +96,8 @@ def member_data(task: Task, demos: list[Demo], bounds, indices: list[int], dims:
         d = demos[i]
         u = d.actions if actions is None else actions[i]
         x = d.states[:-1]
-        inp, tgt = policy_inputs(task, x, step_skills(bounds[i], len(u)), dims), to_target(task, x, u, relative)
+        inp = policy_inputs(task, x, step_skills(bounds[i], len(u)), hidden_parts, relative)
+        tgt = to_target(task, x, u, relative)
         if switch_oversample > 1:
             switch = np.flatnonzero(gripper_switches(u))
             extra = np.repeat(switch, switch_oversample - 1)
@@ -113,9 +110,9 @@ def member_data(task: Task, demos: list[Demo], bounds, indices: list[int], dims:
 def fit_policy(task: Task, demos: list[Demo], bounds, splits, cfg: BCConfig, seed: int, name: str = "bc",
                actions: list[np.ndarray] | None = None) -> tuple[EnsembleRegressor, History]:
     """One member per split, trained on that split's train demos (validated on its val demos)."""
-    dims, rel = kept_dims(task, cfg.hidden_state_parts), cfg.action_frame == "relative"
-    train = [member_data(task, demos, bounds, s["train"], dims, rel, actions, cfg.switch_oversample) for s in splits]
-    val = [member_data(task, demos, bounds, s["val"] or s["train"], dims, rel, actions) for s in splits]
+    hidden, rel = cfg.hidden_state_parts, cfg.action_frame == "relative"
+    train = [member_data(task, demos, bounds, s["train"], hidden, rel, actions, cfg.switch_oversample) for s in splits]
+    val = [member_data(task, demos, bounds, s["val"] or s["train"], hidden, rel, actions) for s in splits]
     return fit_regressor(name, train, val, cfg.hidden, cfg.layers, cfg.optim, seed, GRIPPER, cfg.input_noise)
 
 
@@ -144,7 +141,7 @@ def fit_bc(task: Task, demos: list[Demo], bounds, splits, cfg: BCConfig, seed: i
 
 
 class MLPPolicy:
-    """The closed-loop policy of BC and BCO: u = MLP_split(x, skill), one step at a time."""
+    """The closed-loop policy of BC and BCO: u = MLP_split(x, g, skill), one step at a time."""
 
     def __init__(self, task: Task, path: Path, split: int, kind: str = "bc_policy"):
         ck = load_checkpoint(path, kind, task.name, task.state_dim)
@@ -154,15 +151,22 @@ class MLPPolicy:
             raise ValueError(f"{path} was trained for {ck['n_skills']} skills, task {task.name} has {len(task.skills)}")
         self.task, self.member = task, ck["splits"].index(split)
         cfg = ck["config"]
-        self.dims = kept_dims(task, cfg["hidden_state_parts"])
+        self.hidden_parts = list(cfg["hidden_state_parts"])
         self.relative = cfg["action_frame"] == "relative"
+        want = task.policy_observation_dim(self.hidden_parts)
+        if ck["model"]["d_in"] != want:
+            # a checkpoint from before the goal was an input (state + skill one-hot only) rebuilds
+            # fine from its own shapes and would fail only at the first act(): refuse it here
+            raise CheckpointError(f"checkpoint {path} takes {ck['model']['d_in']} inputs, but the policy observation "
+                                  f"of task {task.name!r} (kept state dims + goal + skill one-hot) has {want}; "
+                                  f"rerun the stage that wrote it")
         self.model = rebuild_regressor(ck["model"], ck["state_dict"], path)
         self._std = np.asarray(ck["state_std"][self.member], dtype=np.float64)
 
     @torch.no_grad()
     def act(self, x: np.ndarray, skill: int) -> np.ndarray:
         """x (D,) -> u (8,) raw TCP-pose action."""
-        inp = policy_inputs(self.task, x[None], np.array([skill]), self.dims)
+        inp = policy_inputs(self.task, x[None], np.array([skill]), self.hidden_parts, self.relative)
         E = self.model.mean_in.shape[0]
         batch = torch.zeros(E, 1, inp.shape[1])
         batch[self.member, 0] = torch.tensor(inp[0], dtype=torch.float32)

@@ -5,7 +5,9 @@
    never a test seed); the transitions (x_t, u_t, x_{t+1}) train an inverse dynamics model
    M(x_t, x_{t+1} - x_t) -> u_t.
 2. The demonstrations' state-only trajectories are labelled with M's actions and BC is fit on
-   them (nodeil.methods.bc, the same regression as the BC baseline).
+   them (nodeil.methods.bc, the same regression as the BC baseline, on the same inputs as
+   NODE-IL's Control-NODE: x, the skill's goal g, the skill one-hot). M itself needs no goal:
+   the action is read off the state change.
 3. alpha post-demonstration iterations: each split's current policy (plus Gaussian noise on its
    TCP target) explores from that split's *train* demo seeds, its transitions join the
    exploration set, M is refit, the demos are relabelled and BC refit.
@@ -25,10 +27,10 @@ import numpy as np
 
 from nodeil.config import OptimConfig, option
 from nodeil.data.demos import Demo
-from nodeil.data.features import STD_FLOOR, action_offset
+from nodeil.data.features import action_offset
 from nodeil.methods.base import Budget, FitResult, Method, method_dir
-from nodeil.methods.bc import GRIPPER, BCConfig, MLPPolicy, kept_dims, member_data, policy_payload
-from nodeil.methods.policy_env import ActionFrame, PolicyEnv
+from nodeil.methods.bc import GRIPPER, BCConfig, MLPPolicy, member_data, policy_payload
+from nodeil.methods.policy_env import ActionFrame, PolicyEnv, observation_stats
 from nodeil.methods.regress import EnsembleRegressor, MemberData, fit_regressor, save_checkpoint
 from nodeil.tasks.base import Task
 from nodeil.tasks.geometry import quat_mul
@@ -132,11 +134,14 @@ def label_demos(task: Task, model: EnsembleRegressor, member: int, demos: list[D
     return out
 
 
-def _split_env(task: Task, demos: list[Demo], seeds: list[int], steps: int, settle_tol: float, threshold: float,
-               seed: int) -> PolicyEnv:
-    states = np.concatenate([d.states for d in demos])
-    return PolicyEnv(task, seeds, steps, states.mean(0), np.maximum(states.std(0), STD_FLOOR),
-                     ActionFrame(task, "absolute", 1.0, 1.0), settle_tol, threshold, seed)
+def _split_env(task: Task, demos: list[Demo], bounds, cfg: BCOConfig, seeds: list[int], steps: int,
+               settle_tol: float, threshold: float, seed: int) -> PolicyEnv:
+    """The exploration env. BCO reads its state x and skill, never its observation (the policy
+    builds its own inputs from x), but the env still declares one: standardised by all demos' states."""
+    relative = cfg.policy.action_frame == "relative"
+    mean, std = observation_stats(task, demos, bounds, list(range(len(demos))), relative)
+    return PolicyEnv(task, seeds, steps, mean, std, ActionFrame(task, "absolute", 1.0, 1.0), settle_tol, threshold,
+                     seed, goal_relative=relative)
 
 
 def fit_bco(task: Task, demos: list[Demo], bounds, splits, cfg: BCOConfig, seed: int, out: Path,
@@ -149,8 +154,8 @@ def fit_bco(task: Task, demos: list[Demo], bounds, splits, cfg: BCOConfig, seed:
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     demo_seeds = {d.seed for d in demos}
-    env = _split_env(task, demos, fresh_seeds(max(1, cfg.explore_steps // cfg.explore_episode_steps + 1), seed,
-                                              demo_seeds), cfg.explore_episode_steps, settle_tol, threshold, seed)
+    seeds = fresh_seeds(max(1, cfg.explore_steps // cfg.explore_episode_steps + 1), seed, demo_seeds)
+    env = _split_env(task, demos, bounds, cfg, seeds, cfg.explore_episode_steps, settle_tol, threshold, seed)
     try:
         x, u, xn = explore(env, cfg.explore_steps, cfg.explore_episode_steps,
                            lambda x, k, psi, r: random_action(task, x, psi, cfg, r), rng)
@@ -198,10 +203,10 @@ def fit_bco(task: Task, demos: list[Demo], bounds, splits, cfg: BCOConfig, seed:
 def _fit_per_split_labels(task: Task, demos: list[Demo], bounds, splits, cfg: BCOConfig, seed: int,
                           labels: list[list[np.ndarray]]) -> tuple[EnsembleRegressor, History]:
     """BC with member e trained on split e's labels: one batched fit whose members see their own data."""
-    dims, rel = kept_dims(task, cfg.policy.hidden_state_parts), cfg.policy.action_frame == "relative"
-    train = [member_data(task, demos, bounds, s["train"], dims, rel, labels[e], cfg.policy.switch_oversample)
+    hidden, rel = cfg.policy.hidden_state_parts, cfg.policy.action_frame == "relative"
+    train = [member_data(task, demos, bounds, s["train"], hidden, rel, labels[e], cfg.policy.switch_oversample)
              for e, s in enumerate(splits)]
-    val = [member_data(task, demos, bounds, s["val"] or s["train"], dims, rel, labels[e]) for e, s in enumerate(splits)]
+    val = [member_data(task, demos, bounds, s["val"] or s["train"], hidden, rel, labels[e]) for e, s in enumerate(splits)]
     return fit_regressor("bco_policy", train, val, cfg.policy.hidden, cfg.policy.layers, cfg.policy.optim, seed,
                          GRIPPER, cfg.policy.input_noise)
 
@@ -209,18 +214,18 @@ def _fit_per_split_labels(task: Task, demos: list[Demo], bounds, splits, cfg: BC
 class _MemberPolicy(MLPPolicy):
     """An in-memory MLPPolicy view of one member of a freshly fitted ensemble (no checkpoint)."""
 
-    def __init__(self, task: Task, model: EnsembleRegressor, member: int, dims: np.ndarray, relative: bool):
-        self.task, self.model, self.member, self.dims, self.relative = task, model, member, dims, relative
+    def __init__(self, task: Task, model: EnsembleRegressor, member: int, hidden_parts: list[str], relative: bool):
+        self.task, self.model, self.member, self.relative = task, model, member, relative
+        self.hidden_parts = list(hidden_parts)
 
 
 def _policy_explore(task: Task, demos: list[Demo], bounds, splits, cfg: BCOConfig, model: EnsembleRegressor,
                     member: int, split: dict, seed: int, settle_tol: float, threshold: float):
-    policy = _MemberPolicy(task, model, member, kept_dims(task, cfg.policy.hidden_state_parts),
-                           cfg.policy.action_frame == "relative")
+    policy = _MemberPolicy(task, model, member, cfg.policy.hidden_state_parts, cfg.policy.action_frame == "relative")
     ws_h = (task.workspace_high - task.workspace_low) / 2
     train_seeds = [demos[i].seed for i in split["train"]]
     horizon = max(len(demos[i].actions) for i in split["train"])
-    env = _split_env(task, demos, train_seeds, horizon, settle_tol, threshold, seed)
+    env = _split_env(task, demos, bounds, cfg, train_seeds, horizon, settle_tol, threshold, seed)
 
     def choose(x, skill, psi, rng):
         u = policy.act(x, skill)

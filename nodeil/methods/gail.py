@@ -7,8 +7,10 @@ available as ``gail.algo: sac`` — imitation wraps any SB3 algorithm's env with
 reward, so SAC stores the discriminator's reward *at collection time* in its replay buffer (the
 rewards of old transitions go stale as the discriminator moves; imitation does not relabel).
 
-The online env is nodeil.methods.policy_env.PolicyEnv (state + skill one-hot, action frame a
-param, reset from the split's train demo seeds, fixed horizon). Expert transitions come from
+The online env is nodeil.methods.policy_env.PolicyEnv (observation: the declared policy
+observation, state + the skill's goal + skill one-hot, state and goal standardised by the split's
+train demos; the goal in the action frame, a param; reset from the split's train demo seeds,
+fixed horizon). Why the goal: every method gets the same inputs as NODE-IL's Control-NODE, (x, g). Expert transitions come from
 the split's train demos, their actions mapped into the same action frame. One generator per
 split; the discriminator (imitation's BasicRewardNet on (obs, action), input-normalised) is
 discarded after training.
@@ -28,11 +30,16 @@ import torch
 
 from nodeil.config import option
 from nodeil.data.demos import Demo
-from nodeil.data.features import STD_FLOOR
 from nodeil.methods.base import Budget, FitResult, Method, method_dir
 from nodeil.methods.bc import step_skills
-from nodeil.methods.policy_env import ActionFrame, PolicyEnv, skill_onehot
-from nodeil.methods.regress import load_checkpoint, save_checkpoint
+from nodeil.methods.policy_env import (
+    ActionFrame,
+    PolicyEnv,
+    observation_stats,
+    observation_width,
+    standardised_observation,
+)
+from nodeil.methods.regress import CheckpointError, load_checkpoint, save_checkpoint
 from nodeil.tasks.base import Task
 from nodeil.train.loop import History, notify
 
@@ -58,30 +65,34 @@ class GAILConfig:
 CHECKPOINT = "gail.pt"
 
 
-def obs_stats(demos: list[Demo], indices: list[int]) -> tuple[np.ndarray, np.ndarray]:
-    x = np.concatenate([demos[i].states for i in indices])
-    return x.mean(0), np.maximum(x.std(0), STD_FLOOR)
+def goal_relative(cfg: GAILConfig) -> bool:
+    """The goal's frame in the observation: the generator's action frame."""
+    return cfg.action_frame == "relative"
 
 
-def observe(task: Task, x: np.ndarray, skill: int, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    return np.concatenate([(x - mean) / std, skill_onehot(task, skill)]).astype(np.float32)
+def observe(task: Task, x: np.ndarray, skill: int, relative: bool, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+    """x (D,) -> the env's observation (D + G + n_skills,) float32 (policy_env.standardised_observation)."""
+    return standardised_observation(task, x[None], np.array([skill]), relative, mean, std)[0]
 
 
-def expert_arrays(task: Task, demos: list[Demo], bounds, indices: list[int], frame: ActionFrame, mean: np.ndarray,
-                  std: np.ndarray) -> dict[str, np.ndarray]:
+def expert_arrays(task: Task, demos: list[Demo], bounds, indices: list[int], frame: ActionFrame, relative: bool,
+                  mean: np.ndarray, std: np.ndarray) -> dict[str, np.ndarray]:
     """obs, acts, next_obs, dones of the demos ``indices`` in the env's observation / action spaces."""
-    obs, acts, nxt, dones = [], [], [], []
+    obs: list[np.ndarray] = []
+    nxt: list[np.ndarray] = []
+    acts: list[np.ndarray] = []
+    dones: list[bool] = []
     for i in indices:
         d = demos[i]
         T = len(d.actions)
         skills = step_skills(bounds[i], T)
         skills_next = np.append(skills[1:], skills[-1])
-        for t in range(T):
-            obs.append(observe(task, d.states[t], int(skills[t]), mean, std))
-            acts.append(frame.to_a(d.states[t], d.actions[t]).astype(np.float32))
-            nxt.append(observe(task, d.states[t + 1], int(skills_next[t]), mean, std))
-            dones.append(t == T - 1)
-    return {"obs": np.stack(obs), "acts": np.stack(acts), "next_obs": np.stack(nxt), "dones": np.array(dones)}
+        obs.append(standardised_observation(task, d.states[:-1], skills, relative, mean, std))
+        nxt.append(standardised_observation(task, d.states[1:], skills_next, relative, mean, std))
+        acts.extend(frame.to_a(d.states[t], d.actions[t]).astype(np.float32) for t in range(T))
+        dones.extend(t == T - 1 for t in range(T))
+    return {"obs": np.concatenate(obs), "acts": np.stack(acts), "next_obs": np.concatenate(nxt),
+            "dones": np.array(dones)}
 
 
 def _frame(task: Task, cfg: GAILConfig) -> ActionFrame:
@@ -116,12 +127,13 @@ def fit_gail_split(task: Task, demos: list[Demo], bounds, split: dict, cfg: GAIL
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     torch.manual_seed(seed)
-    frame = _frame(task, cfg)
-    mean, std = obs_stats(demos, split["train"])
-    exp = expert_arrays(task, demos, bounds, split["train"], frame, mean, std)
-    val = expert_arrays(task, demos, bounds, split["val"] or split["train"], frame, mean, std)
+    frame, rel = _frame(task, cfg), goal_relative(cfg)
+    mean, std = observation_stats(task, demos, bounds, split["train"], rel)
+    exp = expert_arrays(task, demos, bounds, split["train"], frame, rel, mean, std)
+    val = expert_arrays(task, demos, bounds, split["val"] or split["train"], frame, rel, mean, std)
     seeds = [demos[i].seed for i in split["train"]]
-    venv = DummyVecEnv([lambda: PolicyEnv(task, seeds, cfg.max_episode_steps, mean, std, frame, settle_tol, threshold, seed)])
+    venv = DummyVecEnv([lambda: PolicyEnv(task, seeds, cfg.max_episode_steps, mean, std, frame, settle_tol, threshold, seed,
+                                          goal_relative=rel)])
     venv.seed(seed)
     hist = History()
     with tempfile.TemporaryDirectory(prefix="gail_log_") as logdir:
@@ -150,6 +162,8 @@ def fit_gail_split(task: Task, demos: list[Demo], bounds, split: dict, cfg: GAIL
                    cfg.learning_rate)
         state = {k: v.detach().clone() for k, v in algo.policy.state_dict().items()}
     venv.close()
+    # obs_mean / obs_std: (D + G,), the state's and the goal's; the state's (D,) std is also the
+    # noise ablation's unit (GAILPolicy.state_std)
     entry = {"split": split["split"], "state_dict": state, "obs_mean": mean.tolist(), "obs_std": std.tolist()}
     return entry, hist
 
@@ -218,30 +232,33 @@ class GAILPolicy:
             raise ValueError(f"{path} holds splits {ck['splits']}, not split {split}; rerun its stage with base.n_splits")
         cfg = GAILConfig(**ck["config"])
         entry = ck["members"][ck["splits"].index(split)]
-        self.task, self.frame = task, _frame(task, cfg)
+        self.task, self.frame, self.relative = task, _frame(task, cfg), goal_relative(cfg)
         self.mean, self.std = np.asarray(entry["obs_mean"]), np.asarray(entry["obs_std"])
-        n = task.state_dim + len(task.skills)
+        n = observation_width(task)
+        if len(self.mean) + len(task.skills) != n:
+            # a checkpoint from before the goal was in the observation (state + skill one-hot)
+            raise CheckpointError(f"checkpoint {path} was trained on observations of width {len(self.mean) + len(task.skills)}, "
+                                  f"but task {task.name!r}'s (state + goal + skill one-hot) is {n}; rerun its stage")
         obs_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
         act_space = gym.spaces.Box(-1.0, 1.0, (8,), np.float32)
         self.policy = _policy_class(cfg.algo)(obs_space, act_space, lambda _: 0.0, net_arch=[cfg.hidden] * cfg.layers)
         try:
             self.policy.load_state_dict(entry["state_dict"])
         except RuntimeError as e:
-            from nodeil.methods.regress import CheckpointError
-
             raise CheckpointError(f"checkpoint {path} does not match its stored config ({str(e).splitlines()[0]}); "
                                   f"rerun its stage") from e
         self.policy.set_training_mode(False)
 
     def act(self, x: np.ndarray, skill: int) -> np.ndarray:
-        a, _ = self.policy.predict(observe(self.task, x, skill, self.mean, self.std), deterministic=True)
+        a, _ = self.policy.predict(observe(self.task, x, skill, self.relative, self.mean, self.std), deterministic=True)
         return self.frame.to_u(x, a)
 
     def plan(self, x: np.ndarray, skill: int) -> np.ndarray:
         return self.act(x, skill)[None]
 
     def state_std(self, skill: int) -> np.ndarray:
-        return self.std.copy()
+        """(D,) the split's train-state std (the observation's first D columns)."""
+        return self.std[: self.task.state_dim].copy()
 
 
 # ---- the registry record (nodeil.methods): artifacts are the directory artifacts/<task>/methods/gail/ ----

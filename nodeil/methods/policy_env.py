@@ -2,8 +2,11 @@
 
 A gymnasium env around a task in ``pd_ee_pose`` (the evaluation's control mode), reset from a
 given list of seeds (train demo seeds or fresh ones, never test seeds). Its observation is the
-task state x standardised with fixed statistics, plus the one-hot of the current skill (the
-segmentation rule is tracked online exactly as in evaluation, nodeil.data.segment.SkillTracker).
+declared policy observation (``Task.policy_observation``: the task state x, the current skill's
+goal g and the skill's one-hot; the segmentation rule is tracked online exactly as in
+evaluation, nodeil.data.segment.SkillTracker), x and g standardised with fixed statistics
+(``observation_stats`` over demos: GAIL's split's train demos), the one-hot as is. Why g: every method gets the same
+inputs as NODE-IL's Control-NODE, (x, g). No state part is hidden here (``OBS_HIDDEN_PARTS``).
 Its action a in [-1, 1]^8 maps onto our TCP-pose action u (nodeil.tasks.base.ACTION_DIM) in one
 of two frames:
 
@@ -23,8 +26,11 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 
+from nodeil.data.demos import Demo
+from nodeil.data.features import STD_FLOOR
 from nodeil.data.segment import SkillTracker
 from nodeil.experts.recording import POLICY_CONTROL_MODE
+from nodeil.methods.bc import step_skills
 from nodeil.tasks.base import ACTION_DIM, Task
 
 Frame = Literal["absolute", "relative"]
@@ -60,26 +66,63 @@ class ActionFrame:
         return np.clip(a, -1.0, 1.0)
 
 
-def skill_onehot(task: Task, skill: int) -> np.ndarray:
-    return np.eye(len(task.skills))[skill]
+#: the state parts the online observation leaves out: none (GAIL has no ``hidden_state_parts``
+#: option; its observation kept the whole state before the goal was added, and still does)
+OBS_HIDDEN_PARTS: list[str] = []
+
+
+def observation_width(task: Task) -> int:
+    """(D + G) + n_skills: the online observation's width (its standardised part + the one-hot)."""
+    return task.policy_observation_dim(OBS_HIDDEN_PARTS)
+
+
+def standardised_observation(task: Task, x: np.ndarray, skills: np.ndarray, relative: bool, mean: np.ndarray,
+                             std: np.ndarray) -> np.ndarray:
+    """x (n, D), skills (n,) -> (n, D + G + n_skills) float32: ``Task.policy_observation`` with its
+    state and goal columns standardised by mean, std (D + G,), the skill one-hot as is."""
+    obs = task.policy_observation(x, skills, OBS_HIDDEN_PARTS, relative)
+    n = len(mean)
+    obs[:, :n] = (obs[:, :n] - mean) / std
+    return obs.astype(np.float32)
+
+
+def observation_stats(task: Task, demos: list[Demo], bounds, indices: list[int], relative: bool
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """(D + G,) mean and floored std of the state and goal columns of the observation, over every
+    state of the demos ``indices`` (each with its step's skill; the last state with the last step's)."""
+    rows = []
+    for i in indices:
+        d = demos[i]
+        skills = step_skills(bounds[i], len(d.actions))
+        obs = task.policy_observation(d.states, np.append(skills, skills[-1]), OBS_HIDDEN_PARTS, relative)
+        rows.append(obs[:, : obs.shape[1] - len(task.skills)])
+    a = np.concatenate(rows)
+    return a.mean(0), np.maximum(a.std(0), STD_FLOOR)
 
 
 class PolicyEnv(gym.Env):
-    """obs = ((x - obs_mean) / obs_std, skill one-hot) float32; action a in [-1, 1]^8; reward 0."""
+    """obs = standardised_observation(x, skill) (D + G + n_skills,) float32; action a in [-1, 1]^8; reward 0.
+
+    ``goal_relative``: the goal's frame (the method's action frame); obs_mean, obs_std: (D + G,)."""
 
     metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(self, task: Task, seeds: list[int], max_episode_steps: int, obs_mean: np.ndarray,
-                 obs_std: np.ndarray, frame: ActionFrame, settle_tol: float, threshold: float, seed: int = 0):
+                 obs_std: np.ndarray, frame: ActionFrame, settle_tol: float, threshold: float, seed: int = 0,
+                 goal_relative: bool = True):
         if not seeds:
             raise ValueError("PolicyEnv needs at least one reset seed")
+        n = observation_width(task)
+        if np.shape(obs_mean) != (n - len(task.skills),) or np.shape(obs_std) != np.shape(obs_mean):
+            raise ValueError(f"obs_mean / obs_std must be ({n - len(task.skills)},) (state + goal, observation_stats); "
+                             f"got {np.shape(obs_mean)} / {np.shape(obs_std)}")
+        self.goal_relative = goal_relative
         self.task, self.seeds, self.frame = task, list(seeds), frame
         self.max_episode_steps = max_episode_steps
         self.obs_mean, self.obs_std = np.asarray(obs_mean, np.float64), np.asarray(obs_std, np.float64)
         self.settle_tol, self.threshold = settle_tol, threshold
         self.env = task.make_env(POLICY_CONTROL_MODE, max_episode_steps + 10)  # reward "none": unread here
         self.rng = np.random.default_rng(seed)
-        n = task.state_dim + len(task.skills)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self.x = np.zeros(task.state_dim)
@@ -87,7 +130,8 @@ class PolicyEnv(gym.Env):
         self.tracker = SkillTracker(task, settle_tol, threshold)
 
     def observe(self, x: np.ndarray, skill: int) -> np.ndarray:
-        return np.concatenate([(x - self.obs_mean) / self.obs_std, skill_onehot(self.task, skill)]).astype(np.float32)
+        return standardised_observation(self.task, x[None], np.array([skill]), self.goal_relative, self.obs_mean,
+                                        self.obs_std)[0]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Reset to a reset seed drawn from ``seeds`` (``seed`` reseeds that draw, as gymnasium expects)."""

@@ -68,8 +68,9 @@ def fig4_errors(episodes: dict[str, pd.DataFrame], path: Path, labels: dict[str,
 def fig6_data(ablate: dict[str, dict], base: dict[str, dict], paper: dict) -> pd.DataFrame:
     """What Figure 6 draws: rows (task, source "ours" / "paper", sigma, success, std).
 
-    Ours: the evaluate stage's NODE-IL result at sigma 0, then the ablate stage's noise points; a
-    task without noise points has no rows at all (no lone sigma-0 point). The paper's: its Table II
+    Ours: NODE-IL at sigma 0 (``base``; the report passes it on the ablate stage's episodes, Table
+    V's "NODE-IL (same episodes)"), then the ablate stage's noise points; a task without noise points
+    has no rows at all (no lone sigma-0 point). The paper's: its Table II
     NODE-IL number at sigma 0 and its Table V noise rows, for the tasks it reports."""
     sigmas = sorted(float(k.split("=")[1]) for k in paper if k.startswith("noise sigma="))
     rows = []

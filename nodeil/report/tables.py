@@ -1,10 +1,18 @@
-"""Tables II, III, V and Figures 4, 6 from the metrics files alone, ours beside the paper's."""
+"""Tables II, III, V and Figures 4, 6 from the metrics files alone, ours beside the paper's.
+
+Every success rate of ours carries its 95 % Wilson interval over all the episodes it pools, and
+its n: 30 test episodes cannot tell 0.93 from 1.00, and a reader should see that in the table
+rather than take a difference of printed means for a result."""
 
 from __future__ import annotations
 
 import json
+import math
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pandas as pd
 import yaml
 
@@ -15,6 +23,16 @@ METHOD_LABELS = method_labels()  # {name: label} from the method registry, in th
 TASK_LABELS = {"peg_insertion": "Peg Insertion", "kits_assembling": "Kits Assembling",
                "beaker_filling": "Beaker Filling", "excavating": "Excavating", "hanging": "Hanging"}
 PM = "mean ± std over splits (std: population std of the per-split means)"
+#: the two-sided 95 % normal quantile
+Z95 = 1.959964
+WILSON_DEF = "95 % Wilson interval over all n episodes (every split's, pooled)"
+WILSON = f"[ ]: {WILSON_DEF}"
+#: resamples of the percentile bootstrap behind the error intervals (fixed seed: same metrics, same report)
+BOOTSTRAP_RESAMPLES = 10_000
+BOOTSTRAP = (f"[ ]: 95 % percentile bootstrap interval of the mean over all n episodes (every split's, pooled; "
+             f"{BOOTSTRAP_RESAMPLES:,} resamples of the episodes with replacement, seed 0)")
+#: rollout stages whose per-episode records (metrics/<task>/<stage>_episodes.csv) the report reads
+EPISODE_STAGES = ("evaluate", "ablate", "fresh", "validate")
 
 
 def paper_tables() -> dict:
@@ -27,11 +45,86 @@ def _fmt(mean: float | None, std: float | None, digits: int = 2) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def load_metrics(metrics_dir: Path) -> dict[str, dict[str, dict]]:
-    out: dict[str, dict[str, dict]] = {}
+def load_metrics(metrics_dir: Path) -> dict[str, dict[str, Any]]:
+    """``{task: {stem: metrics JSON}}``, plus each rollout stage's per-episode records as a DataFrame
+    under ``"<stage>_episodes"``: the intervals pool episodes, which the JSON summaries (means and
+    stds over splits) no longer hold."""
+    out: dict[str, dict[str, Any]] = {}
     for f in sorted(metrics_dir.glob("*/*.json")):
         out.setdefault(f.parent.name, {})[f.stem] = json.loads(f.read_text())
+    for stage in EPISODE_STAGES:
+        for f in sorted(metrics_dir.glob(f"*/{stage}_episodes.csv")):
+            out.setdefault(f.parent.name, {})[f.stem] = pd.read_csv(f)
     return out
+
+
+def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval of a success rate ``k / n`` (95 % at the default ``z``).
+
+    Unlike p ± z·sqrt(p(1-p)/n) it stays inside [0, 1] and does not shrink to a point at k = 0 or
+    k = n: 10 successes of 10 episodes is [0.72, 1.00], not certainty. No episodes, no rate: n = 0
+    raises."""
+    if n <= 0:
+        raise ValueError(f"a success rate needs episodes: n={n}")
+    if not 0 <= k <= n:
+        raise ValueError(f"{k} successes of {n} episodes")
+    p, zz = k / n, z * z
+    centre = (p + zz / (2 * n)) / (1 + zz / n)
+    half = z * math.sqrt(p * (1 - p) / n + zz / (4 * n * n)) / (1 + zz / n)
+    # at k = 0 and k = n the bound is exactly 0 / 1; floating point would leave it 1e-17 off
+    return (0.0 if k == 0 else centre - half, 1.0 if k == n else centre + half)
+
+
+def bootstrap_mean_interval(values: np.ndarray, resamples: int = BOOTSTRAP_RESAMPLES,
+                            seed: int = 0) -> tuple[float, float]:
+    """95 % percentile bootstrap interval of the mean of ``values`` (shape ``(n,)``, one per episode).
+
+    End-of-episode errors are skewed (a few failures sit orders of magnitude above the rest, Figure
+    4), so mean ± 1.96·sem would reach below 0; the fixed seed keeps the report byte-identical."""
+    if not len(values):
+        raise ValueError("an interval of the mean needs episodes: none given")
+    means = np.random.default_rng(seed).choice(values, size=(resamples, len(values))).mean(axis=1)
+    lo, hi = np.quantile(means, [0.025, 0.975])
+    return float(lo), float(hi)
+
+
+@dataclass(frozen=True)
+class Successes:
+    """``k`` successes in ``n`` episodes: a success rate and its Wilson interval."""
+
+    k: int
+    n: int
+
+    @property
+    def rate(self) -> float:
+        return self.k / self.n
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson_interval(self.k, self.n)
+
+    def cell(self) -> str:
+        """``0.93 [0.79, 0.98] n=30``: a table cell."""
+        lo, hi = self.interval
+        return f"{self.rate:.2f} [{lo:.2f}, {hi:.2f}] n={self.n}"
+
+    def fraction(self) -> str:
+        """``0.93 [0.79, 0.98] (28/30)``: the form of a sentence, which names the count."""
+        lo, hi = self.interval
+        return f"{self.rate:.2f} [{lo:.2f}, {hi:.2f}] ({self.k}/{self.n})"
+
+
+def successes(episodes: pd.DataFrame) -> Successes:
+    """The successes among per-episode records (a ``success`` column of 0 / 1)."""
+    return Successes(int((episodes["success"] >= 0.5).sum()), len(episodes))
+
+
+def _episodes(metrics: dict, task: str, stage: str, method: str) -> pd.DataFrame | None:
+    """``method``'s rows of ``stage``'s per-episode records on ``task`` (None: the stage wrote none,
+    as in hand-built metrics)."""
+    df = metrics.get(task, {}).get(f"{stage}_episodes")
+    rows = None if df is None else df[df["method"] == method]
+    return rows if rows is not None and len(rows) else None
 
 
 def _write(df: pd.DataFrame, out_dir: Path, name: str, title: str, note: str) -> str:
@@ -102,46 +195,331 @@ CURVES_NOTE = ("Each point retrains the method on one split's train demos (`curv
                "tried); all but flat mark the Table II cell †.")
 
 
+def _methods(metrics: dict, tasks: list[str], stages: tuple[str, ...] = ("evaluate",)) -> list[str]:
+    """The methods ``stages`` report on any of ``tasks`` (NODE-IL always), in the paper's column order:
+    the entries with a success rate (fresh.json's "seeds" is a dict too)."""
+    found = {m for t in tasks for st in stages for m, v in metrics.get(t, {}).get(st, {}).items()
+             if isinstance(v, dict) and "success_rate_mean" in v}
+    return sorted(found | {"node_il"}, key=lambda m: list(METHOD_LABELS).index(m) if m in METHOD_LABELS else 99)
+
+
+def _interval_text(episodes: pd.DataFrame, key: str, digits: int) -> str:
+    """`` [lo, hi] n=N`` over every episode: the Wilson interval of a success rate, the bootstrap
+    interval of the mean of an error (episodes with no error, NaN, left out of n)."""
+    if key == "success_rate":
+        s = successes(episodes)
+        (lo, hi), n = s.interval, s.n
+    else:
+        values = episodes[key].dropna().to_numpy()
+        (lo, hi), n = bootstrap_mean_interval(values), len(values)
+    return f" [{lo:.{digits}f}, {hi:.{digits}f}] n={n}"
+
+
 def table_rows(metrics: dict, key: str, paper_key: str, tasks: list[str], digits: int,
                mark_budget: bool = False) -> pd.DataFrame:
+    """Table II (``key`` success_rate) or III (translation_error_m): per method, our row (mean ± std
+    over splits, then the 95 % interval over every episode and its n) above the paper's."""
     paper = paper_tables()[paper_key]
-    methods = sorted({m for t in tasks for m, v in metrics.get(t, {}).get("evaluate", {}).items() if isinstance(v, dict)}
-                     | {"node_il"},
-                     key=lambda m: list(METHOD_LABELS).index(m) if m in METHOD_LABELS else 99)
     rows = []
-    for m in methods:
+    for m in _methods(metrics, tasks):
         label = METHOD_LABELS.get(m, m)
         ours = {"Model": f"{label} (ours)"}
         theirs = {"Model": f"{label} (paper)"}
         for t in tasks:
             ev = metrics.get(t, {}).get("evaluate", {}).get(m)
-            ours[TASK_LABELS.get(t, t)] = _fmt(ev[f"{key}_mean"], ev[f"{key}_std"], digits) if ev else "not run"
+            cell = _fmt(ev[f"{key}_mean"], ev[f"{key}_std"], digits) if ev else "not run"
+            eps = _episodes(metrics, t, "evaluate", m)
+            if ev and eps is not None:
+                cell += _interval_text(eps, key, digits)
             if ev and mark_budget and budget_limited(metrics, t, m):
-                ours[TASK_LABELS.get(t, t)] += BUDGET_MARK
+                cell += BUDGET_MARK
+            ours[TASK_LABELS.get(t, t)] = cell
             pv = (paper.get(label) or {}).get(t)
             theirs[TASK_LABELS.get(t, t)] = _fmt(pv[0], pv[1], digits) if pv else "—"
         rows += [ours, theirs]
     return pd.DataFrame(rows)
 
 
+def _rate_cell(metrics: dict, task: str, stage: str, method: str) -> str:
+    """``method``'s success on ``task`` in ``stage`` as ``0.93 [0.79, 0.98] n=30`` ("not run": the
+    stage did not run it there; the mean alone: no per-episode records)."""
+    v = metrics.get(task, {}).get(stage, {}).get(method)
+    if not isinstance(v, dict):
+        return "not run"
+    eps = _episodes(metrics, task, stage, method)
+    return f"{v['success_rate_mean']:.2f}" if eps is None else successes(eps).cell()
+
+
+def fresh_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+    """Table II beyond the demo seeds: per method, our Table II success (each split's test demos)
+    above the same policies' success on fresh expert-solved initial states that are in no split and
+    no demo (stage fresh), each with its Wilson interval and n; "not run" where a task has no fresh
+    stage (a profile may run it on fewer tasks)."""
+    rows = []
+    for m in _methods(metrics, tasks, ("evaluate", "fresh")):
+        label = METHOD_LABELS.get(m, m)
+        rows += [{"Model": f"{label} ({name})",
+                  **{TASK_LABELS.get(t, t): _rate_cell(metrics, t, stage, m) for t in tasks}}
+                 for stage, name in (("evaluate", "test seeds, Table II"), ("fresh", "fresh seeds"))]
+    return pd.DataFrame(rows)
+
+
+def fresh_note(metrics: dict, tasks: list[str]) -> str:
+    """What Table II on fresh seeds compares, with each task's fresh seeds per split."""
+    counts = []
+    for t in tasks:
+        seeds = metrics.get(t, {}).get("fresh", {}).get("seeds")
+        if seeds:
+            sizes = sorted({len(s) for s in seeds.values()})
+            counts.append(f"{TASK_LABELS.get(t, t)} {len(seeds)} splits × {'/'.join(map(str, sizes))}")
+    return ("Test seeds: Table II's episodes (each split's test demos). Fresh seeds: each split's policy rolled out "
+            "from initial states the task's expert solves that are in no split and no demo (stage fresh, "
+            "`metrics/<task>/fresh.json`; nothing is chosen on them), so the gap between the two rows is how far "
+            f"Table II carries beyond the 100 demo seeds. {WILSON}. Fresh seeds per split: "
+            f"{', '.join(counts) or 'none (stage fresh not run)'}.")
+
+
+#: the validate stage's episode sources (its CSV's ``source`` column), as the table names them
+VALIDATION_SOURCES = {"val_demo": "validation demos", "fresh_val": "fresh validation seeds"}
+
+
+def validation_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+    """The validate stage's rollouts (what chose NODE-IL's departures from the paper), per task and
+    method: success over every validation episode and per source, with Wilson intervals; a task
+    without the stage says "not run". Non-method entries of validate.json (its seeds) are skipped."""
+    rows = []
+    for t in tasks:
+        val = metrics.get(t, {}).get("validate")
+        if not val:
+            rows.append({"Task": TASK_LABELS.get(t, t), "Method": "—", "all validation episodes": "not run"})
+            continue
+        for m in (m for m, v in val.items() if isinstance(v, dict) and m in METHOD_LABELS):
+            row = {"Task": TASK_LABELS.get(t, t), "Method": METHOD_LABELS[m],
+                   "all validation episodes": _rate_cell(metrics, t, "validate", m)}
+            eps = _episodes(metrics, t, "validate", m)
+            for src, g in ([] if eps is None else sorted(eps.groupby("source"), key=lambda kv: str(kv[0]))):
+                row[VALIDATION_SOURCES.get(src, src)] = successes(g).cell()
+            rows.append(row)
+    return pd.DataFrame(rows).fillna("—")
+
+
+VALIDATION_NOTE = ("Stage validate: every choice that departs from the paper's setup was made on these episodes, "
+                   "never on a test seed. Validation demos: each split's validation demos' initial states; fresh "
+                   "validation seeds: initial states the expert solves, in no split and no demo (and not the fresh "
+                   f"stage's). {WILSON}.")
+
+
+def split_mean_std(episodes: pd.DataFrame, column: str) -> tuple[float, float]:
+    """Mean ± population std over splits of each split's mean of ``column``: the evaluate stage's
+    summary (nodeil.evaluate.run.summarize), recomputed on a subset of its episodes."""
+    per_split = episodes.groupby("split")[column].mean()
+    return float(per_split.mean()), float(per_split.std(ddof=0))
+
+
+def same_episodes(metrics: dict, task: str) -> pd.DataFrame:
+    """The evaluate stage's NODE-IL episodes on exactly the ablate stage's (split, seed) pairs: the
+    ablation variants run on a subset of the test episodes, and a row that pooled all of them would
+    differ from the variants by which episodes it drew as well as by the variant.
+
+    Raises ValueError where either stage has no episodes, the variants' episodes differ, or NODE-IL's
+    evaluate episodes lack one of them."""
+    ab = metrics[task]["ablate_episodes"]
+    pairs = {v: set(zip(g["split"], g["seed"])) for v, g in ab.groupby("variant")}
+    want = set().union(*pairs.values())
+    if any(p != want for p in pairs.values()):
+        raise ValueError(f"{task}: the ablation variants ran on different episodes; Table V compares rows on one set")
+    ev = _episodes(metrics, task, "evaluate", "node_il")
+    if ev is None or not want:
+        raise ValueError(f"{task}: Table V needs NODE-IL's evaluate episodes and the ablate stage's, and one is empty")
+    missing = sorted(want - set(zip(ev["split"], ev["seed"])))
+    if missing:
+        raise ValueError(f"{task}: the evaluate stage has no NODE-IL episode for the ablation's (split, seed) "
+                         f"{missing[:5]}{' ...' if len(missing) > 5 else ''}; Table V needs NODE-IL on the same "
+                         "episodes")
+    return ev[[pair in want for pair in zip(ev["split"], ev["seed"])]]
+
+
+def same_episodes_success(metrics: dict, task: str) -> dict[str, float]:
+    """NODE-IL's success on the ablation's episodes as a summary (``success_rate_mean`` / ``_std``):
+    Figure 6's σ = 0 point, drawn on the same episodes as its noise points."""
+    mean, std = split_mean_std(same_episodes(metrics, task), "success")
+    return {"success_rate_mean": mean, "success_rate_std": std}
+
+
+#: Table V's label for the NODE-IL row
+SAME_EPISODES = "NODE-IL (same episodes)"
+
+
+def _variant(name: str, v: dict) -> tuple[str, str, str]:
+    """An ablation variant's (paper Table V key, phrase for a sentence, the paper's finding it tests)."""
+    if name.startswith("w/o"):
+        return "w/o Dynamic-NODE", "without the Dynamic-NODE", "the Dynamic-NODE helps"
+    s = f"{v['noise_sigma']:g}"
+    return f"noise sigma={s}", f"with observation noise σ={s}", f"observation noise σ={s} lowers success"
+
+
+def _ablate_variants(metrics: dict, task: str) -> list[tuple[str, dict, pd.DataFrame]]:
+    """Each variant of ``task``'s ablate.json: (name, its record, its episodes)."""
+    ab = metrics[task]["ablate_episodes"]
+    return [(name, v, ab[ab["variant"] == name]) for name, v in metrics[task]["ablate"].items() if isinstance(v, dict)]
+
+
 def ablation_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+    """Table V: per task, NODE-IL and every ablation variant on the same episodes (one n per task)."""
     paper = paper_tables()["table5_ablation"]
     rows = []
     for t in tasks:
-        ev = metrics.get(t, {}).get("evaluate", {}).get("node_il")
-        ab = metrics.get(t, {}).get("ablate", {})
-        variants = ([("NODE-IL", ev, "NODE-IL")] if ev else []) + [
-            (name, v, "w/o Dynamic-NODE" if name.startswith("w/o") else f"noise sigma={v['noise_sigma']:g}")
-            for name, v in ab.items() if isinstance(v, dict)]
-        for name, v, pkey in variants:
+        variants = [(SAME_EPISODES, same_episodes(metrics, t), "NODE-IL")] + [
+            (name, eps, _variant(name, v)[0]) for name, v, eps in _ablate_variants(metrics, t)]
+        for name, eps, pkey in variants:
             pv = (paper.get(pkey) or {}).get(t)
+            lo, hi = successes(eps).interval
             rows.append({"Task": TASK_LABELS.get(t, t), "Method": name,
-                         "E_T (m) ours": _fmt(v["translation_error_m_mean"], v["translation_error_m_std"], 3),
-                         "E_R (deg) ours": _fmt(v["rotation_error_deg_mean"], v["rotation_error_deg_std"], 1),
-                         "R_S ours": _fmt(v["success_rate_mean"], v["success_rate_std"]),
-                         "R_S paper": _fmt(*pv["R_S"]) if pv else "—",
-                         "splits": v["n_splits"]})
+                         "E_T (m) ours": _fmt(*split_mean_std(eps, "translation_error_m"), 3),
+                         "E_R (deg) ours": _fmt(*split_mean_std(eps, "rotation_error_deg"), 1),
+                         "R_S ours": f"{_fmt(*split_mean_std(eps, 'success'))} [{lo:.2f}, {hi:.2f}]",
+                         "n": len(eps), "R_S paper": _fmt(*pv["R_S"]) if pv else "—",
+                         "splits": eps["split"].nunique()})
     return pd.DataFrame(rows)
+
+
+ABLATION_NOTE = (f"{PM}; R_S ours: then [ ], the {WILSON_DEF}. n: episodes, the same (split, test seed) "
+                 f"pairs in every row of a task: the ablate stage's. {SAME_EPISODES} is the evaluate stage's NODE-IL "
+                 "on exactly those episodes, so it can differ from Table II's NODE-IL (every evaluated episode).")
+
+
+def _compare(a: tuple[float, float], b: tuple[float, float]) -> int:
+    """1 where interval ``a`` lies wholly above ``b``, -1 wholly below, 0 where they overlap or touch
+    (tied). A point is an interval of zero width."""
+    return 1 if a[0] > b[1] else -1 if a[1] < b[0] else 0
+
+
+#: our order of a variant against NODE-IL (``_compare``), as a sentence says it
+_RELATION = {0: "tied (95 % Wilson intervals overlap)", 1: "above it (intervals apart)",
+             -1: "below it (intervals apart)"}
+
+
+def ablation_contradictions(metrics: dict, tasks: list[str]) -> list[str]:
+    """One sentence per Table V variant whose order against NODE-IL (on the same episodes) goes
+    against the paper's: ours compared by Wilson intervals (overlap: tied), the paper's values as
+    points (its std over 5 splits is small)."""
+    paper = paper_tables()["table5_ablation"]
+    notes = []
+    for t in tasks:
+        node = successes(same_episodes(metrics, t))
+        pn = (paper.get("NODE-IL") or {}).get(t)
+        for name, v, eps in _ablate_variants(metrics, t):
+            pkey, phrase, finding = _variant(name, v)
+            pv = (paper.get(pkey) or {}).get(t)
+            if not (pn and pv):
+                continue
+            ours = successes(eps)
+            rel = _compare(ours.interval, node.interval)
+            prel = _compare((pv["R_S"][0],) * 2, (pn["R_S"][0],) * 2)
+            if rel == prel:
+                continue
+            note = (f"{TASK_LABELS.get(t, t)}: {phrase}, {ours.fraction()} against NODE-IL's {node.fraction()} on the "
+                    f"same episodes — {_RELATION[rel]}, where the paper has {pv['R_S'][0]:.2f} "
+                    f"{'<' if prel < 0 else '>' if prel > 0 else '='} {pn['R_S'][0]:.2f}")
+            if prel < 0:
+                note += (f": our run does not show that {finding}" if rel == 0 else
+                         f": our run shows the reverse of the paper's finding that {finding}")
+            notes.append(note + ".")
+    return notes
+
+
+def _paper_chain(scores: dict[str, float]) -> str:
+    """The paper's ranking as printed: ``NODE-IL 0.88 > GP-IL 0.47 > BCO = GAIL 0.01`` (equal values tie)."""
+    groups: dict[float, list[str]] = {}
+    for m, v in scores.items():
+        groups.setdefault(round(v, 2), []).append(m)
+    return " > ".join(" = ".join(METHOD_LABELS.get(m, m) for m in sorted(groups[v])) + f" {v:.2f}"
+                      for v in sorted(groups, reverse=True))
+
+
+def _our_success(metrics: dict, task: str, method: str) -> tuple[float, tuple[float, float], str]:
+    """(rate, interval, text) of our Table II success: the Wilson interval over the method's
+    evaluate episodes; a method without per-episode records (hand-built metrics) is a point at its mean."""
+    eps = _episodes(metrics, task, "evaluate", method)
+    if eps is None:
+        mean = float(metrics[task]["evaluate"][method]["success_rate_mean"])
+        return mean, (mean, mean), f"{mean:.2f}"
+    s = successes(eps)
+    return s.rate, s.interval, s.fraction()
+
+
+#: episodes behind one of the paper's Table II cells: 5 splits x 30 test demos
+PAPER_EPISODES = 150
+
+
+def _paper_interval(rate: float) -> tuple[float, float]:
+    """The 95 % Wilson interval of a paper cell, read as round(rate x PAPER_EPISODES) successes."""
+    return wilson_interval(int(round(rate * PAPER_EPISODES)), PAPER_EPISODES)
+
+
+def ranking_notes(metrics: dict, tasks: list[str]) -> list[str]:
+    """One sentence per task where our success-rate ranking of the methods, ties counted, differs
+    from the paper's.
+
+    The rule: one of our methods ranks below another only where its 95 % Wilson interval's upper
+    bound is below the other's lower bound; intervals that overlap (or touch) tie. That is a
+    relation between pairs, not a split into tiers (a can tie b and b tie c while a ranks below c),
+    so the rankings are compared pair by pair. The paper's cells are read the same way, as k of
+    PAPER_EPISODES episodes (its 5 splits x 30 test episodes): a pair the paper separates by less
+    than its own interval (0.01 against 0.00) is a tie there too. A task gets a sentence
+    where any pair differs, naming each such pair: reversed (apart both ways, in opposite orders),
+    tied by us where the paper orders it, or apart for us where the paper ties it. Compared over the
+    methods both report for the task (the paper's "—" entries left out); deterministic: methods in
+    the order of our rate, then of name."""
+    table = paper_tables()["table2_success"]
+    notes = []
+    for t in tasks:
+        ev = metrics.get(t, {}).get("evaluate", {})
+        paper = {m: float(v[0]) for m in ev if isinstance(ev[m], dict) and "success_rate_mean" in ev[m]
+                 and (v := (table.get(METHOD_LABELS.get(m, m)) or {}).get(t))}
+        if len(paper) < 2:
+            continue
+        ours = {m: _our_success(metrics, t, m) for m in paper}
+        order = sorted(ours, key=lambda m: (-ours[m][0], METHOD_LABELS.get(m, m)))
+        found: dict[str, list[str]] = {"reversed": [], "tied": [], "apart": []}
+        for i, a in enumerate(order):
+            for b in order[i + 1:]:
+                rel, prel = _compare(ours[a][1], ours[b][1]), _compare(_paper_interval(paper[a]), _paper_interval(paper[b]))
+                if rel == prel:
+                    continue
+                kind = "tied" if rel == 0 else "apart" if prel == 0 else "reversed"
+                hi, lo = (a, b) if (prel if kind == "tied" else rel) > 0 else (b, a)
+                found[kind].append(f"{METHOD_LABELS.get(hi, hi)} > {METHOD_LABELS.get(lo, lo)}")
+        if not any(found.values()):
+            continue
+        note = (f"{TASK_LABELS.get(t, t)}: ours {', '.join(f'{METHOD_LABELS.get(m, m)} {ours[m][2]}' for m in order)}; "
+                f"paper {_paper_chain(paper)}.")
+        for kind, text in (("reversed", "Reversed (our intervals apart, the paper's order the other way)"),
+                           ("tied", "Tied by our intervals where the paper ranks"),
+                           ("apart", "Apart by our intervals where the paper ties")):
+            if found[kind]:
+                note += f" {text}: {', '.join(found[kind])}."
+        short = [METHOD_LABELS.get(m, m) for m in sorted(ours) if budget_limited(metrics, t, m)
+                 and any(_compare(ours[o][1], ours[m][1]) > 0 for o in ours)]
+        if short:
+            note += f" Budget-limited ({BUDGET_MARK.strip()}), so their gap may be budget: {', '.join(short)}."
+        notes.append(note)
+    return notes
+
+
+def contradiction_section(metrics: dict, tasks: list[str], ablated: list[str]) -> str:
+    """reports/README.md's section "Where our results contradict the paper": one sentence, with
+    numbers and intervals, for every Table II ranking (ties counted, ranking_notes) and every Table V
+    variant against NODE-IL (ablation_contradictions, tasks ``ablated``) that goes against the paper's."""
+    parts = [("Table II: our success ranking (methods whose intervals overlap tie) against the paper's",
+              ranking_notes(metrics, tasks)),
+             ("Table V: an ablation variant against NODE-IL on the same episodes, against the paper's order",
+              ablation_contradictions(metrics, ablated))]
+    return ("## Where our results contradict the paper\n\n"
+            f"Every place where our result goes against the paper's; [ ]: the {WILSON_DEF}, (k/n): successes of "
+            f"episodes; the paper's cells are read as k of its {PAPER_EPISODES} episodes (5 splits x 30), with the same interval.\n\n"
+            + "\n".join(f"{title}:\n\n" + ("\n".join(f"- {n}" for n in notes) or "- nowhere") + "\n"
+                        for title, notes in parts))
 
 
 #: pipeline order for the timing table; stages not listed (new ones) sort after these
@@ -164,41 +542,6 @@ def timing_rows(timings: dict, tasks: list[str]) -> pd.DataFrame:
     if len(df):
         df = pd.concat([df, pd.DataFrame([{"task": "all", "stage": "total", "wall_seconds": round(df.wall_seconds.sum(), 1)}])])
     return df
-
-
-def _ranked(scores: dict[str, float]) -> list[list[str]]:
-    """Methods grouped by equal score (rounded as printed), best group first."""
-    groups: dict[float, list[str]] = {}
-    for m, v in scores.items():
-        groups.setdefault(round(v, 2), []).append(m)
-    return [sorted(groups[v]) for v in sorted(groups, reverse=True)]
-
-
-def _ranking_text(scores: dict[str, float]) -> str:
-    return " > ".join(" = ".join(METHOD_LABELS.get(m, m) for m in g) + f" {scores[g[0]]:.2f}" for g in _ranked(scores))
-
-
-def ranking_notes(metrics: dict, tasks: list[str]) -> list[str]:
-    """One sentence per task where our success-rate ranking of the methods differs from the paper's.
-
-    Compared over the methods both report for the task (the paper's "—" entries are left out);
-    methods with the same printed success rate tie."""
-    table = paper_tables()["table2_success"]
-    notes = []
-    for t in tasks:
-        ours_all = {m: float(v["success_rate_mean"]) for m, v in metrics.get(t, {}).get("evaluate", {}).items()
-                    if isinstance(v, dict) and "success_rate_mean" in v}
-        paper = {m: float(v[0]) for m in ours_all if (v := (table.get(METHOD_LABELS.get(m, m)) or {}).get(t))}
-        ours = {m: ours_all[m] for m in paper}
-        if len(paper) >= 2 and _ranked(ours) != _ranked(paper):
-            note = f"{TASK_LABELS.get(t, t)}: ours {_ranking_text(ours)}; paper {_ranking_text(paper)}."
-            best = max(ours.values())
-            short = [METHOD_LABELS.get(m, m) for m, v in sorted(ours.items()) if round(v, 2) < round(best, 2)
-                     and budget_limited(metrics, t, m)]
-            if short:
-                note += f" Budget-limited ({BUDGET_MARK.strip()}), so their gap may be budget: {', '.join(short)}."
-            notes.append(note)
-    return notes
 
 
 def table4_rows(metrics: dict, tasks: list[str], with_times: bool = False) -> pd.DataFrame:

@@ -113,6 +113,57 @@ class Task(ABC):
         with np.errstate(all="ignore"):  # only the shape matters; an all-zero state divides by zero
             return int(self.goal(np.zeros(self.state_dim), 0).shape[-1])
 
+    # ---- what a policy sees --------------------------------------------------------------------
+    # Declared once, here, for every method: NODE-IL's Control-NODE is conditioned on (x, g), so
+    # every baseline gets the same inputs, (x without its hidden parts, g, skill one-hot); a
+    # baseline denied g would measure the input feature, not the method.
+    def goal_in_frame(self, g: Any, x: Any, relative: bool) -> Any:
+        """g (..., G) of the state(s) x (..., D) in a policy's frame -> (..., G).
+
+        relative: g's position slots (the first 3: every task's goal starts with a position) minus
+        x's TCP position, i.e. where to go as seen from the TCP (the frame of the relative action);
+        otherwise g as is. Numpy and torch alike (NODE-IL's features call it on tensors)."""
+        if not relative:
+            return g
+        tcp = x[..., self.part_slice("tcp_pose")][..., :3]
+        return self._cat([g[..., :3] - tcp, g[..., 3:]])
+
+    def policy_goal(self, x: Any, skill: int, relative: bool) -> Any:
+        """The goal a policy of ``skill`` sees at x (..., D) -> (..., goal_dim): ``goal_in_frame(goal(x, skill))``."""
+        return self.goal_in_frame(self.goal(x, skill), x, relative)
+
+    def policy_dims(self, hidden_parts: list[str]) -> np.ndarray:
+        """Indices (ascending) of the state dims a policy sees: ``hidden_parts`` dropped (e.g. the TCP
+        velocity, which invites "keep moving as you move" causal confusion: node_il.input_mask)."""
+        drop = np.zeros(self.state_dim, dtype=bool)
+        for name in hidden_parts:
+            drop[self.part_slice(name)] = True
+        return np.flatnonzero(~drop)
+
+    def policy_observation_dim(self, hidden_parts: list[str]) -> int:
+        """Width of ``policy_observation``: kept state dims + goal_dim + n_skills."""
+        return len(self.policy_dims(hidden_parts)) + self.goal_dim + len(self.skills)
+
+    def policy_observation(self, x: np.ndarray, skills: np.ndarray, hidden_parts: list[str], relative: bool
+                           ) -> np.ndarray:
+        """What a policy sees: x (n, D), skills (n,) -> (n, len(policy_dims) + goal_dim + n_skills)
+        float64, the columns [x with ``hidden_parts`` dropped, policy_goal(x, skill, relative), skill one-hot].
+
+        ``goal`` takes one skill: rows are grouped by skill."""
+        x = np.asarray(x, dtype=np.float64)
+        skills = np.asarray(skills).astype(int, copy=False)
+        if x.ndim != 2 or x.shape[1] != self.state_dim or skills.shape != (len(x),):
+            raise ValueError(f"policy_observation needs x (n, {self.state_dim}) and skills (n,); got {x.shape}, "
+                             f"{skills.shape}")
+        if len(skills) and (skills.min() < 0 or skills.max() >= len(self.skills)):
+            raise ValueError(f"skills must lie in 0..{len(self.skills) - 1} (task {self.name!r}); got "
+                             f"{sorted(set(skills.tolist()))}")
+        g = np.empty((len(x), self.goal_dim))
+        for k in np.unique(skills):
+            rows = skills == k
+            g[rows] = self.policy_goal(x[rows], int(k), relative)
+        return np.concatenate([x[:, self.policy_dims(hidden_parts)], g, np.eye(len(self.skills))[skills]], axis=1)
+
     @abstractmethod
     def metrics(self, env: gym.Env, info: dict | None = None) -> dict[str, float]:
         """success (0/1), translation_error_m, rotation_error_deg of the current simulator state.
