@@ -11,11 +11,25 @@
 # their `dvc plots show` properties. Only register and report keep a plain uncached out
 # (registry/<task>.json, reports/) and rerun, in seconds; tests/test_structure.py checks this.
 stages:
+  # First of all: params.yaml checked (schema + registries) before DVC deletes any stage's outputs;
+  # every stage depends on its output, whose bytes never change (nodeil.registries.check_command)
+  params_check:
+    cmd: python -m nodeil.registries check
+    deps:
+    - nodeil/config.py
+    - nodeil/registries.py
+    - nodeil/methods  # the method sections and names
+    - nodeil/tasks    # the task names
+    params:
+    - params.yaml:    # the whole file: any edit reruns the check (seconds), nothing downstream
+    outs:
+    - artifacts/params_check.txt
   expert:
     foreach: ${base.tasks}
     do:
       cmd: python -m stages.expert --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/expert.py
       - nodeil/experts
       - nodeil/tasks
@@ -34,6 +48,7 @@ stages:
     do:
       cmd: python -m stages.demos --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/demos.py
       - nodeil/experts
       - nodeil/pool.py  # the stage's worker processes
@@ -61,6 +76,7 @@ stages:
     do:
       cmd: python -m stages.maniskill --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/maniskill.py
       - nodeil/maniskill.py
       - nodeil/experts
@@ -85,6 +101,7 @@ stages:
     do:
       cmd: python -m stages.segment --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/segment.py
       - nodeil/data
       - nodeil/tasks    # skills and goals (Task)
@@ -106,6 +123,7 @@ stages:
     do:
       cmd: python -m stages.dynamics --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/dynamics.py
       - nodeil/tasks
       - nodeil/models
@@ -129,6 +147,7 @@ stages:
     do:
       cmd: python -m stages.control --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/control.py
       - nodeil/tasks
       - nodeil/models
@@ -156,6 +175,7 @@ stages:
       method: ${baseline.methods}
     cmd: python -m stages.baseline --task ${item.task} --method ${item.method}
     deps:
+    - artifacts/params_check.txt  # params.yaml checked first
     - stages/baseline.py
     - nodeil/methods/__init__.py  # the method registry (fit_method, budgets.factor_per_task)
     - nodeil/methods/base.py
@@ -186,6 +206,7 @@ stages:
     do:
       cmd: python -m stages.gp_il --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/gp_il.py
       - nodeil/methods/__init__.py  # budgets.factor_per_task
       - nodeil/methods/base.py
@@ -215,6 +236,7 @@ stages:
     do:
       cmd: python -m stages.evaluate --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/evaluate.py
       - nodeil/evaluate
       - nodeil/pool.py  # the stage's worker processes
@@ -247,6 +269,7 @@ stages:
     do:
       cmd: python -m stages.validate --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/validate.py
       - nodeil/evaluate
       - nodeil/pool.py  # the stage's worker processes
@@ -282,6 +305,7 @@ stages:
     do:
       cmd: python -m stages.fresh --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/fresh.py
       - nodeil/evaluate
       - nodeil/pool.py  # the stage's worker processes
@@ -317,6 +341,7 @@ stages:
     do:
       cmd: python -m stages.videos --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/videos.py
       - nodeil/videos.py
       - nodeil/evaluate
@@ -348,6 +373,7 @@ stages:
     do:
       cmd: python -m stages.ablate --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/ablate.py
       - nodeil/evaluate
       - nodeil/pool.py  # the stage's worker processes
@@ -380,6 +406,7 @@ stages:
     do:
       cmd: python -m stages.skill_eval --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/skill_eval.py
       - nodeil/evaluate
       - nodeil/pool.py  # the stage's worker processes
@@ -402,6 +429,7 @@ stages:
     do:
       cmd: python -m stages.curves --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/curves.py
       - nodeil/curves.py
       - nodeil/evaluate
@@ -457,6 +485,7 @@ stages:
     do:
       cmd: python -m stages.sweep --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/sweep.py
       - nodeil/sweep.py
       - nodeil/evaluate
@@ -499,6 +528,7 @@ stages:
     do:
       cmd: python -m stages.register --task ${item}
       deps:
+      - artifacts/params_check.txt  # params.yaml checked first
       - stages/register.py
       - nodeil/model_store.py
       - nodeil/methods
@@ -517,6 +547,7 @@ stages:
   report:
     cmd: python -m stages.report
     deps:
+    - artifacts/params_check.txt  # params.yaml checked first
     - stages/report.py
     - nodeil/report
     - nodeil/methods/__init__.py  # the methods' labels

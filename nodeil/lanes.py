@@ -145,6 +145,11 @@ def _run_lane(queue: StageQueue, results: dict[str, tuple[int, float]], procs: d
 def run_lanes(lanes: int, tasks: list[str]) -> int:
     """Run every task's stages on ``lanes`` side-by-side ``dvc repro`` processes, then the rest."""
     LOG_DIR.mkdir(exist_ok=True)
+    # params.yaml checked before any lane starts (every stage depends on params_check, which the
+    # lanes' --single-item runs would skip): a bad key stops here, before DVC deletes any output
+    if subprocess.run(["dvc", "--wait-for-lock", "repro", "--single-item", "params_check"]).returncode != 0:
+        print("[lanes] params_check failed: nothing ran", file=sys.stderr)
+        return 2
     upstream = dvc_stage_graph(tasks)
     for task in task_targets(list(upstream), tasks):
         (LOG_DIR / f"repro_{task}.log").write_text("")
@@ -189,6 +194,7 @@ def run_lanes(lanes: int, tasks: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from nodeil.config import ParamsError
     from nodeil.registries import load_checked
     from nodeil.signals import install_stop_handlers
 
@@ -203,7 +209,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.lanes < 1:
         ap.error(f"--lanes must be at least 1, got {args.lanes}")
-    p = load_checked(args.params)
+    try:
+        p = load_checked(args.params)
+    except ParamsError as e:  # before any dvc process starts: nothing ran, nothing was deleted
+        print(f"[lanes] params error: {e}", file=sys.stderr)
+        return 2
     return run_lanes(args.lanes, list(p.base.tasks))
 
 

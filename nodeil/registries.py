@@ -8,6 +8,7 @@ stage's start (``nodeil.stage.begin``), right after the schema's, before any wor
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -103,5 +104,31 @@ def schema() -> type[Params]:
     return params_type(method_sections())
 
 
+#: the params_check stage's output: its content never changes, so a rerun of the check (after any edit
+#: of params.yaml) leaves every stage that depends on it up to date
+CHECK_OUT = Path("artifacts/params_check.txt")
+
+
+def check_command(params: str = "params.yaml", out: Path = CHECK_OUT) -> int:
+    """The params_check stage (dvc.yaml): validate ``params`` before any other stage runs. DVC deletes
+    a stage's outputs (git-tracked metrics included) before it runs the stage's command, so a stage
+    checking its params itself would fail cleanly but lose its committed metrics; this stage runs
+    first and every other stage depends on its output, so a bad key stops ``dvc repro`` here."""
+    from nodeil.io import atomic_path
+
+    try:
+        load_checked(params)
+    except ParamsError as e:
+        print(f"params error: {e}\n(nothing else ran and no output was deleted; fix {params} and rerun)", file=sys.stderr)
+        return 2
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as tmp:
+        tmp.write_text(f"{params} passed the schema and the registries' checks (python -m nodeil.registries check)\n")
+    print(f"[params_check] {params} is valid")
+    return 0
+
+
 if __name__ == "__main__":  # python -m nodeil.registries: every params key, its type and what it does
+    if sys.argv[1:2] == ["check"]:  # the params_check stage
+        sys.exit(check_command(*sys.argv[2:3]))
     print("\n".join(describe(schema())))

@@ -173,7 +173,8 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
         # every stage that reads the control section (GP-IL trains its Control-NODE with it, the sweep
         # retrains NODE-IL) or the control checkpoint (register logs it as an MLflow model), and nothing
         # upstream or beside it (dynamics, bc, ...); videos films the policies evaluate tested
-        assert ran == {"control@peg_insertion", "gp_il@peg_insertion", "evaluate@peg_insertion", "ablate@peg_insertion",
+        assert ran == {"params_check", "control@peg_insertion", "gp_il@peg_insertion", "evaluate@peg_insertion",
+                       "validate@peg_insertion", "fresh@peg_insertion", "ablate@peg_insertion",
                        "skill_eval@peg_insertion", "curves@peg_insertion", "sweep@peg_insertion",
                        "register@peg_insertion", "videos@peg_insertion", "report"}, out
     finally:
@@ -184,6 +185,25 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
     reran = {line.split("'")[1] for line in back.splitlines() if line.startswith("Running stage")}
     assert reran == {"register@peg_insertion", "report"}, back
     assert "Stage 'evaluate@peg_insertion' is cached" in back and "Stage 'videos@peg_insertion' is cached" in back, back
+
+
+def test_a_misspelt_key_stops_repro_before_any_output_is_deleted(repo):
+    """DVC deletes a stage's outputs before its command runs: with the check inside the stage, a
+    misspelt key failed cleanly but left metrics/<task>/expert.json deleted. params_check runs first."""
+    root, env, _ = repo
+    _run("git add -A && git -c user.email=t@t -c user.name=t commit -qm before-misspelling --allow-empty", root, env)
+    params = (root / "params.yaml").read_text()
+    (root / "params.yaml").write_text(params.replace("check_episodes: 1", "check_episode: 1", 1))
+    try:
+        r = subprocess.run("dvc repro", cwd=root, env=env, shell=True, capture_output=True, text=True)
+        lanes = subprocess.run([sys.executable, "-m", "nodeil.lanes"], cwd=root, env=env, capture_output=True, text=True)
+    finally:
+        (root / "params.yaml").write_text(params)
+    assert r.returncode != 0 and "expert.'check_episode'" in r.stdout + r.stderr, r.stdout[-2000:] + r.stderr[-2000:]
+    assert lanes.returncode == 2 and "expert.'check_episode'" in lanes.stderr, lanes.stderr[-2000:]
+    assert "Running stage 'expert" not in r.stdout
+    assert _run("git status --porcelain", root, env) == ""
+    assert (root / "metrics/peg_insertion/expert.json").exists()
 
 
 def test_adding_a_task_reruns_only_that_tasks_stages(repo):

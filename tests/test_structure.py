@@ -62,6 +62,8 @@ def test_every_stage_declares_params_by_key_and_they_resolve():
     stages = yaml.safe_load(open("dvc.yaml"))["stages"]
     p = load_params("params.yaml")
     for name, body in stages.items():
+        if name == "params_check":  # tracks the whole file: it checks every key (test_params_check_comes_first)
+            continue
         # a matrix stage (baseline: task x method) declares its method's section as ${item.method}
         items = [{"method": m} for m in p.baseline.methods] if "matrix" in body else [None]
         for item in items:
@@ -73,6 +75,20 @@ def test_every_stage_declares_params_by_key_and_they_resolve():
                 assert not {"base", "base.tasks", "base.torch_threads", "base.profile"} & set(keys), (name, keys)
     with pytest.raises(KeyError, match=r"\$\{item.method\}"):  # a matrix stage's keys need its item
         declared_params("baseline")
+
+
+def test_params_check_comes_first():
+    """DVC deletes a stage's outputs before it runs its command: the params_check stage, which tracks
+    the whole params file, is upstream of every other stage, so a bad key stops dvc repro before any
+    output is gone (the pipeline test misspells a key and finds git status clean)."""
+    import yaml
+
+    stages = yaml.safe_load(open("dvc.yaml"))["stages"]
+    assert stages["params_check"]["params"] == [{"params.yaml": None}]
+    assert stages["params_check"]["outs"] == ["artifacts/params_check.txt"]
+    for name, stage in stages.items():
+        if name != "params_check":
+            assert "artifacts/params_check.txt" in stage.get("do", stage)["deps"], name
 
 
 def test_only_register_and_report_lose_the_run_cache():
