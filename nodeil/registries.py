@@ -130,5 +130,5 @@ def check_command(params: str = "params.yaml", out: Path = CHECK_OUT) -> int:
 
 if __name__ == "__main__":  # python -m nodeil.registries: every params key, its type and what it does
     if sys.argv[1:2] == ["check"]:  # the params_check stage
-        sys.exit(check_command(*sys.argv[2:3]))
+        sys.exit(check_command(sys.argv[2] if len(sys.argv) > 2 else "params.yaml"))
     print("\n".join(describe(schema())))
