@@ -18,6 +18,7 @@ stages:
     deps:
     - nodeil/config.py
     - nodeil/registries.py
+    - nodeil/ladder.py  # the rung names
     - nodeil/methods  # the method sections and names
     - nodeil/tasks    # the task names
     params:
@@ -335,6 +336,48 @@ stages:
           y_label: translation error (m)
       metrics:
       - metrics/${item}/fresh.json:
+          cache: false
+  ladder:  # the departure ladder (nodeil.ladder): each departure back to the paper's value, on validate's seeds
+    foreach: ${ladder.tasks}
+    do:
+      cmd: python -m stages.ladder --task ${item}
+      deps:
+      - artifacts/params_check.txt  # params.yaml checked first
+      - stages/ladder.py
+      - nodeil/ladder.py
+      - nodeil/evaluate
+      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/methods
+      - nodeil/models
+      - nodeil/train
+      - nodeil/data
+      - nodeil/tasks
+      - nodeil/envs
+      - artifacts/${item}/demos
+      - artifacts/${item}/segment
+      - artifacts/${item}/dynamics
+      - artifacts/${item}/control
+      - metrics/${item}/validate.json  # the seeds, and the default's row
+      - metrics/${item}/validate_episodes.csv
+      params:
+      - base.seed
+      - segment
+      - dynamics
+      - control
+      - evaluate
+      - ladder
+      outs:
+      - artifacts/${item}/ladder
+      plots:
+      - metrics/${item}/ladder_episodes.csv:
+          cache: false
+          title: "${item}: translation error of every ladder episode, every rung (validation seeds)"
+          template: scatter
+          x: seed
+          y: translation_error_m
+          y_label: translation error (m)
+      metrics:
+      - metrics/${item}/ladder.json:
           cache: false
   videos:
     foreach: ${base.tasks}

@@ -226,6 +226,16 @@ class FreshConfig:
 
 
 @dataclass(frozen=True)
+class LadderConfig:
+    """The departure ladder (stage ladder, nodeil.ladder): NODE-IL with one departure at a time set
+    back to the paper's value, refit and rolled out on the validate stage's seeds (never a test seed)."""
+
+    tasks: list[str] = _f([], "tasks laddered (a subset of base.tasks; [] = no ladder stage)")
+    rungs: list[str] = _f(["without_dynamics"], "rungs run (nodeil.ladder.RUNGS: without_dynamics, action_weight_0, ..., paper_pure)")
+    splits: int = _f(3, "ladder the first this-many splits (3: the issue's protocol)", lo=1)
+
+
+@dataclass(frozen=True)
 class SweepConfig:
     """Data efficiency (paper Fig. 5): retrain every method on nested subsets of each split's train demos."""
 
@@ -283,6 +293,7 @@ class Params:
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     validate: ValidateConfig = field(default_factory=ValidateConfig)
     fresh: FreshConfig = field(default_factory=FreshConfig)
+    ladder: LadderConfig = field(default_factory=LadderConfig)
     videos: VideosConfig = field(default_factory=VideosConfig)
     ablate: AblateConfig = field(default_factory=AblateConfig)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
@@ -468,7 +479,8 @@ def _validate_semantics(p: Params) -> None:
     if n_val == 0 and p.validate.fresh_episodes == 0:
         raise ParamsError(f"validate.fresh_episodes: 0 with base.val_fraction={p.base.val_fraction} (no validation "
                           f"demos) leaves the validate stage no episode; allowed: [1, inf) here")
-    for key, n in (("ablate.splits", p.ablate.splits), ("sweep.splits", p.sweep.splits)):
+    for key, n in (("ablate.splits", p.ablate.splits), ("sweep.splits", p.sweep.splits),
+                   ("ladder.splits", p.ladder.splits)):
         if n > p.base.n_splits:
             raise ParamsError(f"{key}: {n} exceeds base.n_splits={p.base.n_splits}; allowed: [1, {p.base.n_splits}]")
 

@@ -14,6 +14,7 @@ from typing import Any
 
 from nodeil import config
 from nodeil.config import Params, ParamsError, describe, params_type
+from nodeil.ladder import check_rungs
 from nodeil.methods import budget_methods, get_method, method_names, method_sections
 from nodeil.tasks import task_names
 
@@ -34,9 +35,14 @@ def check_names(p: Params) -> Params:
     for i, t in enumerate(p.base.tasks):
         if t not in task_names():
             raise ParamsError(f"base.tasks[{i}]: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
-    for i, t in enumerate(p.ablate.tasks):
-        if t not in p.base.tasks:
-            raise ParamsError(f"ablate.tasks[{i}]: {t!r} is not in base.tasks; allowed: {', '.join(p.base.tasks)}")
+    for key, tasks in (("ablate.tasks", p.ablate.tasks), ("ladder.tasks", p.ladder.tasks)):
+        for i, t in enumerate(tasks):
+            if t not in p.base.tasks:
+                raise ParamsError(f"{key}[{i}]: {t!r} is not in base.tasks; allowed: {', '.join(p.base.tasks)}")
+    try:
+        check_rungs(p.ladder.rungs)
+    except ValueError as e:
+        raise ParamsError(str(e)) from None
     for key, methods in (("evaluate.methods", p.evaluate.methods), ("sweep.methods", p.sweep.methods)):
         if not methods:
             raise ParamsError(f"{key}: the method list is empty; allowed: " + ", ".join(method_names()))

@@ -73,6 +73,10 @@ validate:                # stage validate: what every departure is chosen on (ne
 fresh:                   # stage fresh: Table II beyond the demo seeds (reported, never used for a choice)
   methods: [node_il, bc, gail, bco, gp_il]
   episodes_per_split: 8  # 24 fresh seeds per task
+ladder:                  # stage ladder: the default's departures back to the paper's value, on validation rollouts
+  tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]
+  rungs: [without_dynamics]   # the method's claim; every rung (nodeil.ladder.RUNGS): profiles/reproduction.yaml
+  splits: 3
 videos:                  # stage videos: a success and a failure per method where evaluate had both (fresh env per video)
   methods: [node_il, bc, gail, bco, gp_il]
   max_frames: 50         # filmed every ceil(step limit / 49) env steps (SAPIEN's CPU renderer: ~0.1 s a frame)

@@ -72,6 +72,10 @@ validate:
 fresh:
   methods: [node_il, bc, gail, bco, gp_il]
   episodes_per_split: 20
+ladder:
+  tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]
+  rungs: [without_dynamics]
+  splits: 5
 videos:
   methods: [node_il, bc, gail, bco, gp_il]
   max_frames: 300

@@ -75,6 +75,10 @@ validate:
 fresh:
   methods: [node_il, bc, gail, bco, gp_il]
   episodes_per_split: 10  # 50 fresh seeds per task
+ladder:                  # bash scripts/reproduce.sh --only ladder <task>: every rung, 3 splits
+  tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]
+  rungs: [without_dynamics, action_weight_0, first_state_weight_0, gripper_weight_0, input_noise_0, hidden_state_parts_none, switch_oversample_1, action_frame_absolute, switch_signal_first_action, paper_pure]
+  splits: 3
 videos:
   methods: [node_il, bc, gail, bco, gp_il]
   max_frames: 300

@@ -40,6 +40,7 @@ control:
 evaluate: {methods: [node_il, bc, gail, bco, gp_il], max_steps_factor: 1.0, video_episodes: 1, workers: 2, max_tcp_step: 0.02, switch_signal: plan_majority, switch_patience: 1, stall_steps: 40, episodes_per_split: 0}
 validate: {methods: [node_il], val_demo_episodes: 0, fresh_episodes: 1}
 fresh: {methods: [node_il, bc], episodes_per_split: 1}
+ladder: {tasks: [peg_insertion], rungs: [without_dynamics, switch_signal_first_action], splits: 1}
 videos: {methods: [node_il, bc, gail, bco, gp_il], max_frames: 3, sheet_frames: 2}
 ablate: {tasks: [peg_insertion], noise_sigmas: [0.2], splits: 2, without_dynamics: true, episodes_per_split: 0}
 sweep: {train_demos: [1], methods: [node_il, bc, gail, bco, gp_il], splits: 1, episodes_per_split: 1}

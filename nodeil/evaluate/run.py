@@ -82,11 +82,12 @@ def summarize(per_split: dict[int, list[EpisodeRecord]]) -> dict[str, float]:
 
 
 def record_rollouts(ctx, results: dict[str, dict[int, list[EpisodeRecord]]],
-                    columns: dict[int, dict] | None = None) -> tuple[Path, dict]:
+                    columns: dict[int, dict] | None = None, label: str = "method") -> tuple[Path, dict]:
     """What every rollout stage (evaluate, validate, fresh) keeps of its episodes: one MLflow run per
     (method, split), the per-episode CSV ``metrics/<task>/<stage>_episodes.csv`` and the per-method
     summary (mean +- std over splits); (the CSV's path, the summary) back. ``columns``: extra
-    per-episode columns by seed (the validate stage's ``source``)."""
+    per-episode columns by seed (the validate stage's ``source``); ``label``: the CSV column that names
+    the keys of ``results`` (the ladder's are rungs)."""
     import pandas as pd
 
     from nodeil.evaluate.rollout import aggregate
@@ -98,7 +99,7 @@ def record_rollouts(ctx, results: dict[str, dict[int, list[EpisodeRecord]]],
         for k, recs in per_split.items():
             with start_run(ctx.task_name, ctx.name, ctx.flat, ctx.hash, method=method, split=k) as run:
                 run.log_metrics(aggregate(recs))
-            rows += [{"method": method, "split": k, **r.to_dict(), **(columns or {}).get(r.seed, {})} for r in recs]
+            rows += [{label: method, "split": k, **r.to_dict(), **(columns or {}).get(r.seed, {})} for r in recs]
         summary[method] = summarize(per_split)
     episodes_csv = ctx.metrics_path(ctx.name).with_name(f"{ctx.name}_episodes.csv")
     with atomic_path(episodes_csv) as tmp:

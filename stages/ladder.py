@@ -1,0 +1,68 @@
+"""ladder: the departure ladder (nodeil.ladder) — each of the default's departures set back to the
+paper's value, one at a time, NODE-IL refit and rolled out on the validate stage's seeds.
+
+Writes ``metrics/<task>/ladder.json`` (per rung: the evaluate-style summary over ``ladder.splits``
+splits, what it changed, and ``default``: the validate stage's NODE-IL on the same splits and
+seeds) and ``ladder_episodes.csv``. Never a test seed: the seeds are validate.json's.
+"""
+
+import dataclasses
+
+import pandas as pd
+
+from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions
+from nodeil.evaluate.run import record_rollouts, submit_evaluation, summarize
+from nodeil.io import read_json, write_json
+from nodeil.ladder import NOT_A_PARAM, RUNGS, fit_rung
+from nodeil.pool import JobPool
+from nodeil.stage import begin, training_data
+from nodeil.tasks import get_task
+from nodeil.tracking import start_run
+
+
+def main() -> None:
+    ctx = begin("ladder")
+    p, task = ctx.params, get_task(ctx.task_name)
+    demos, bounds, splits = training_data(ctx, task)
+    splits = splits[: p.ladder.splits]
+    out = ctx.art("ladder")
+    validated = read_json(ctx.metrics_path("validate"), "validate stage metrics")
+    seeds = {int(k): v for k, v in validated["seeds"].items() if int(k) in {s["split"] for s in splits}}
+    default_control = ctx.art("control") / "control_node.pt"
+    opts = RolloutOptions.from_params(p, demos)
+    rungs = [RUNGS[name] for name in p.ladder.rungs]
+    with JobPool(p.evaluate.workers) as pool:
+        fits = {r.name: pool.submit(fit_rung, task.name, demos, bounds, splits, r, p.control, p.dynamics,
+                                    str(ctx.art("dynamics") / "dynamic_node.pt"), p.base.seed, str(out / r.name))
+                for r in rungs if r.refits_control}
+        pending = {}
+        for r in sorted(rungs, key=lambda r: r.refits_control):  # the rungs without a refit start at once
+            arts = fits[r.name].result() if r.refits_control else {"control": str(default_control)}
+            ropts = dataclasses.replace(opts, **r.evaluate)
+            pending[r.name] = submit_evaluation(pool, task.name, "node_il", arts, seeds, ropts, seed=p.base.seed)
+        results = {r.name: pending[r.name].result() for r in rungs}
+    episodes_csv, summary = record_rollouts(ctx, results, label="rung")
+    # the default: the validate stage's NODE-IL episodes of the same splits and seeds (same code path)
+    val = pd.read_csv(ctx.metrics_path("validate").with_name("validate_episodes.csv"))
+    val = val[(val.method == "node_il") & val.split.isin(list(seeds))].drop(columns=["method", "source"])
+    val["plan_ms"] = float("nan")  # a timing: in timings/, not in the tracked CSV
+    default = {int(k): [EpisodeRecord.from_dict(r) for r in g.drop(columns="split").to_dict("records")]
+               for k, g in val.groupby("split")}
+    record = {"default": summarize(default), "seeds": {str(k): v for k, v in seeds.items()},
+              "not_run": NOT_A_PARAM}
+    for r in rungs:
+        record[r.name] = {**summary[r.name], "paper": r.paper,
+                          "changes": {**{f"control.{k}": v for k, v in r.control.items()},
+                                      **{f"evaluate.{k}": v for k, v in r.evaluate.items()},
+                                      **({"dynamics": "none"} if r.without_dynamics else {})}}
+        print(f"[ladder:{task.name}] {r.name}: {summary[r.name]['success_rate_mean']:.2f} "
+              f"(default {record['default']['success_rate_mean']:.2f})")
+    write_json(ctx.metrics_path("ladder"), record)
+    with start_run(task.name, "ladder", ctx.flat, ctx.hash) as run:
+        run.log_metrics({f"{m}.success_rate_mean": s["success_rate_mean"] for m, s in summary.items()})
+        run.log_artifact(episodes_csv)
+    ctx.done([episodes_csv, ctx.metrics_path("ladder")])
+
+
+if __name__ == "__main__":
+    main()
