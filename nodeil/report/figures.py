@@ -215,3 +215,28 @@ def fig_curves(curves: dict[str, dict], labels: dict[str, str], method_labels: d
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
     plt.close(fig)
+
+
+def fig_ladder(rows: dict[str, dict[str, tuple[float, float, float]]], labels: dict[str, str], path: Path) -> None:
+    """The departure ladder: per task a panel, per rung its validation success with its 95 % interval
+    (``rows``: {task: {rung: (rate, lo, hi)}}, the default first), the default's interval shaded."""
+    tasks = [t for t in rows if rows[t]]
+    fig, axes = plt.subplots(1, max(1, len(tasks)), figsize=(2.6 * max(1, len(tasks)) + 1.6, 3.6), sharey=True,
+                             squeeze=False)
+    for ax, t in zip(axes[0], tasks):
+        rungs = list(rows[t])
+        rate, lo, hi = (np.array([rows[t][r][i] for r in rungs]) for i in range(3))
+        y = np.arange(len(rungs))[::-1]
+        d = rows[t][rungs[0]]
+        ax.axvspan(d[1], d[2], color="0.85", zorder=0)
+        ax.errorbar(rate, y, xerr=[rate - lo, hi - rate], fmt="o", color="tab:blue", capsize=3)
+        ax.set_yticks(y, rungs if ax is axes[0][0] else [""] * len(rungs), fontsize=8)
+        ax.set_xlim(-0.05, 1.05)
+        ax.set_title(labels.get(t, t), fontsize=9)
+        ax.set_xlabel("validation success")
+    fig.suptitle("Departure ladder: one departure back to the paper's value (grey: the default's 95 % interval)",
+                 fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

@@ -32,7 +32,7 @@ BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP = (f"[ ]: 95 % percentile bootstrap interval of the mean over all n episodes (every split's, pooled; "
              f"{BOOTSTRAP_RESAMPLES:,} resamples of the episodes with replacement, seed 0)")
 #: rollout stages whose per-episode records (metrics/<task>/<stage>_episodes.csv) the report reads
-EPISODE_STAGES = ("evaluate", "ablate", "fresh", "validate")
+EPISODE_STAGES = ("evaluate", "ablate", "fresh", "validate", "ladder")
 
 
 def paper_tables() -> dict:
@@ -309,6 +309,101 @@ VALIDATION_NOTE = ("Stage validate: every choice that departs from the paper's s
                    f"stage's). {WILSON}.")
 
 
+#: the ladder's first row: the default profile's NODE-IL (the validate stage's own episodes)
+DEFAULT_RUNG = "default"
+
+
+def ladder_successes(metrics: dict, task: str) -> dict[str, Successes]:
+    """{rung: successes} of the task's ladder stage, the default first (its validate episodes on the
+    ladder's splits and seeds); {} where the task has no ladder."""
+    lad, eps = metrics.get(task, {}).get("ladder"), metrics.get(task, {}).get("ladder_episodes")
+    if not lad or eps is None:
+        return {}
+    seeds = {(int(k), int(s)) for k, v in lad["seeds"].items() for s in v}
+    val = _episodes(metrics, task, "validate", "node_il")
+    if val is None:
+        raise ValueError(f"{task}: metrics/{task}/ladder.json exists but validate_episodes.csv has no NODE-IL rows")
+    default = val[[(int(k), int(s)) in seeds for k, s in zip(val["split"], val["seed"])]]
+    out = {DEFAULT_RUNG: successes(default)}
+    for rung, g in eps.groupby("rung", sort=False):
+        if len(g) != len(default):
+            raise ValueError(f"{task}: ladder rung {rung!r} has {len(g)} episodes, the default {len(default)}: "
+                             f"rerun the ladder stage")
+        out[str(rung)] = successes(g)
+    return out
+
+
+def ladder_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
+    """The departure ladder (stage ladder): a row per rung, a column per task, each cell the rung's
+    validation success with its Wilson interval and an arrow where its interval is apart from the
+    default's (↓ below, ↑ above); departures no rung runs, with why, are in the note."""
+    per_task = {t: ladder_successes(metrics, t) for t in tasks}
+    rungs: list[str] = []
+    for by_rung in per_task.values():
+        rungs += [r for r in by_rung if r not in rungs]
+    rows = []
+    for r in rungs:
+        row = {"Rung (back to the paper's value)": r}
+        for t in tasks:
+            cell = per_task[t].get(r)
+            if cell is None:
+                row[TASK_LABELS.get(t, t)] = "not run"
+                continue
+            rel = _compare(cell.interval, per_task[t][DEFAULT_RUNG].interval) if r != DEFAULT_RUNG else 0
+            row[TASK_LABELS.get(t, t)] = cell.cell() + {-1: " ↓", 0: "", 1: " ↑"}[rel]
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def ladder_note(metrics: dict, tasks: list[str]) -> str:
+    changes: dict[str, dict] = {}
+    not_run: dict[str, str] = {}
+    for t in tasks:
+        lad = metrics.get(t, {}).get("ladder") or {}
+        changes.update({r: v["changes"] for r, v in lad.items() if isinstance(v, dict) and "changes" in v})
+        not_run.update(lad.get("not_run", {}))
+    what = "; ".join(f"{r}: " + ", ".join(f"{k}={v}" for k, v in c.items()) for r, c in changes.items())
+    return (f"Stage ladder: each rung refits NODE-IL with one departure set back to the paper's value and rolls it "
+            f"out on the validate stage's seeds (each split's validation demos and fresh validation seeds; never a "
+            f"test seed); `default` is the validate stage's NODE-IL on the same splits and seeds. {WILSON}; ↓ / ↑: "
+            f"interval below / above the default's. Rungs: {what or 'none'}. Not run: "
+            + ("; ".join(f"{k} ({v})" for k, v in not_run.items()) or "nothing") + ".")
+
+
+def dynamics_claim(metrics: dict, tasks: list[str], ablated: list[str]) -> str:
+    """The report's one sentence on the paper's method claim (Table V: NODE-IL without the Dynamic-NODE
+    is worse), with intervals: pooled over the tasks, on validation rollouts (ladder rung
+    ``without_dynamics`` against the default) and on Table V's test episodes (same episodes)."""
+    def pooled(pairs: list[tuple[Successes, Successes]]) -> tuple[Successes, Successes]:
+        return (Successes(sum(a.k for a, _ in pairs), sum(a.n for a, _ in pairs)),
+                Successes(sum(b.k for _, b in pairs), sum(b.n for _, b in pairs)))
+
+    val = [(s[DEFAULT_RUNG], s["without_dynamics"]) for t in tasks
+           if "without_dynamics" in (s := ladder_successes(metrics, t))]
+    test = [(successes(same_episodes(metrics, t)), successes(eps)) for t in ablated
+            for name, _, eps in _ablate_variants(metrics, t) if name.startswith("w/o")]
+    parts = []
+    for label, pairs, where in (("validation rollouts", val, "ladder"), ("Table V's test episodes", test, "ablate")):
+        if pairs:
+            with_dyn, without = pooled(pairs)
+            rel = _compare(without.interval, with_dyn.interval)
+            word = {-1: "below", 0: "tied with", 1: "above"}[rel]
+            parts.append((rel, f"on {label} ({len(pairs)} task(s), stage {where}) NODE-IL without the Dynamic-NODE scores "
+                               f"{without.fraction()}, {word} NODE-IL's {with_dyn.fraction()}"))
+    if not parts:
+        return "The paper's Dynamic-NODE claim is not tested in this profile (no ladder and no w/o Dynamic-NODE ablation)."
+    rels = {rel for rel, _ in parts}
+    if rels == {-1}:
+        verdict = "holds here"
+    elif 1 in rels:
+        verdict = "is contradicted here: NODE-IL does better without the Dynamic-NODE"
+    else:
+        verdict = ("is not borne out here: training the Control-NODE through the learned dynamics makes no "
+                   "measurable difference against training it on the demonstrated actions")
+    return (f"The paper's Dynamic-NODE claim (Table V: without it, success drops; 0.84 < 0.88 on Peg Insertion) {verdict}: "
+            + "; ".join(text for _, text in parts) + f" (pooled over tasks; {WILSON_DEF}).")
+
+
 def split_mean_std(episodes: pd.DataFrame, column: str) -> tuple[float, float]:
     """Mean ± population std over splits of each split's mean of ``column``: the evaluate stage's
     summary (nodeil.evaluate.run.summarize), recomputed on a subset of its episodes."""
@@ -516,6 +611,7 @@ def contradiction_section(metrics: dict, tasks: list[str], ablated: list[str]) -
              ("Table V: an ablation variant against NODE-IL on the same episodes, against the paper's order",
               ablation_contradictions(metrics, ablated))]
     return ("## Where our results contradict the paper\n\n"
+            f"{dynamics_claim(metrics, tasks, ablated)}\n\n"
             f"Every place where our result goes against the paper's; [ ]: the {WILSON_DEF}, (k/n): successes of "
             f"episodes; the paper's cells are read as k of its {PAPER_EPISODES} episodes (5 splits x 30), with the same interval.\n\n"
             + "\n".join(f"{title}:\n\n" + ("\n".join(f"- {n}" for n in notes) or "- nowhere") + "\n"

@@ -1,0 +1,47 @@
+"""The departure ladder's table and the report's sentence on the Dynamic-NODE claim, from
+hand-built per-episode records (the oracle: counted by hand)."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from nodeil.report.tables import dynamics_claim, ladder_rows, ladder_successes
+
+
+def _metrics(default_k: int, without_k: int, n: int = 20) -> dict:
+    seeds = {"0": list(range(n // 2)), "1": list(range(n // 2))}
+    val = pd.DataFrame([{"method": "node_il", "split": int(k), "seed": s, "success": float(i + int(k) * n // 2 < default_k)}
+                        for k, ss in seeds.items() for i, s in enumerate(ss)])
+    val = pd.concat([val, val.assign(method="bc")])  # another method's rows are not the default's
+    lad = pd.DataFrame([{"rung": "without_dynamics", "split": int(k), "seed": s,
+                         "success": float(i + int(k) * n // 2 < without_k)} for k, ss in seeds.items() for i, s in enumerate(ss)])
+    return {"peg_insertion": {"validate_episodes": val, "ladder_episodes": lad,
+                              "ladder": {"seeds": seeds, "without_dynamics": {"changes": {"dynamics": "none"}},
+                                         "not_run": {"dopri5 + adjoint": "too slow"}}}}
+
+
+def test_ladder_counts_the_default_on_the_ladders_own_seeds():
+    s = ladder_successes(_metrics(18, 20), "peg_insertion")
+    assert (s["default"].k, s["default"].n, s["without_dynamics"].k, s["without_dynamics"].n) == (18, 20, 20, 20)
+    rows = ladder_rows(_metrics(18, 20), ["peg_insertion"])
+    assert list(rows.iloc[:, 0]) == ["default", "without_dynamics"]
+    assert rows.iloc[0, 1].startswith("0.90 [") and rows.iloc[1, 1].endswith("n=20")  # tied: no arrow
+    assert "↓" in ladder_rows(_metrics(20, 5), ["peg_insertion"]).iloc[1, 1]
+
+
+@pytest.mark.parametrize("default_k, without_k, verdict", [
+    (19, 20, "is not borne out here"),   # 0.95 against 1.00: tied
+    (20, 4, "holds here"),               # without the Dynamic-NODE far below
+    (4, 20, "is contradicted here"),     # without it far above
+])
+def test_dynamics_claim_says_which_way_it_went(default_k, without_k, verdict):
+    text = dynamics_claim(_metrics(default_k, without_k), ["peg_insertion"], [])
+    assert verdict in text and f"({without_k}/20)" in text and f"({default_k}/20)" in text
+
+
+def test_a_rung_on_other_episodes_than_the_default_is_refused():
+    m = _metrics(18, 20)
+    m["peg_insertion"]["ladder_episodes"] = m["peg_insertion"]["ladder_episodes"].iloc[:-1]
+    with pytest.raises(ValueError, match="rerun the ladder stage"):
+        ladder_successes(m, "peg_insertion")
