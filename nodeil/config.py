@@ -21,8 +21,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
-import yaml
-
 
 class ParamsError(ValueError):
     """A params.yaml problem, with the dotted key path in the message."""
@@ -439,10 +437,31 @@ def _build(cls: type, data: dict, path: str) -> Any:
     return cls(**kwargs)
 
 
+#: list params whose entries must be distinct: DVC's foreach quietly de-duplicates a stage list
+#: while the report and the lanes loop over every entry, and a repeated point is work done twice
+DISTINCT_LISTS = ("base.tasks", "evaluate.methods", "validate.methods", "fresh.methods", "videos.methods",
+                  "ablate.tasks", "ablate.noise_sigmas", "sweep.train_demos", "sweep.methods", "baseline.methods",
+                  "curves.methods", "curves.factors", "ladder.tasks", "ladder.rungs")
+
+
+def _lookup(p: Any, key: str) -> Any:
+    for part in key.split("."):
+        p = getattr(p, part)
+    return p
+
+
 def _validate_semantics(p: Params) -> None:
     """Cross-key checks that need no registry. Names (tasks, methods) are checked against the
     registries by ``nodeil.registries.check_names``, which every stage runs at its start: the
     registries import this module's sections, so importing them here would be an import circle."""
+    for key in DISTINCT_LISTS:
+        values = _lookup(p, key)
+        repeated = sorted({repr(v) for i, v in enumerate(values) if v in values[:i]})
+        if repeated:
+            raise ParamsError(f"{key}: {', '.join(repeated)} listed more than once in {values}; list each once")
+    if p.demos.max_attempts < p.demos.n_demos:
+        raise ParamsError(f"demos.max_attempts: {p.demos.max_attempts} is below demos.n_demos={p.demos.n_demos}, "
+                          f"so the demos stage can never collect them all; allowed: [{p.demos.n_demos}, inf)")
     for i, n in enumerate(p.sweep.train_demos):
         if n < 1:
             raise ParamsError(f"sweep.train_demos[{i}]: {n!r} is out of range; allowed: [1, inf)")
@@ -497,14 +516,30 @@ def params_from_dict(data: dict, method_sections: dict[str, type] | None = None)
 def load_params(path: str | Path = "params.yaml", method_sections: dict[str, type] | None = None) -> Params:
     """params.yaml, checked against the schema (``method_sections``: as ``params_type``; a stage
     loads through ``nodeil.registries.load_checked``, which passes the registry's)."""
+    return params_from_dict(read_yaml(path), method_sections)
+
+
+def read_yaml(path: str | Path) -> Any:
+    """A params file as DVC reads it: YAML 1.2 with ruamel.yaml, DVC's own loader, every duplicate
+    key refused (naming it and its line). One reading for every reader: PyYAML reads YAML 1.1,
+    where ``lr: 3e-4`` is the string '3e-4' while DVC hashes the float 0.0003, and it takes a
+    duplicate key silently (the last one wins)."""
+    from ruamel.yaml import YAML
+    from ruamel.yaml.constructor import DuplicateKeyError
+    from ruamel.yaml.error import YAMLError
+
     path = Path(path)
     if not path.exists():
         raise ParamsError(f"{path}: params file not found")
     try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as e:
-        raise ParamsError(f"{path}: not valid YAML: {e}") from e
-    return params_from_dict(data, method_sections)
+        data = YAML(typ="safe", pure=True).load(path.read_text())
+    except DuplicateKeyError as e:
+        mark = e.problem_mark
+        raise ParamsError(f"{path}: {e.problem} (line {mark.line + 1 if mark else '?'}): a key may appear once "
+                          f"in a mapping; delete one of them") from None
+    except YAMLError as e:
+        raise ParamsError(f"{path}: not valid YAML: {e}") from None
+    return data or {}
 
 
 def to_dict(obj: Any) -> Any:

@@ -16,7 +16,7 @@ from nodeil import config
 from nodeil.config import Params, ParamsError, describe, params_type
 from nodeil.ladder import check_rungs
 from nodeil.methods import budget_methods, get_method, method_names, method_sections
-from nodeil.tasks import task_names
+from nodeil.tasks import get_task, task_names
 
 
 def baseline_stage_methods() -> list[str]:
@@ -24,6 +24,20 @@ def baseline_stage_methods() -> list[str]:
     GP-IL have stages of their own). Read by the baseline stage's ``--method`` choices, the checks of
     ``baseline.methods`` and ``evaluate.methods`` below and ``nodeil.timings.stage_name``."""
     return [m for m in method_names() if get_method(m).stage == "baseline"]
+
+
+def _hidden_state_parts(section: Any, prefix: str = "") -> list[tuple[str, list[str]]]:
+    """Every ``hidden_state_parts`` key of the params (control's, bc's, bco.policy's, ...), with its path."""
+    import dataclasses
+
+    out = []
+    for f in dataclasses.fields(section):
+        value, key = getattr(section, f.name), f"{prefix}{f.name}"
+        if f.name == "hidden_state_parts":
+            out.append((key, value))
+        elif dataclasses.is_dataclass(value):
+            out += _hidden_state_parts(value, key + ".")
+    return out
 
 
 def check_names(p: Params) -> Params:
@@ -64,6 +78,13 @@ def check_names(p: Params) -> Params:
             if m not in p.evaluate.methods:
                 raise ParamsError(f"{key}[{i}]: {m!r} is not evaluated; allowed (evaluate.methods): "
                                   f"{', '.join(p.evaluate.methods)}")
+    for key, parts in _hidden_state_parts(p):  # a misspelt part would fail deep inside a fit, with a KeyError
+        for t in p.base.tasks:
+            names = [part.name for part in get_task(t).state_parts]
+            for i, name in enumerate(parts):
+                if name not in names:
+                    raise ParamsError(f"{key}[{i}]: {name!r} is not a state part of task {t!r}; allowed: "
+                                      f"{', '.join(names)}")
     for key in ("action_weight_per_task", "iterations_per_task", "switch_oversample_per_task"):
         for t in getattr(p.control, key):
             if t not in task_names():

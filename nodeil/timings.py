@@ -222,11 +222,11 @@ def report(root: Path = TIMINGS_DIR, metrics_dir: Path = METRICS_DIR) -> Path:
 
 def _task_order(tasks: list[str]) -> list[str]:
     """params.yaml's base.tasks order (the report's), then any other task, then "all" (the report stage)."""
-    try:
-        import yaml
+    from nodeil.config import read_yaml
 
-        order = list(yaml.safe_load(Path("params.yaml").read_text())["base"]["tasks"])
-    except (OSError, KeyError, TypeError, ValueError):
+    try:
+        order = list(read_yaml("params.yaml")["base"]["tasks"])
+    except (OSError, KeyError, TypeError, ValueError):  # a ParamsError is a ValueError
         order = []
     rest = sorted(t for t in tasks if t not in order and t != "all")
     return [t for t in order if t in tasks] + rest + (["all"] if "all" in tasks else [])

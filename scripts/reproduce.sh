@@ -48,7 +48,9 @@ import sys
 
 import yaml
 
-params = yaml.safe_load(open("profiles/reproduction.yaml"))
+from nodeil.config import read_yaml  # YAML 1.2, as DVC reads it (PyYAML would read 3e-4 as a string)
+
+params = read_yaml("profiles/reproduction.yaml")
 params["base"]["tasks"] = [sys.argv[1]]
 params["ablate"]["tasks"] = [t for t in params["ablate"]["tasks"] if t == sys.argv[1]]
 with open("params.yaml", "w") as f:

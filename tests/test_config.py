@@ -1,6 +1,7 @@
 """The params schema: defaults load; every kind of bad input names the dotted key and what is allowed."""
 
 import copy
+from pathlib import Path
 
 import pytest
 import yaml
@@ -221,3 +222,55 @@ def test_baseline_methods_are_methods_the_baseline_stage_fits(base):
         check_names(params_from_dict(_mutate(base, "baseline.methods", ["node_il"])))
     with pytest.raises(ParamsError, match=r"evaluate.methods\[\d\]: 'gail' is not fitted: add it to baseline.methods"):
         check_names(params_from_dict(_mutate(base, "baseline.methods", ["bc", "bco"])))
+
+
+# ---- one YAML reading (1.2, DVC's), duplicates refused, lists checked against what they depend on ----
+def _variant(tmp_path, old: str, new: str, count: int = 1):
+    text = Path("params.yaml").read_text()
+    assert old in text, old
+    path = tmp_path / "params.yaml"
+    path.write_text(text.replace(old, new, count))
+    return path
+
+
+def test_yaml_1_2_reads_an_exponent_as_a_number_like_dvc(tmp_path):
+    """PyYAML (YAML 1.1) reads 3e-4 as the string '3e-4', DVC (ruamel, YAML 1.2) as 0.0003."""
+    path = _variant(tmp_path, "optim: {optimizer: rmsprop, lr: 0.001", "optim: {optimizer: rmsprop, lr: 3e-4")
+    assert load_params(path).dynamics.optim.lr == 0.0003
+    from dvc.repo import Repo  # noqa: F401  (DVC's own reader of the same text)
+    from dvc.utils.serialize import load_yaml
+
+    assert load_yaml(path)["dynamics"]["optim"]["lr"] == 0.0003
+
+
+@pytest.mark.parametrize("old, new, key", [
+    ("  seed: 0\n", "  seed: 0\n  seed: 1\n", '"seed"'),
+    ("segment:\n", "segment: {}\nsegment:\n", '"segment"'),
+])
+def test_a_duplicate_key_or_section_is_refused_naming_it(tmp_path, old, new, key):
+    with pytest.raises(ParamsError, match=f"duplicate key {key}.*line"):
+        load_params(_variant(tmp_path, old, new))
+
+
+@pytest.mark.parametrize("old, new, key", [
+    ("  train_demos: [5]", "  train_demos: [5, 5]", "sweep.train_demos"),
+    ("  noise_sigmas: [0.1, 0.2]", "  noise_sigmas: [0.1, 0.1]", "ablate.noise_sigmas"),
+    ("  factors: [1.0, 2.0]", "  factors: [1.0, 2.0, 2.0]", "curves.factors"),
+    ("  methods: [bc, bco, gail]", "  methods: [bc, bco, gail, bc]", "baseline.methods"),
+    ("tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]\n  n_splits",
+     "tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging, hanging]\n  n_splits", "base.tasks"),
+])
+def test_a_list_entry_given_twice_is_refused(tmp_path, old, new, key):
+    with pytest.raises(ParamsError, match=f"^{key}: .* listed more than once"):
+        load_params(_variant(tmp_path, old, new))
+
+
+def test_attempts_below_the_demos_wanted_and_a_misspelt_state_part_are_refused(tmp_path):
+    with pytest.raises(ParamsError, match=r"demos.max_attempts: 50 is below demos.n_demos=100"):
+        load_params(_variant(tmp_path, "  max_attempts: 150", "  max_attempts: 50"))
+    from nodeil.registries import load_checked
+
+    with pytest.raises(ParamsError, match=r"control.hidden_state_parts\[0\]: 'tcp_velocty' is not a state part of task "
+                                          r"'peg_insertion'; allowed: tcp_pose, tcp_velocity"):
+        load_checked(_variant(tmp_path, "  hidden_state_parts: [tcp_velocity]  # paper: []",
+                              "  hidden_state_parts: [tcp_velocty]  # paper: []"))
