@@ -23,13 +23,18 @@ one ``dvc repro``'s: every stage is deterministic given its inputs; only wall ti
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
+import os
 import signal
 import subprocess
 import sys
 import threading
 import time
 from collections import defaultdict
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from nodeil.timings import split_stage_name, stage_seconds
 
@@ -123,6 +128,52 @@ def dvc_stage_graph(tasks: list[str]) -> dict[str, set[str]]:
         return {names[s]: {names[u] for u in graph.successors(s)} & wanted for s in graph if names[s] in wanted}
 
 
+#: argv: the runner's pid, then the command; a runner that died before the death signal was set
+#: (the child was still starting) is caught by the parent pid check
+_DIE_WITH_PARENT_THEN_EXEC = ("import os, sys; from nodeil.signals import die_with_parent; die_with_parent(); "
+                              "os.getppid() == int(sys.argv[1]) or sys.exit('[lanes] the runner died: not started'); "
+                              "os.execvp(sys.argv[2], sys.argv[2:])")
+
+
+def start_child(cmd: list[str], log: Any) -> subprocess.Popen:
+    """A lane's process: in a session of its own (a Ctrl-C in the terminal reaches the runner, which
+    stops the lanes in order), and killed with SIGTERM when the runner dies, even by SIGKILL (the
+    stage dies with its dvc, nodeil.signals): a stage must never outlive the runner that started it."""
+    # the death signal is set by the child itself, then it execs the command (the setting survives
+    # exec): a preexec_fn would run between fork and exec in a process with the lanes' threads, which
+    # Python documents as unsafe (the child can deadlock)
+    return subprocess.Popen([sys.executable, "-c", _DIE_WITH_PARENT_THEN_EXEC, str(os.getpid()), *cmd], stdout=log,
+                            stderr=subprocess.STDOUT, start_new_session=True)
+
+
+#: one runner per checkout: two would walk the DAG side by side and fail at the first stage both want
+LOCK = LOG_DIR / ".lanes.lock"
+
+
+@contextlib.contextmanager
+def run_lock(path: Path = LOCK) -> Iterator[None]:
+    """Hold the checkout's run lock (flock: the kernel releases it when the holder dies, SIGKILL
+    included); refuse at once, naming the holder, if another runner has it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "another process"
+            raise SystemExit(f"[lanes] another run holds {path} ({holder}): wait for it to finish, or stop it "
+                             f"(Ctrl-C there; finished stages are kept)") from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"pid {os.getpid()}, started {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
+        f.flush()
+        try:
+            yield
+        finally:
+            f.seek(0)
+            f.truncate()
+
+
 def _run_lane(queue: StageQueue, results: dict[str, tuple[int, float]], procs: dict[str, subprocess.Popen]) -> None:
     while (stage := queue.take()) is not None:
         task = split_stage_name(stage)[1]
@@ -131,8 +182,7 @@ def _run_lane(queue: StageQueue, results: dict[str, tuple[int, float]], procs: d
         with queue.cond:
             log = open(LOG_DIR / f"repro_{task}.log", "a")
         with log:
-            proc = subprocess.Popen(["dvc", "--wait-for-lock", "repro", "--single-item", stage], stdout=log,
-                                    stderr=subprocess.STDOUT, start_new_session=True)
+            proc = start_child(["dvc", "--wait-for-lock", "repro", "--single-item", stage], log)
             with queue.cond:
                 procs[stage] = proc
             rc = proc.wait()
@@ -214,7 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     except ParamsError as e:  # before any dvc process starts: nothing ran, nothing was deleted
         print(f"[lanes] params error: {e}", file=sys.stderr)
         return 2
-    return run_lanes(args.lanes, list(p.base.tasks))
+    with run_lock():
+        return run_lanes(args.lanes, list(p.base.tasks))
 
 
 if __name__ == "__main__":

@@ -1,5 +1,7 @@
 """nodeil.lanes: which stages each side-by-side dvc repro lane gets."""
 
+import os
+
 from nodeil.lanes import task_targets
 
 
@@ -84,3 +86,52 @@ def test_a_stage_waiting_for_a_stage_that_never_runs_is_an_error():
     q = StageQueue({"x@a": {"y@a"}, "y@a": {"x@a"}}, {})
     with pytest.raises(RuntimeError, match="never run"):
         q.take()
+
+
+def test_a_second_runner_is_refused_naming_the_first(tmp_path):
+    """Two runners in one checkout walked the DAG side by side; the second must stop at once."""
+    import pytest
+
+    from nodeil.lanes import run_lock
+
+    lock = tmp_path / "logs" / ".lanes.lock"
+    with run_lock(lock):
+        with pytest.raises(SystemExit, match=rf"another run holds .*\(pid {os.getpid()}, started "):
+            with run_lock(lock):
+                pass
+    with run_lock(lock):  # released on exit: the next run starts
+        pass
+
+
+_RUNNER = """
+import sys, time
+from nodeil.lanes import start_child
+child = start_child([sys.executable, "-c", "import time; time.sleep(120)"], None)
+print(child.pid, flush=True)
+time.sleep(120)
+"""
+
+
+def test_a_killed_runner_leaves_no_lane_process_behind():
+    """SIGKILL of the runner (what a dying terminal or an OOM kill does) takes its lanes' processes
+    with it: each lane's process gets SIGTERM from the kernel (PR_SET_PDEATHSIG)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    runner = subprocess.Popen([sys.executable, "-c", _RUNNER], stdout=subprocess.PIPE, text=True)
+    child = int(runner.stdout.readline())
+    os.kill(runner.pid, signal.SIGKILL)
+    runner.wait()
+    for _ in range(100):
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            break
+        # a zombie (dead, not yet reaped by init) counts as gone
+        if open(f"/proc/{child}/stat").read().split(")")[1].split()[0] == "Z":
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError(f"lane process {child} outlived its killed runner")
