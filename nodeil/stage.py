@@ -98,6 +98,10 @@ def begin(stage: str, argv: list[str] | None = None, method: str | None = None) 
     ap.add_argument("--task", required=stage != "report")
     ap.add_argument("--params", default="params.yaml")
     args = ap.parse_args(argv)
+    if not Path("dvc.yaml").is_file():  # outputs are relative paths: they would land in this directory
+        print(f"error: python -m stages.{stage} runs from the repository root (where dvc.yaml is), not from "
+              f"{Path.cwd()}: cd there first (dvc repro does)", file=sys.stderr)
+        raise SystemExit(2)
     try:
         from nodeil.registries import load_checked
 

@@ -98,16 +98,39 @@ def open_parent(client: Any, name: str, tags: dict[str, str] | None = None) -> s
     return run.info.run_id
 
 
-def _parent_id(client: Any) -> str | None:
-    """The parent run of this stage's run: NODEIL_PARENT_RUN, or the experiment's (made on first use)."""
+def _parent_id(client: Any) -> tuple[str | None, bool]:
+    """(the parent run of this stage's run, whether this stage keeps its status): NODEIL_PARENT_RUN
+    (scripts/run.sh opens and closes it), or the ``dvc exp run`` experiment's, made by its first
+    stage. Nothing runs after an experiment's last stage to close its parent, so each stage sets it
+    RUNNING while it runs and ends it with its own status: after the experiment (or a ``dvc queue
+    kill``) the parent holds the last stage's outcome, never RUNNING."""
     if os.environ.get("NODEIL_PARENT_RUN"):
-        return os.environ["NODEIL_PARENT_RUN"]
+        return os.environ["NODEIL_PARENT_RUN"], False
     exp_name = os.environ.get("DVC_EXP_NAME")
     if not exp_name:
-        return None
+        return None, False
     name = f"dvc exp {exp_name}"
     found = client.search_runs([_experiment_id(client)], f"tags.nodeil_parent = '{name}'", max_results=1)
-    return found[0].info.run_id if found else open_parent(client, name, {"dvc_exp_name": exp_name})
+    if not found:
+        return open_parent(client, name, {"dvc_exp_name": exp_name}), True
+    client.update_run(found[0].info.run_id, status="RUNNING")
+    return found[0].info.run_id, True
+
+
+def _store_error(db: Path, e: Exception) -> TrackingError | None:
+    """A clear TrackingError for a damaged or full SQLite store (SQLAlchemy's own is a raw traceback
+    naming neither the file nor what to do); None for any other error."""
+    import shutil
+
+    text = str(e).splitlines()[0] if str(e) else type(e).__name__
+    if "malformed" in text or "not a database" in text:
+        return TrackingError(f"MLflow store {db} is damaged ({text}): restore it from a backup, or move it aside "
+                             f"(mv {db} {db}.broken) to start a new store; no pipeline output depends on it")
+    if "disk is full" in text or "No space left" in text:
+        free = shutil.disk_usage(db.parent).free / 2**20
+        return TrackingError(f"MLflow store {db}: the disk is full ({free:.0f} MiB free on {db.parent}); free space "
+                             f"and rerun (the stage's outputs were not written)")
+    return None
 
 
 class Run:
@@ -185,6 +208,7 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
         _check_reachable(uri)
     mlflow.set_tracking_uri(uri)
     client = MlflowClient(uri)
+    store = Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") else None
     name = (f"{task}__{stage}" + (f"__{method}" if method is not None else "")
             + (f"__split{split}" if split is not None else ""))
     sha, dirty = _git()
@@ -199,7 +223,7 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
     tags.update(extra_tags or {})
     for attempt in range(8):  # SQLite under concurrent queue workers: retry on "database is locked"
         try:
-            parent = _parent_id(client)
+            parent, owns_parent = _parent_id(client)
             run = client.create_run(_experiment_id(client), run_name=name,
                                     tags={**tags, **({"mlflow.parentRunId": parent} if parent else {})})
             break
@@ -209,6 +233,9 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
                 continue
             if "already exists" in str(e):
                 continue
+            clear = _store_error(store, e) if store is not None else None
+            if clear is not None:
+                raise clear from None
             raise
     r = Run(client, run.info.run_id)
     r.log_params(params)
@@ -224,6 +251,8 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
         raise
     finally:
         client.set_terminated(r.run_id, status=status)
+        if parent and owns_parent:
+            client.set_terminated(parent, status=status)
 
 
 def serve_command(port: int = 5000) -> list[str]:
@@ -248,6 +277,9 @@ def _cli(argv: list[str]) -> None:
     """``open-parent NAME`` prints a new parent run's id; ``close-parent RUN_ID EXIT_STATUS`` ends
     it; ``serve [PORT]`` runs MLflow's server (UI and artifacts over HTTP) on 127.0.0.1."""
     if argv[:1] == ["serve"] and len(argv) <= 2:
+        if len(argv) == 2 and not argv[1].isdigit():
+            raise SystemExit(f"serve takes a port number, got {argv[1]!r}: the server listens on 127.0.0.1 only "
+                             f"(e.g. python -m nodeil.tracking serve 5000)")
         cmd = serve_command(int(argv[1]) if len(argv) == 2 else 5000)
         os.execv(cmd[0], cmd)
     from mlflow.tracking import MlflowClient

@@ -196,3 +196,67 @@ def test_a_stopped_stage_ends_its_workers_and_mlflow_run_and_writes_nothing(tmp_
     assert not alive, f"still running: {alive}"
     assert not out.exists() and not list(tmp_path.glob(".out.txt.*"))
     assert MlflowClient(uri).get_run(run_id).info.status == "KILLED"
+
+
+def test_a_truncated_mlflow_db_names_the_file_and_the_remedy(tmp_path, monkeypatch):
+    from nodeil.tracking import TrackingError, start_run
+
+    db = tmp_path / "mlflow.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{db}")
+    with start_run("t", "s", {}, "h"):
+        pass
+    db.write_bytes(db.read_bytes()[: db.stat().st_size // 3])  # a copy cut short
+    with pytest.raises(TrackingError, match=rf"MLflow store {db} is damaged .*mv {db} {db}.broken"):
+        with start_run("t", "s", {}, "h"):
+            pass
+
+
+def test_an_experiments_parent_run_ends_with_its_last_stage(tmp_path, monkeypatch):
+    """`dvc exp run` (DVC_EXP_NAME) gets a parent run made by its first stage; nothing closes it after
+    the last stage, so each stage ends it with its own status: never RUNNING after the experiment,
+    KILLED after a stage stopped by SIGTERM / Ctrl-C (dvc queue kill)."""
+    from mlflow.tracking import MlflowClient
+
+    from nodeil.tracking import start_run
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    monkeypatch.setenv("DVC_EXP_NAME", "exp-test")
+    monkeypatch.delenv("NODEIL_PARENT_RUN", raising=False)
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+
+    def parent_status() -> str:
+        runs = client.search_runs([client.get_experiment_by_name("nodeil").experiment_id],
+                                  "tags.nodeil_parent = 'dvc exp exp-test'")
+        assert len(runs) == 1
+        return runs[0].info.status
+
+    with start_run("t", "a", {}, "h"):
+        assert parent_status() == "RUNNING"
+    assert parent_status() == "FINISHED"
+    with start_run("t", "b", {}, "h"):
+        assert parent_status() == "RUNNING"
+    assert parent_status() == "FINISHED"
+    with pytest.raises(KeyboardInterrupt):
+        with start_run("t", "c", {}, "h"):
+            raise KeyboardInterrupt
+    assert parent_status() == "KILLED"
+
+
+def test_serve_refuses_an_address_clearly():
+    from nodeil.tracking import _cli
+
+    with pytest.raises(SystemExit, match="takes a port number, got '0.0.0.0:5078'.*127.0.0.1 only"):
+        _cli(["serve", "0.0.0.0:5078"])
+
+
+def test_a_stage_started_outside_the_repo_refuses_and_writes_nothing(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-m", "stages.segment", "--task", "peg_insertion", "--params",
+                        str(repo / "params.yaml")], cwd=tmp_path, capture_output=True, text=True,
+                       env={**__import__("os").environ, "PYTHONPATH": str(repo)})
+    assert r.returncode == 2 and "runs from the repository root" in r.stderr, r.stderr[-2000:]
+    assert list(tmp_path.iterdir()) == []
