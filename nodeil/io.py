@@ -53,6 +53,10 @@ class UnsafeCheckpointError(ValueError):
     """A checkpoint that would need arbitrary code (a pickled global outside the allowlist) to load."""
 
 
+class NotACheckpointError(ValueError):
+    """A file that is not what torch.save writes (zero-filled, truncated at its head, another format)."""
+
+
 def _numpy_globals() -> list[Any]:
     """The numpy objects a pickled ndarray / dtype / scalar refers to (and nothing callable beyond them)."""
     import importlib
@@ -73,9 +77,15 @@ def load_torch(path: str | Path) -> Any:
     callable it names (a crafted checkpoint ran ``os.system``). Raises UnsafeCheckpointError naming
     the file and the global it wanted; other failures (truncated, not a torch file) propagate."""
     import pickle
+    import zipfile
 
     import torch
 
+    # torch.save writes a zip archive; anything else (zero-filled, truncated at the head, a legacy
+    # tar) would get torch's advice to retry with weights_only=False, i.e. to run the file's code
+    if Path(path).is_file() and not zipfile.is_zipfile(path):
+        raise NotACheckpointError(f"{path} is not a checkpoint (not the zip archive torch.save writes: damaged, "
+                                    f"truncated or another kind of file); delete it and rerun the stage that writes it")
     try:
         with torch.serialization.safe_globals(_numpy_globals()):
             return torch.load(path, weights_only=True, map_location="cpu")

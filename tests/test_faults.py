@@ -260,3 +260,13 @@ def test_a_stage_started_outside_the_repo_refuses_and_writes_nothing(tmp_path):
                        env={**__import__("os").environ, "PYTHONPATH": str(repo)})
     assert r.returncode == 2 and "runs from the repository root" in r.stderr, r.stderr[-2000:]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_zero_filled_checkpoint_is_not_a_checkpoint_and_no_advice_to_run_its_code(tmp_path):
+    from nodeil.io import NotACheckpointError, load_torch
+
+    path = tmp_path / "control_node.pt"
+    path.write_bytes(b"\0" * 4096)
+    with pytest.raises(NotACheckpointError, match="is not a checkpoint") as e:
+        load_torch(path)
+    assert "weights_only" not in str(e.value)
