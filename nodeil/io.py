@@ -7,6 +7,7 @@ directory where DVC or the next stage would read it.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import shutil
@@ -18,7 +19,9 @@ from typing import Any
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; on success rename it onto ``path`` (file or dir)."""
+    """Yield a temporary path next to ``path``; on success rename it onto ``path`` (file or dir).
+    The temporary is removed whatever happens; a full disk is a DiskFullError naming the folder and
+    its free space (not the errno 28 of whichever write hit it)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
@@ -30,8 +33,32 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         elif path.exists():
             path.unlink()
         os.replace(target, path)
+    except OSError as e:
+        if e.errno != errno.ENOSPC:
+            raise
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise DiskFullError(f"no space left on the disk of {path.parent} writing {path.name} "
+                            f"({_free_mib(path.parent):.0f} MiB free); the partial output was removed: free space "
+                            f"and rerun") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+class DiskFullError(OSError):
+    """An output that did not fit on its disk (its partial temporary is already removed)."""
+
+
+def _free_mib(folder: Path) -> float:
+    return shutil.disk_usage(folder).free / 2**20
+
+
+def ensure_free_space(folder: str | Path, need_bytes: int, what: str) -> None:
+    """Fail before the work, not after it: DiskFullError unless ``folder``'s disk has ``need_bytes`` free."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    if shutil.disk_usage(folder).free < need_bytes:
+        raise DiskFullError(f"{what} needs about {need_bytes / 2**20:.0f} MiB on the disk of {folder}, which has "
+                            f"{_free_mib(folder):.0f} MiB free: free space and rerun (nothing was written)")
 
 
 def write_json(path: str | Path, obj: Any) -> None:

@@ -129,6 +129,13 @@ def replay(traj_path: Path, count: int | None = None, extra: list[str] | None = 
     return int(m.group(1)), int(m.group(2))
 
 
+def episode_count(traj_path: Path) -> int:
+    """The episodes of a ManiSkill trajectory file, from its .json sidecar."""
+    import json
+
+    return len(json.loads(traj_path.with_suffix(".json").read_text())["episodes"])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m nodeil.maniskill",
                                  description="Replay a task's exported demos with ManiSkill's replay tool.")
@@ -150,6 +157,10 @@ def main(argv: list[str] | None = None) -> int:
     path = args.traj_path or Path("artifacts") / args.task / "maniskill" / TRAJECTORY
     if not path.exists():
         ap.error(f"{path} does not exist: run the export stage first (dvc repro maniskill@{args.task or '<task>'})")
+    if args.count is not None:  # ManiSkill's tool slices episodes[:count]: -2 would replay all but two
+        held = episode_count(path)
+        if not 1 <= args.count <= held:
+            ap.error(f"--count {args.count}: {path} holds {held} episodes; allowed: 1 to {held}")
     extra = [a for a in args.extra if a != "--"]
     n, ok = replay(path, args.count, extra)
     return 0 if ok == n else 1

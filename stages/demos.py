@@ -2,10 +2,11 @@
 
 from nodeil.data.demos import save_demos
 from nodeil.experts.collect import collect
-from nodeil.io import read_json, write_json
+from nodeil.io import ensure_free_space, read_json, write_json
 from nodeil.report.snapshots import render_demo_snapshots
 from nodeil.stage import begin
 from nodeil.tasks import get_task
+from nodeil.tasks.base import ACTION_DIM
 from nodeil.tracking import start_run
 
 
@@ -14,9 +15,13 @@ def main() -> None:
     p, task = ctx.params, get_task(ctx.task_name)
     expert = read_json(ctx.art("expert") / "expert.json", "expert summary")
     out = ctx.art("demos")
+    # a full disk fails now, not after every episode is collected (minutes): float32 obs + actions
+    # per step at the step limit, twice over (the file and its temporary, where they share a disk)
+    ensure_free_space(out.parent, 2 * 4 * p.demos.n_demos * p.demos.max_episode_steps * (task.state_dim + ACTION_DIM + 3),
+                      "the demos stage")
     with start_run(ctx.task_name, "demos", ctx.flat, ctx.hash) as run:
         episodes, stats = collect(task, p.expert.source, p.demos.n_demos, p.demos.max_attempts, p.demos.max_episode_steps,
-                                  seed_base=1000 + 100_000 * p.base.seed, rl_model_path=ctx.art("expert") / "rl_model.zip",
+                                  seed_base=1000 + 100_000 * p.base.seed, rl_model_path=ctx.art("expert") / "rl_policy.pt",
                                   rl_control_mode=p.expert.rl.control_mode, min_success_rate=p.expert.min_success_rate,
                                   action_noise=p.demos.action_noise,
                                   tail_steps=p.demos.tail_steps if task.has_release_skill else 0, workers=p.demos.workers)
@@ -33,5 +38,5 @@ def main() -> None:
     ctx.done([out, ctx.metrics_path("demos"), *snaps])
 
 
-if __name__ == "__main__":  # spawned evaluation workers re-import this module
+if __name__ == "__main__":
     main()

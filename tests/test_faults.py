@@ -270,3 +270,36 @@ def test_a_zero_filled_checkpoint_is_not_a_checkpoint_and_no_advice_to_run_its_c
     with pytest.raises(NotACheckpointError, match="is not a checkpoint") as e:
         load_torch(path)
     assert "weights_only" not in str(e.value)
+
+
+def test_a_full_disk_fails_naming_the_folder_and_leaves_no_temporary(tmp_path, monkeypatch):
+    """The demos file is written by one Python write (HDF5's own writes on a full disk crashed the
+    process and left the temporary); ENOSPC there is one clear error, and nothing is left behind."""
+    import errno
+    from pathlib import Path
+
+    import numpy as np
+
+    from nodeil.data.demos import save_demos
+    from nodeil.experts.recording import Episode
+    from nodeil.io import DiskFullError, ensure_free_space
+    from nodeil.tasks import get_task
+
+    task = get_task("peg_insertion")
+    ep = Episode(seed=1, states=np.zeros((4, task.state_dim)), actions=np.zeros((3, 8)), success=True)
+    real = Path.write_bytes
+
+    def full(self, data):
+        if self.name == "trajectory.h5":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", full)
+    with pytest.raises(DiskFullError, match=rf"no space left on the disk of {tmp_path} writing demos \(\d+ MiB free\)"):
+        save_demos(tmp_path / "demos", task, [ep], task.env_id, 10, "feedback")
+    assert list(tmp_path.iterdir()) == []  # no demos folder, no .demos.*.tmp
+    monkeypatch.setattr(Path, "write_bytes", real)
+    save_demos(tmp_path / "demos", task, [ep], task.env_id, 10, "feedback")  # and the same call works with space
+    assert (tmp_path / "demos" / "trajectory.h5").stat().st_size > 0
+    with pytest.raises(DiskFullError, match=r"the demos stage needs about \d+ MiB on the disk of .* MiB free"):
+        ensure_free_space(tmp_path, 1 << 62, "the demos stage")

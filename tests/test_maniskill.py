@@ -55,3 +55,15 @@ def test_the_replay_command_names_the_tasks_and_the_missing_file(tmp_path, capsy
     with pytest.raises(SystemExit):
         main(["replay", "--traj-path", str(tmp_path / "none.h5")])
     assert "run the export stage first" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("count", [999, -2, 0])
+def test_a_count_outside_the_files_episodes_is_refused(tmp_path, capsys, count):
+    """ManiSkill's tool slices episodes[:count]: 999 of 4 replayed 4 without a word, -2 replayed 2."""
+    import json
+
+    (tmp_path / "t.h5").write_bytes(b"")
+    (tmp_path / "t.json").write_text(json.dumps({"episodes": [{}, {}, {}, {}]}))
+    with pytest.raises(SystemExit):
+        main(["replay", "--traj-path", str(tmp_path / "t.h5"), "--count", str(count)])
+    assert f"--count {count}: {tmp_path / 't.h5'} holds 4 episodes; allowed: 1 to 4" in capsys.readouterr().err

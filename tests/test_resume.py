@@ -79,3 +79,62 @@ def test_sigkill_mid_stage_leaves_no_partial_output(tmp_path):
     with atomic_path(target) as tmp:
         tmp.write_bytes(b"done")
     assert target.read_bytes() == b"done"
+
+
+def _demo(seed, shift=0.0):
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    return dataclasses.make_dataclass("D", ["seed", "states", "actions"])(seed, rng.normal(size=(6, 4)) + shift,
+                                                                          rng.normal(size=(5, 8)))
+
+
+def test_the_fingerprint_covers_every_input_of_the_fit(tmp_path):
+    """Config, frame, seed, every demo's states and actions, the skill bounds, the splits and the
+    dynamics file: changing any one changes the fingerprint; the same inputs give the same one."""
+    from nodeil.methods.node_il import fit_fingerprint
+
+    dyn = tmp_path / "dynamic_node.pt"
+    dyn.write_bytes(b"weights v1")
+    demos, bounds, splits = [_demo(1), _demo(2)], [[(0, 5)], [(0, 5)]], [{"split": 0, "train": [0], "val": [1]}]
+    base = fit_fingerprint("cfg", True, 0, demos, bounds, splits, dyn, None)
+    assert base == fit_fingerprint("cfg", True, 0, [_demo(1), _demo(2)], bounds, splits, dyn, None)
+    changed = [fit_fingerprint("cfg2", True, 0, demos, bounds, splits, dyn, None),
+               fit_fingerprint("cfg", False, 0, demos, bounds, splits, dyn, None),
+               fit_fingerprint("cfg", True, 1, demos, bounds, splits, dyn, None),
+               fit_fingerprint("cfg", True, 0, [_demo(1), _demo(2, shift=1e-9)], bounds, splits, dyn, None),
+               fit_fingerprint("cfg", True, 0, demos, [[(0, 4)], [(0, 5)]], splits, dyn, None),
+               fit_fingerprint("cfg", True, 0, demos, bounds, [{"split": 0, "train": [1], "val": [0]}], dyn, None)]
+    dyn.write_bytes(b"weights v2")
+    changed.append(fit_fingerprint("cfg", True, 0, demos, bounds, splits, dyn, None))
+    assert base not in changed and len(set(changed)) == len(changed)
+
+
+def test_a_fit_interrupted_then_rerun_on_changed_data_starts_afresh(tmp_path, capsys):
+    """The resume checkpoint of a fit on the old demos is not resumed after the demos change: the
+    rerun equals an uninterrupted fit (from the same initial weights), and says no "resuming"."""
+    from nodeil.methods.node_il import fit_fingerprint
+
+    cfg = dataclasses.replace(OptimConfig(), iterations=12, val_every=3, lr=1e-2)
+    bounds, splits = [[(0, 5)]], [{"split": 0, "train": [0], "val": [0]}]
+    old, new = (fit_fingerprint("cfg", True, 0, [d], bounds, splits) for d in (_demo(1), _demo(1, shift=0.5)))
+    model, loss_fn, val_fn = _problem()
+    calls = {"n": 0}
+
+    def dying_loss(gen):
+        calls["n"] += 1
+        if calls["n"] == 8:
+            raise Interrupt
+        return loss_fn(gen)
+
+    ckpt = tmp_path / "resume.pt"
+    with pytest.raises(Interrupt):
+        fit("run", model, dying_loss, val_fn, cfg, seed=5, ckpt=ckpt, fingerprint=old)
+    capsys.readouterr()
+    rerun, loss2, val2 = _problem()
+    fit("run", rerun, loss2, val2, cfg, seed=5, ckpt=ckpt, fingerprint=new)
+    assert "resuming" not in capsys.readouterr().out
+    ref, ref_loss, ref_val = _problem()
+    fit("ref", ref, ref_loss, ref_val, cfg, seed=5)
+    for a, b in zip(ref.state_dict().values(), rerun.state_dict().values()):
+        assert torch.equal(a, b)

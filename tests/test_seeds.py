@@ -35,7 +35,8 @@ TEST_METRICS_READERS = {"videos", "report"}
 
 
 def _test_split_reads(path: Path) -> list[str]:
-    """The functions of ``path`` that subscript ``["test"]`` or call ``.get("test")``."""
+    """The functions of ``path`` that subscript ``["test"]``, call ``.get("test")`` or pass "test" as
+    an argument (``_windows(demos, bounds, splits, members, N, "hold", "test")``: a split by name)."""
     tree = ast.parse(path.read_text())
     found = []
     for fn in (n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))):
@@ -43,9 +44,8 @@ def _test_split_reads(path: Path) -> list[str]:
             key = None
             if isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant):
                 key = node.slice.value
-            elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get"
-                  and node.args and isinstance(node.args[0], ast.Constant)):
-                key = node.args[0].value
+            elif isinstance(node, ast.Call):
+                key = next((a.value for a in node.args if isinstance(a, ast.Constant) and a.value == "test"), None)
             if key == "test":
                 found.append(fn.name)
                 break

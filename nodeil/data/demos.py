@@ -10,6 +10,7 @@ json: ``env_info`` (env_id, env_kwargs incl. control_mode, max_episode_steps) an
 
 from __future__ import annotations
 
+import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,10 +47,15 @@ def gripper_switches(actions: np.ndarray) -> np.ndarray:
 
 def save_demos(out_dir: Path, task: Task, episodes: list[Episode], env_id: str, max_episode_steps: int,
                expert_source: str) -> None:
-    """Write ``out_dir/trajectory.{h5,json}`` atomically (the whole directory is renamed in)."""
+    """Write ``out_dir/trajectory.{h5,json}`` atomically (the whole directory is renamed in).
+
+    The HDF5 file is built in memory and written with one Python write: HDF5's own writes on a full
+    disk printed "Exception ignored" noise and then crashed the process (exit -11) with the temporary
+    left behind; a Python write fails cleanly (nodeil.io.DiskFullError) and atomic_path removes it."""
+    buf = io.BytesIO()
     with atomic_path(out_dir) as tmp:
         tmp.mkdir()
-        with h5py.File(tmp / "trajectory.h5", "w") as f:
+        with h5py.File(buf, "w") as f:
             # the .h5's own record of what it holds, checked against the .json sidecar on load: a
             # swapped or stale file fails naming both instead of training on another task's demos
             f.attrs.update({"nodeil_task": task.name, "env_id": env_id, "n_episodes": len(episodes),
@@ -66,6 +72,7 @@ def save_demos(out_dir: Path, task: Task, episodes: list[Episode], env_id: str, 
                 g.create_dataset("success", data=succ)
                 g.create_dataset("terminated", data=succ)
                 g.create_dataset("truncated", data=np.zeros(T, dtype=bool))
+        (tmp / "trajectory.h5").write_bytes(buf.getvalue())
         meta = {
             "env_info": {"env_id": env_id, "max_episode_steps": max_episode_steps,
                          "env_kwargs": {"obs_mode": "state_dict", "control_mode": POLICY_CONTROL_MODE,

@@ -24,8 +24,8 @@ def prepare_expert(task: Task, p: Params, out: Path) -> tuple[dict, dict | None]
     if p.expert.source == "rl":
         from nodeil.experts.rl import load_rl_model, make_rl_env, train_rl
 
-        curve = train_rl(task, p.expert.rl, p.base.seed, out / "rl_model.zip")
-        model = load_rl_model(out / "rl_model.zip")
+        curve = train_rl(task, p.expert.rl, p.base.seed, out / "rl_policy.pt")
+        model = load_rl_model(out / "rl_policy.pt")
         env = TcpRecorder(make_rl_env(task, p.expert.rl.control_mode, p.expert.rl.max_episode_steps), task)
         max_steps = p.expert.rl.max_episode_steps
     elif p.expert.source == "feedback":

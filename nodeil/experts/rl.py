@@ -35,7 +35,6 @@ def train_rl(task: Task, cfg: RLConfig, seed: int, out: Path) -> dict[str, list]
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.monitor import Monitor
 
-    from nodeil.io import atomic_path
 
     torch.set_num_threads(1)  # 2 threads made SAC 6-7x slower on this 2-core machine
     env: Any = Monitor(make_rl_env(task, cfg.control_mode, cfg.max_episode_steps))
@@ -47,28 +46,65 @@ def train_rl(task: Task, cfg: RLConfig, seed: int, out: Path) -> dict[str, list]
         model = PPO("MlpPolicy", env, seed=seed, n_steps=min(1024, max(cfg.total_timesteps, 64)), batch_size=64,
                     verbose=0, device="cpu")
     model.learn(total_timesteps=cfg.total_timesteps, progress_bar=False)
-    with atomic_path(out) as tmp:
-        model.save(str(tmp))
-        saved = Path(str(tmp) + ".zip")
-        if saved.exists():  # SB3 appends .zip when the name lacks it
-            saved.rename(tmp)
+    save_rl_policy(model, cfg.algo, out)
     returns = list(map(float, env.get_episode_rewards()))
     steps = list(np.cumsum(env.get_episode_lengths()).astype(int).tolist())
     env.close()
     return {"steps": steps, "returns": returns}
 
 
-def load_rl_model(path: Path | None):
-    from stable_baselines3 import PPO, SAC
+#: what save_rl_policy writes, and the only thing load_rl_model loads
+RL_POLICY_KIND = "nodeil_rl_policy"
+
+
+def _box(space: Any) -> dict[str, Any]:
+    return {"low": space.low.tolist(), "high": space.high.tolist(), "dtype": str(space.dtype)}
+
+
+def save_rl_policy(model: Any, algo: str, out: Path) -> None:
+    """The trained policy as plain data (its weights, its spaces, the algorithm's name), atomically.
+
+    Not SB3's ``model.save`` zip: loading that unpickles (cloudpickle) whatever classes and
+    functions its ``data`` entry names, so a crafted file runs code before SB3 can say it is not a
+    model. This file loads with ``weights_only=True`` (nodeil.io.load_torch), and the policy is
+    rebuilt from our own code."""
+    import torch
+
+    from nodeil.io import atomic_path
+
+    payload = {"kind": RL_POLICY_KIND, "algo": algo, "observation_space": _box(model.observation_space),
+               "action_space": _box(model.action_space), "policy": model.policy.state_dict()}
+    with atomic_path(out) as tmp:
+        torch.save(payload, tmp)
+
+
+def load_rl_model(path: Path | None) -> Any:
+    """The RL expert's policy (an SB3 policy: ``predict(obs, deterministic=True)``), rebuilt from
+    ``save_rl_policy``'s plain data; anything else (an SB3 zip, a tampered or foreign file) is
+    refused without running any of its code."""
+    from gymnasium.spaces import Box
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.sac.policies import SACPolicy
+
+    from nodeil.io import load_torch
 
     if path is None or not Path(path).exists():
         raise FileNotFoundError(f"RL expert checkpoint {path} is missing: run the expert stage with expert.source=rl")
-    for cls in (SAC, PPO):
-        try:
-            return cls.load(str(path), device="cpu")
-        except (ValueError, KeyError, TypeError):
-            continue
-    raise ValueError(f"RL expert checkpoint {path} is neither an SB3 SAC nor PPO model")
+    try:
+        ck = load_torch(path)
+    except Exception as e:  # not a torch archive (an SB3 zip), code in its pickle, truncated ...
+        raise ValueError(f"RL expert checkpoint {path} is not one the expert stage wrote ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0][:160] if str(e) else ''}); rerun the expert stage") from None
+    if not isinstance(ck, dict) or ck.get("kind") != RL_POLICY_KIND or ck.get("algo") not in ("sac", "ppo"):
+        raise ValueError(f"RL expert checkpoint {path} is not one the expert stage wrote (kind "
+                         f"{ck.get('kind') if isinstance(ck, dict) else type(ck).__name__!r}); rerun the expert stage")
+    obs_space, act_space = (Box(np.array(b["low"], dtype=b["dtype"]), np.array(b["high"], dtype=b["dtype"]),
+                                dtype=b["dtype"]) for b in (ck["observation_space"], ck["action_space"]))
+    cls: Any = SACPolicy if ck["algo"] == "sac" else ActorCriticPolicy
+    policy = cls(obs_space, act_space, lambda _: 0.0)
+    policy.load_state_dict(ck["policy"])
+    policy.set_training_mode(False)
+    return policy
 
 
 def run_rl_episode(env: gym.Env, model, seed: int, max_steps: int) -> bool:

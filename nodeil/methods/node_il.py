@@ -93,6 +93,28 @@ def build_control(task: Task, n_members: int, cfg: ControlConfig) -> ControlNODE
                        cfg.augment_dim, cfg.solver)
 
 
+def fit_fingerprint(cfg: Any, relative: bool, seed: int, demos: list[Demo], bounds, splits, *models: Any) -> str:
+    """What a resumed fit must have been trained on: its config, frame and seed, every demo's states
+    and actions with its skill bounds, the splits, and the files (or loaders) of the models it
+    trains through. A fit interrupted, then rerun after an edit of base.seed, segment.* or the
+    demos, starts afresh instead of resuming weights trained on the old data."""
+    import hashlib
+
+    h = hashlib.sha256(f"{cfg!r}|{relative}|{seed}|{bounds!r}|{splits!r}".encode())
+    for d in demos:
+        h.update(f"{d.seed}".encode())
+        h.update(np.ascontiguousarray(d.states).tobytes())
+        h.update(np.ascontiguousarray(d.actions).tobytes())
+    for m in models:
+        path = Path(m) if isinstance(m, (str, Path)) else None
+        files = [] if path is None else [path] if path.is_file() else sorted(f for f in path.rglob("*") if f.is_file())
+        for f in files:
+            h.update(f.read_bytes())
+        if not files:  # None (no dynamics), or a loader: named, never by its id() (it differs per process)
+            h.update((f"{m.__module__}.{m.__qualname__}" if callable(m) else repr(m)).encode())
+    return h.hexdigest()
+
+
 # --------------------------------------------------------------------------------------------- dynamics
 def fit_dynamics(task: Task, demos: list[Demo], bounds, splits, cfg: DynamicsConfig, relative: bool, seed: int,
                  out: Path, resume_ckpt: Path | None = None) -> tuple[History, dict[str, float]]:
@@ -113,7 +135,8 @@ def fit_dynamics(task: Task, demos: list[Demo], bounds, splits, cfg: DynamicsCon
 
     t0 = time.perf_counter()
     hist = fit("dynamics", model, lambda g: loss_on(*train.sample(cfg.optim.batch_size, g)),
-               lambda: loss_on(*val_batch), cfg.optim, seed, resume_ckpt, fingerprint=repr(cfg))
+               lambda: loss_on(*val_batch), cfg.optim, seed, resume_ckpt,
+               fingerprint=fit_fingerprint(cfg, relative, seed, demos, bounds, splits))
     train_s = time.perf_counter() - t0
     metrics = dynamics_errors(model, feat, val_batch, task)
     metrics["train_seconds"] = train_s
@@ -249,7 +272,8 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
         return loss_on(x, u, m, g)
 
     hist = fit("control" if dyn is not None else "control_wo_dyn", model, train_loss, lambda: loss_on(*val_batch),
-               cfg.optim, seed, resume_ckpt, fingerprint=repr(cfg) + str(dynamics_path),
+               cfg.optim, seed, resume_ckpt,
+               fingerprint=fit_fingerprint(cfg, relative, seed, demos, bounds, splits, dynamics_path, dynamics_loader),
                frozen=(dyn,) if isinstance(dyn, torch.nn.Module) else ())
     metrics = {"train_seconds": time.perf_counter() - t0, "val_loss_best": float(hist.val_loss and min(hist.val_loss) or 0)}
     with torch.no_grad():  # action error of the plan's first step on held-out windows (raw units)
@@ -259,7 +283,7 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
         pos = task.workspace_high - task.workspace_low
         metrics["val_first_action_pos_mm"] = float(((uhat[..., :3] - u[:, :, 0, :3]) * torch.tensor(pos / 2)).norm(dim=-1).mean() * 1000)
         metrics.update(first_action_errors(task, model, feat, mask, goals, members, {
-            "train": train, "test": _windows(demos, bounds, splits, members, N, "hold", "test")}, seed))
+            "train": train, "val": _windows(demos, bounds, splits, members, N, "hold", "val")}, seed))
     save_checkpoint(out, "control_node", model, {
         "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in _stats_of(feat)],
         "relative": relative, "task": task.name, "state_dim": task.state_dim, "with_dynamics": dyn is not None,
@@ -270,7 +294,7 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
 @torch.no_grad()
 def first_action_errors(task: Task, model: ControlNODE, feat: EnsembleFeatures, mask: torch.Tensor, goals,
                         members: list[tuple[int, int]], windows: dict[str, Windows], seed: int) -> dict[str, float]:
-    """Per skill, on train and test windows: mean distance (mm) between the plan's first TCP target
+    """Per skill, on train and validation windows (never the test split: no fit reads it): mean distance (mm) between the plan's first TCP target
     and the demonstrated one, beside the "hold still" baseline (target = the current TCP). A skill
     whose error is not well below holding still has not learnt to move (issue 11)."""
     half = torch.tensor((task.workspace_high - task.workspace_low) / 2)
