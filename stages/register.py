@@ -5,10 +5,11 @@ Each (method, split) policy that the evaluate stage tests becomes a pyfunc model
 of ``nodeil-<task>-<method>`` (tagged with its split). Before anything is written the stage checks
 the round trip: the loaded model's actions on states from the split's test demos must equal the
 policy's own, to the bit. Writes ``registry/<task>.json``: each model's registered name and alias
-(``models:/<name>@split<k>``), which a rerun leaves byte-identical; the run id and version number,
-new on every run, stay in MLflow (the alias resolves to the latest).
+(``models:/<name>@split<k>``) and the hash of every file of the model, which a rerun leaves
+byte-identical; the run id and version number, new on every run, stay in MLflow (the alias resolves
+to the latest). Load a model through nodeil, which checks those hashes before anything runs:
 
-    mlflow.pyfunc.load_model("models:/nodeil-peg_insertion-node_il@split0").predict(frame)
+    nodeil.model_store.load_registered("peg_insertion", "node_il", 0).predict(frame)
 """
 
 from pathlib import Path
@@ -18,7 +19,13 @@ import pandas as pd
 
 from nodeil.io import write_json
 from nodeil.methods import artifact_map, load_policy
-from nodeil.model_store import log_policy_model, project_requirements, register, state_columns
+from nodeil.model_store import (
+    load_checked_model,
+    log_policy_model,
+    project_requirements,
+    register,
+    state_columns,
+)
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
@@ -40,8 +47,6 @@ def check_frame(task, demos, bounds, split: dict) -> pd.DataFrame:
 
 
 def main() -> None:
-    import mlflow.pyfunc
-
     ctx = begin("register")
     p, task = ctx.params, get_task(ctx.task_name)
     demos, bounds, splits = training_data(ctx, task)
@@ -55,9 +60,9 @@ def main() -> None:
             policy = load_policy(method, artifacts[method], task, k)
             expected = np.stack([policy.act(row[:-1], int(row[-1])) for row in frame.to_numpy()]).astype(np.float64)
             with start_run(task.name, "register", ctx.flat, ctx.hash, method=method, split=k) as run:
-                uri = log_policy_model(run.client, run.run_id, task.name, method, artifacts[method], k,
-                                       task.state_dim, pins, frame.head(2))
-                got = np.asarray(mlflow.pyfunc.load_model(uri).predict(frame), np.float64)
+                uri, files = log_policy_model(run.client, run.run_id, task.name, method, artifacts[method], k,
+                                              task.state_dim, pins, frame.head(2))
+                got = np.asarray(load_checked_model(uri, files).predict(frame), np.float64)
                 diff = float(np.abs(got - expected).max())
                 run.log_metrics({"roundtrip_max_abs_diff": diff})
                 if got.shape != expected.shape or diff != 0.0:
@@ -68,7 +73,7 @@ def main() -> None:
                                    f"split{k}")
             record.setdefault(method, {})[str(k)] = {"registered_model": name, "alias": f"models:/{name}@split{k}",
                                                      "artifact_path": uri.rsplit("/", 1)[-1],
-                                                     "roundtrip_max_abs_diff": diff}
+                                                     "roundtrip_max_abs_diff": diff, "files": files}
             print(f"[register:{task.name}] {method} split {k}: {uri} -> models:/{name}/{version} (@split{k})")
     out = Path("registry") / f"{task.name}.json"  # not under metrics/: the report reads all of metrics/
     write_json(out, record)
