@@ -1,9 +1,9 @@
-# expert -> demos -> segment -> dynamics -> control -> evaluate -> ablate -> report (demos -> maniskill,
-# the demos as ManiSkill trajectories, on the side), per task in
-# base.tasks. Each stage declares the params keys it reads (nodeil.stage.begin reads this list and
-# logs / hashes the same keys to MLflow), so editing control.* re-runs control, evaluate, ablate,
-# report; per-task stages declare base.seed (never base.tasks / torch_threads / profile).
-# Generated layout; edit freely.
+# params_check -> expert -> demos -> segment -> dynamics -> control -> evaluate -> ablate -> report,
+# per task in base.tasks (docs/pipeline.md draws the whole graph: baselines, validate, fresh, ladder,
+# curves, sweep, videos, register, maniskill). Each stage declares the params keys it reads
+# (nodeil.stage.begin reads this list and logs / hashes the same keys to MLflow), so editing control.*
+# reruns every stage that reads control or its checkpoint (tests/test_pipeline.py lists them); per-task
+# stages declare base.seed (never base.tasks / torch_threads / profile). Written by hand.
 # Run cache: DVC saves a run in its run cache, and restores it without running when the same deps
 # and params come back (a reverted edit, a repeated `dvc exp run`), only if every output it does not
 # cache is a metric or a plot (dvc/stage/__init__.py, no_cache_outs). So the git-tracked files of a

@@ -1,6 +1,6 @@
 # Default ("laptop") profile: every stage, on 2 CPU cores, in minutes. Each deviation from the
 # paper's protocol is a smaller budget or a measured-faster solver; the paper's full protocol is
-# profiles/paper.yaml (switch: `python -m nodeil.profile paper`). Schema: `python -m nodeil.config`.
+# profiles/paper.yaml (switch: `python -m nodeil.profile paper`). Schema: `python -m nodeil.registries`.
 base:
   profile: default
   seed: 0

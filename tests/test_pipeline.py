@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.pipeline  # pytest -m "not pipeline" runs everything else
+
 REPO = Path(__file__).resolve().parents[1]
 IGNORE = shutil.ignore_patterns(".venv", ".reproduction", "artifacts", "metrics", "mlflow.db", ".git", "cache", "tmp", "reports",
                                 "__pycache__", "*.egg-info", ".pytest_cache", ".mypy_cache", ".ruff_cache", "dvc.lock")
