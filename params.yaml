@@ -76,7 +76,7 @@ fresh:                   # stage fresh: Table II beyond the demo seeds (reported
 ladder:                  # stage ladder: the default's departures back to the paper's value, on validation rollouts
   tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]
   rungs: [without_dynamics]   # the method's claim; every rung (nodeil.ladder.RUNGS): profiles/reproduction.yaml
-  splits: 3
+  splits: 1              # split 0 (its 10 validation demos + 5 fresh seeds); reproduction profile: 3 splits (budget)
 videos:                  # stage videos: a success and a failure per method where evaluate had both (fresh env per video)
   methods: [node_il, bc, gail, bco, gp_il]
   max_frames: 50         # filmed every ceil(step limit / 49) env steps (SAPIEN's CPU renderer: ~0.1 s a frame)
