@@ -176,7 +176,7 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
         # retrains NODE-IL) or the control checkpoint (register logs it as an MLflow model), and nothing
         # upstream or beside it (dynamics, bc, ...); videos films the policies evaluate tested
         assert ran == {"params_check", "control@peg_insertion", "gp_il@peg_insertion", "evaluate@peg_insertion",
-                       "validate@peg_insertion", "fresh@peg_insertion", "ablate@peg_insertion",
+                       "validate@peg_insertion", "fresh@peg_insertion", "ladder@peg_insertion", "ablate@peg_insertion",
                        "skill_eval@peg_insertion", "curves@peg_insertion", "sweep@peg_insertion",
                        "register@peg_insertion", "videos@peg_insertion", "report"}, out
     finally:
