@@ -24,7 +24,11 @@ stages:
     params:
     - params.yaml:    # the whole file: any edit reruns the check (seconds), nothing downstream
     outs:
-    - artifacts/params_check.txt
+    # persist: DVC leaves it in place while the check runs, so a failed check (a bad key) does not
+    # leave every stage "changed" in dvc status until the next good run (it reruns in seconds
+    # instead of coming back from the run cache, which persistent outputs are kept out of)
+    - artifacts/params_check.txt:
+        persist: true
   expert:
     foreach: ${base.tasks}
     do:

@@ -5,6 +5,16 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export PATH="$PWD/.venv/bin:$PATH" MLFLOW_DISABLE_TELEMETRY=true
 [ -d .git ] || git init -q
+# one run per checkout, refused at once (before it opens an MLflow run); the kernel drops the lock
+# when this shell dies, SIGKILL included (nodeil.lanes takes its own lock too)
+mkdir -p logs
+exec 9>>logs/.run.lock
+if ! flock -n 9; then
+  echo "[run.sh] another run holds logs/.run.lock ($(cat logs/.run.owner 2>/dev/null || echo 'pid unknown')):" \
+       "wait for it to finish, or stop it (Ctrl-C there; finished stages are kept)" >&2
+  exit 3
+fi
+echo "pid $$, started $(date -u +%Y-%m-%dT%H:%MZ)" > logs/.run.owner
 # one MLflow parent run groups this repro's stage runs (nodeil.tracking)
 NODEIL_PARENT_RUN=$(python -m nodeil.tracking open-parent "dvc repro $(date -u +%Y-%m-%dT%H:%MZ)")
 export NODEIL_PARENT_RUN

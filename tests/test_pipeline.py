@@ -185,7 +185,8 @@ def test_second_repro_does_nothing_and_control_edit_reruns_only_downstream(repo)
     # back to the original params: every stage that reran comes back from DVC's run cache without
     # running, but register and report, the two with a plain uncached output (dvc.yaml's header)
     reran = {line.split("'")[1] for line in back.splitlines() if line.startswith("Running stage")}
-    assert reran == {"register@peg_insertion", "report"}, back
+    # ... and params_check, whose persistent output keeps it out of DVC's run cache (it takes seconds)
+    assert reran - {"params_check"} == {"register@peg_insertion", "report"}, back
     assert "Stage 'evaluate@peg_insertion' is cached" in back and "Stage 'videos@peg_insertion' is cached" in back, back
 
 
@@ -206,6 +207,9 @@ def test_a_misspelt_key_stops_repro_before_any_output_is_deleted(repo):
     assert "Running stage 'expert" not in r.stdout
     assert _run("git status --porcelain", root, env) == ""
     assert (root / "metrics/peg_insertion/expert.json").exists()
+    # the failed check left its output in place (persist): nothing is out of date but the check itself
+    status = _run("dvc status", root, env)
+    assert "@peg_insertion" not in status, status
 
 
 def test_adding_a_task_reruns_only_that_tasks_stages(repo):

@@ -85,7 +85,7 @@ def test_params_check_comes_first():
 
     stages = yaml.safe_load(open("dvc.yaml"))["stages"]
     assert stages["params_check"]["params"] == [{"params.yaml": None}]
-    assert stages["params_check"]["outs"] == ["artifacts/params_check.txt"]
+    assert stages["params_check"]["outs"] == [{"artifacts/params_check.txt": {"persist": True}}]
     for name, stage in stages.items():
         if name != "params_check":
             assert "artifacts/params_check.txt" in stage.get("do", stage)["deps"], name
@@ -96,7 +96,8 @@ def test_only_register_and_report_lose_the_run_cache():
     params come back) only if every output it does not cache is a metric or a plot. A git-tracked
     CSV or PNG declared as a plain ``outs:`` entry silently turned that off for demos, evaluate,
     videos, ablate, curves and sweep (a reverted edit reran them). Only register and report, which
-    take seconds, may keep a plain uncached output; the pipeline test checks the restore itself."""
+    take seconds, may keep a plain uncached output, and only params_check (seconds) a persistent
+    one (DVC keeps those out of the run cache too); the pipeline test checks the restore itself."""
     import yaml
 
     stages = yaml.safe_load(open("dvc.yaml"))["stages"]
@@ -104,6 +105,9 @@ def test_only_register_and_report_lose_the_run_cache():
                              for path, spec in out.items() if spec and spec.get("cache") is False]
                       for name, stage in stages.items() for body in [stage.get("do", stage)]}
     assert {name for name, paths in plain_uncached.items() if paths} == {"register", "report"}, plain_uncached
+    persistent = {name for name, stage in stages.items() for out in stage.get("do", stage).get("outs", [])
+                  if isinstance(out, dict) and any(spec and spec.get("persist") for spec in out.values())}
+    assert persistent == {"params_check"}, persistent
 
 
 def _nodeil_imports() -> dict[str, set[str]]:
