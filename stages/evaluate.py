@@ -3,14 +3,12 @@
 from pathlib import Path
 
 from nodeil.evaluate.rollout import RolloutOptions
-from nodeil.evaluate.run import record_rollouts, submit_evaluation
+from nodeil.evaluate.run import finish_rollouts, record_rollouts, submit_evaluation
 from nodeil.evaluate.video import render_video_job
-from nodeil.io import write_json
 from nodeil.methods import artifact_map, load_policy
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:
@@ -34,13 +32,7 @@ def main() -> None:
         results = {m: job.result() for m, job in pending.items()}
         videos = [Path(v) for v in video_job.result()] if video_job is not None else []
     episodes_csv, summary = record_rollouts(ctx, results)
-    write_json(ctx.metrics_path("evaluate"), summary)
-    with start_run(task.name, "evaluate", ctx.flat, ctx.hash) as run:
-        run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})
-        run.log_artifact(episodes_csv)
-        for v in videos:
-            run.log_artifact(v)
-    ctx.done([episodes_csv, ctx.metrics_path("evaluate"), *videos])
+    finish_rollouts(ctx, episodes_csv, summary, summary, videos)
 
 
 if __name__ == "__main__":

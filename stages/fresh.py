@@ -9,14 +9,12 @@ Nothing chooses anything on them: the report shows them beside Table II. Writes
 """
 
 from nodeil.evaluate.rollout import RolloutOptions
-from nodeil.evaluate.run import record_rollouts, submit_evaluation
+from nodeil.evaluate.run import finish_rollouts, record_rollouts, submit_evaluation
 from nodeil.evaluate.seeds import FRESH_SEED_BASE, solved_seeds
-from nodeil.io import write_json
 from nodeil.methods import artifact_map, load_policy
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:
@@ -37,11 +35,7 @@ def main() -> None:
     episodes_csv, summary = record_rollouts(ctx, results)
     for method, s in summary.items():
         print(f"[fresh:{task.name}] {method}: {s['success_rate_mean']:.2f} on {len(found)} fresh seeds")
-    write_json(ctx.metrics_path("fresh"), {**summary, "seeds": {str(k): v for k, v in seeds.items()}})
-    with start_run(task.name, "fresh", ctx.flat, ctx.hash) as run:
-        run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})
-        run.log_artifact(episodes_csv)
-    ctx.done([episodes_csv, ctx.metrics_path("fresh")])
+    finish_rollouts(ctx, episodes_csv, summary, {**summary, "seeds": {str(k): v for k, v in seeds.items()}})
 
 
 if __name__ == "__main__":

@@ -10,14 +10,12 @@ by source) and ``validate_episodes.csv`` (column ``source``: ``val_demo`` or ``f
 """
 
 from nodeil.evaluate.rollout import RolloutOptions, aggregate
-from nodeil.evaluate.run import record_rollouts, submit_evaluation
+from nodeil.evaluate.run import finish_rollouts, record_rollouts, submit_evaluation
 from nodeil.evaluate.seeds import VALIDATE_SEED_BASE, solved_seeds
-from nodeil.io import write_json
 from nodeil.methods import artifact_map, load_policy
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 VAL_DEMO, FRESH_VAL = "val_demo", "fresh_val"
 
@@ -49,11 +47,7 @@ def main() -> None:
                 summary[method][f"episodes_{label}"] = len(mine)
         print(f"[validate:{task.name}] {method}: {summary[method]['success_rate_mean']:.2f} on "
               f"{len(recs)} validation episodes")
-    write_json(ctx.metrics_path("validate"), {**summary, "seeds": {str(k): v for k, v in seeds.items()}})
-    with start_run(task.name, "validate", ctx.flat, ctx.hash) as run:
-        run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})
-        run.log_artifact(episodes_csv)
-    ctx.done([episodes_csv, ctx.metrics_path("validate")])
+    finish_rollouts(ctx, episodes_csv, summary, {**summary, "seeds": {str(k): v for k, v in seeds.items()}})
 
 
 if __name__ == "__main__":

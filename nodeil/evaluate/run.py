@@ -105,3 +105,18 @@ def record_rollouts(ctx, results: dict[str, dict[int, list[EpisodeRecord]]],
     with atomic_path(episodes_csv) as tmp:
         pd.DataFrame(rows).to_csv(tmp, index=False)
     return episodes_csv, summary
+
+
+def finish_rollouts(ctx, episodes_csv: Path, summary: dict, record: dict, artifacts: list[Path] | None = None) -> None:
+    """The end of a rollout stage (evaluate, validate, fresh): ``record`` written as the stage's
+    metrics file, one stage-level MLflow run with every method's summary and the episode CSV (and
+    ``artifacts``), and the stage marked done."""
+    from nodeil.io import write_json
+    from nodeil.tracking import start_run
+
+    write_json(ctx.metrics_path(ctx.name), record)
+    with start_run(ctx.task_name, ctx.name, ctx.flat, ctx.hash) as run:
+        run.log_metrics({f"{m}.{k}": v for m, s in summary.items() for k, v in s.items()})
+        for path in (episodes_csv, *(artifacts or [])):
+            run.log_artifact(path)
+    ctx.done([episodes_csv, ctx.metrics_path(ctx.name), *(artifacts or [])])
