@@ -241,6 +241,7 @@ class SweepConfig:
     methods: list[str] = _f(["node_il"], "methods swept (registry names)")
     splits: int = _f(5, "sweep on the first this-many splits", lo=1)
     episodes_per_split: int = _f(0, "test episodes per split per point (0 = the whole test split)", lo=0)
+    without_dynamics: bool = _f(False, "also sweep NODE-IL w/o Dynamic-NODE (Table V's ablation: the same Control-NODE fit on the demonstrated actions) at every point")
 
 
 @dataclass(frozen=True)

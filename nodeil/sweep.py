@@ -3,11 +3,19 @@
 Each point retrains a method on a nested subset of every swept split's train demos — the first n
 of a seeded permutation of that split's train list, so the 10-demo set is inside the 20-demo set —
 and evaluates it on the split's *unchanged* test episodes. Validation demos stay as they are.
+
+Beside the registered methods the sweep can run ``WITHOUT_DYNAMICS``: NODE-IL's Control-NODE fit on
+the demonstrated actions alone (the ablate stage's "w/o Dynamic-NODE", Table V), at the same points,
+on the same subsets and test episodes, so the Dynamic-NODE's contribution is measured where the paper
+claims it matters most: few demos.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+#: the sweep's name for NODE-IL w/o Dynamic-NODE (a variant of node_il, not a registered method)
+WITHOUT_DYNAMICS = "node_il_wo_dynamics"
 
 
 def subsample_train(splits: list[dict], n_train: int, n_splits: int, seed: int) -> list[dict]:
@@ -35,3 +43,17 @@ def train_and_evaluate(method: str, task_name: str, demos: list, bounds: list, s
 
     artifacts = fit_method(method, get_task(task_name), demos, bounds, splits, p, seed, out).artifacts
     return evaluate_splits(task_name, method, artifacts, test_seeds, opts, workers=1, seed=eval_seed)
+
+
+def train_and_evaluate_without_dynamics(task_name: str, demos: list, bounds: list, splits: list[dict], p, seed: int,
+                                        out, test_seeds: dict[int, list[int]], opts, eval_seed: int) -> dict[int, list]:
+    """``train_and_evaluate`` for NODE-IL w/o Dynamic-NODE: the Control-NODE alone (no dynamics fit),
+    the same control section and seed as node_il's point, rolled out as NODE-IL."""
+    from nodeil.evaluate.run import evaluate_splits
+    from nodeil.methods.node_il import fit_control
+    from nodeil.tasks import get_task
+
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt = out / "control_wo_dynamics.pt"
+    fit_control(get_task(task_name), demos, bounds, splits, p.control, None, seed, ckpt)
+    return evaluate_splits(task_name, "node_il", {"control": ckpt}, test_seeds, opts, workers=1, seed=eval_seed)

@@ -92,6 +92,7 @@ sweep:                   # Fig. 5 (paper: 10 ... 70 demos, 5 splits, every test 
   methods: [node_il, bc, gail, bco, gp_il]
   splits: 1
   episodes_per_split: 4
+  without_dynamics: true # NODE-IL w/o Dynamic-NODE at every point too (issue 29; reproduction: the paper's points)
 baseline:                # stage baseline@<task>-<method> (a dvc matrix): the methods it fits
   methods: [bc, bco, gail]
 bc:                      # paper: ManiSkill's BC baseline (MLP 3 x 256, Adam 3e-4, batch 1024, 1M iterations)

@@ -91,6 +91,7 @@ sweep:                   # Fig. 5
   methods: [node_il, bc, gail, bco, gp_il]
   splits: 5
   episodes_per_split: 0
+  without_dynamics: true
 baseline:                # stage baseline@<task>-<method> (a dvc matrix): the methods it fits
   methods: [bc, bco, gail]
 bc:                      # ManiSkill's BC baseline (examples/baselines/bc): MLP 3 x 256, Adam 3e-4, batch 1024, 1M iterations

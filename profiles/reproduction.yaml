@@ -89,11 +89,12 @@ ablate:
   splits: 2             # paper: 5 (budget)
   without_dynamics: true
   episodes_per_split: 0  # = evaluate.episodes_per_split
-sweep:                   # Fig. 5 (paper: 10 ... 70 demos, 5 splits, every test episode)
-  train_demos: [5]
-  methods: [node_il, bc, gail, bco, gp_il]
-  splits: 1
-  episodes_per_split: 4
+sweep:                   # Fig. 5 at the paper's points (10 ... 70 demos, 5 splits, every test episode); 70 = evaluate's point
+  train_demos: [10, 20, 30, 50]
+  methods: [node_il, bc, gp_il]   # paper: also BCO, GAIL (at zero below 70 demos in the paper; ~1.5 h more per task here)
+  splits: 5
+  episodes_per_split: 0
+  without_dynamics: true # NODE-IL w/o Dynamic-NODE at every point (issue 29); bash scripts/reproduce.sh --only sweep <task>: ~1.7 h per task on 2 cores (estimate)
 baseline:                # stage baseline@<task>-<method> (a dvc matrix): the methods it fits
   methods: [bc, bco, gail]
 bc:                      # paper: ManiSkill's BC baseline (MLP 3 x 256, Adam 3e-4, batch 1024, 1M iterations)

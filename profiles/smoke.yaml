@@ -43,7 +43,7 @@ fresh: {methods: [node_il, bc], episodes_per_split: 1}
 ladder: {tasks: [peg_insertion], rungs: [without_dynamics, switch_signal_first_action], splits: 1}
 videos: {methods: [node_il, bc, gail, bco, gp_il], max_frames: 3, sheet_frames: 2}
 ablate: {tasks: [peg_insertion], noise_sigmas: [0.2], splits: 2, without_dynamics: true, episodes_per_split: 0}
-sweep: {train_demos: [1], methods: [node_il, bc, gail, bco, gp_il], splits: 1, episodes_per_split: 1}
+sweep: {train_demos: [1], methods: [node_il, bc, gail, bco, gp_il], splits: 1, episodes_per_split: 1, without_dynamics: true}
 baseline: {methods: [bc, bco, gail]}
 bc:
   hidden: 16

@@ -6,7 +6,14 @@ for byte."""
 from pathlib import Path
 
 from nodeil.io import atomic_path, write_json
-from nodeil.report.figures import fig4_errors, fig5_data_efficiency, fig6_noise, fig_ladder
+from nodeil.report.figures import (
+    fig4_errors,
+    fig5_data,
+    fig5_data_efficiency,
+    fig5_table,
+    fig6_noise,
+    fig_ladder,
+)
 from nodeil.report.piece import write_curves_section
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
@@ -23,6 +30,7 @@ from nodeil.report.tables import (
     ablation_rows,
     budget_note,
     contradiction_section,
+    dynamics_by_demos_sentence,
     failure_rows,
     fresh_note,
     fresh_rows,
@@ -91,6 +99,14 @@ def main() -> None:
               TASK_LABELS, out / "fig3_tasks.png")
     fig5_data_efficiency(metrics, tasks, TASK_LABELS, out / "fig5_data_efficiency.png", METHOD_LABELS,
                          paper_tables()["table2_success"])
+    fig5 = fig5_data(metrics, tasks, METHOD_LABELS, paper_tables()["table2_success"])
+    fig5_md = _write(fig5_table(fig5, TASK_LABELS, METHOD_LABELS), out, "fig5_data_efficiency",
+                     "Figure 5 as a table — success against train demos",
+                     f"Rate over all episodes [95 % Wilson interval] and n. Points below the full train set retrain on "
+                     f"{p.sweep.splits} split(s) and roll out {p.sweep.episodes_per_split or 'all'} test episode(s) per "
+                     "split; the full train set's point is the evaluate stage (NODE-IL w/o Dynamic-NODE: the ablate "
+                     "stage). The paper prints no Fig. 5 numbers; it claims NODE-IL succeeds at 20 demos where BC, BCO "
+                     "and GAIL are at zero. " + dynamics_by_demos_sentence(fig5))
     fig4_errors(episodes, out / "fig4_errors.png", TASK_LABELS, METHOD_LABELS)
     fig6_noise({t: metrics[t]["ablate"] for t in ablated}, {t: same_episodes_success(metrics, t) for t in ablated},
                paper_tables()["table5_ablation"], out / "fig6_noise.png", TASK_LABELS)
@@ -115,10 +131,8 @@ def main() -> None:
               f"bootstrap of the mean for errors (definitions under each table). {geometry} Observation noise σ "
               "is in units of each state dimension's training std.\n\n" + contradiction_section(metrics, tasks, ablated)
               + "\n## Tables and figures\n\n![Figure 3](fig3_tasks.png)\n\n" + "\n".join(md)
-              + "\n![Figure 4](fig4_errors.png)\n\n![Figure 5](fig5_data_efficiency.png)\n\n"
-              + f"Figure 5: points below the full train set retrain on {p.sweep.splits} split(s) and evaluate "
-              + f"{p.sweep.episodes_per_split or 'all'} test episode(s) per split; each curve's rightmost point is the "
-              + "evaluate stage (every split, every test episode).\n\n![Figure 6](fig6_noise.png)\n\n"
+              + "\n![Figure 4](fig4_errors.png)\n\n![Figure 5](fig5_data_efficiency.png)\n\n" + fig5_md
+              + "\n![Figure 6](fig6_noise.png)\n\n"
               + "![Baselines' learning curves](fig_curves.png)\n"
               + ("\n## Rollout videos: a success and a failure of every method (stage videos)\n\n" + "\n".join(sheets)
                  if sheets else ""))
@@ -126,7 +140,8 @@ def main() -> None:
         tmp.write_text(readme)
     write_json(SUMMARY, summary_metrics(metrics, tasks))
     with start_run("all", "report", ctx.flat, ctx.hash) as run:
-        for f in ("README.md", "table2_success.csv", "table2_fresh.csv", "fig3_tasks.png", "fig4_errors.png",
+        for f in ("README.md", "table2_success.csv", "table2_fresh.csv", "fig5_data_efficiency.csv", "fig3_tasks.png",
+                  "fig4_errors.png",
                   "fig5_data_efficiency.png", "fig6_noise.png", "fig_curves.png"):
             run.log_artifact(out / f)
     ctx.done([out, SUMMARY])

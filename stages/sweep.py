@@ -7,7 +7,13 @@ from nodeil.evaluate.run import summarize
 from nodeil.io import atomic_path, write_json
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
-from nodeil.sweep import points, subsample_train, train_and_evaluate
+from nodeil.sweep import (
+    WITHOUT_DYNAMICS,
+    points,
+    subsample_train,
+    train_and_evaluate,
+    train_and_evaluate_without_dynamics,
+)
 from nodeil.tasks import get_task
 from nodeil.tracking import start_run
 
@@ -30,6 +36,10 @@ def main() -> None:
             for method in p.sweep.methods:
                 jobs[n, method] = pool.submit(train_and_evaluate, method, task.name, demos, bounds, sub, p, p.base.seed,
                                               out / f"{method}_n{n}", test_seeds, opts, p.base.seed + 2)
+            if p.sweep.without_dynamics:
+                jobs[n, WITHOUT_DYNAMICS] = pool.submit(train_and_evaluate_without_dynamics, task.name, demos, bounds, sub,
+                                                        p, p.base.seed, out / f"{WITHOUT_DYNAMICS}_n{n}", test_seeds,
+                                                        opts, p.base.seed + 2)
         results = {key: job.result() for key, job in jobs.items()}
     for (n, method), per_split in results.items():
         s = {**summarize(per_split), "n_train": n}

@@ -10,10 +10,11 @@ from nodeil.report.figures import (
     fig4_errors,
     fig5_data,
     fig5_data_efficiency,
+    fig5_table,
     fig6_data,
     fig6_noise,
 )
-from nodeil.report.tables import METHOD_LABELS, paper_tables
+from nodeil.report.tables import METHOD_LABELS, dynamics_by_demos_sentence, paper_tables, wilson_interval
 
 
 def test_figure4_is_the_papers_three_high_precision_tasks():
@@ -77,3 +78,36 @@ def test_figure6_data_has_no_stray_point_and_the_papers_curves(tmp_path):
     assert all(math.isnan(s) for s in theirs["std"])
     fig6_noise(ablate, base, paper, tmp_path / "f6.png")
     assert (tmp_path / "f6.png").stat().st_size > 1000
+
+
+def _counted(mean, n_splits, per_split):
+    return {**_point(mean), "n_splits": n_splits, "episodes_per_split": per_split}
+
+
+def test_figure5_points_carry_wilson_intervals_and_the_without_dynamics_curve(tmp_path):
+    """Each point's k of n episodes and its Wilson interval; NODE-IL w/o Dynamic-NODE's full-train point
+    is the ablate stage's variant (not evaluate's), and the table and the sentence say what the data say."""
+    metrics = {"peg_insertion": {
+        "sweep": {"full_train": 60, "points": {"node_il": {"10": _counted(0.5, 2, 10)},
+                                               "node_il_wo_dynamics": {"10": _counted(0.25, 2, 10)}}},
+        "evaluate": {"node_il": _counted(0.9, 3, 10)},
+        "ablate": {"w/o Dynamic-NODE": _counted(0.8, 2, 5)}}}
+    d = fig5_data(metrics, ["peg_insertion"], METHOD_LABELS, {})
+    node = d[d.method == "node_il"].set_index("source")
+    assert (node.loc["sweep", "k"], node.loc["sweep", "n"]) == (10, 20)
+    assert (node.loc["sweep", "lo"], node.loc["sweep", "hi"]) == wilson_interval(10, 20)
+    assert (node.loc["evaluate", "k"], node.loc["evaluate", "n"]) == (27, 30)
+    wo = d[d.method == "node_il_wo_dynamics"].set_index("source")
+    assert (wo.loc["sweep", "k"], wo.loc["sweep", "n"]) == (5, 20)
+    assert (wo.loc["evaluate", "n_train"], wo.loc["evaluate", "k"], wo.loc["evaluate", "n"]) == (60, 8, 10)
+    table = fig5_table(d, {"peg_insertion": "Peg"}, METHOD_LABELS).set_index(["Method", "train demos"])
+    lo, hi = wilson_interval(5, 20)
+    assert table.loc[("NODE-IL w/o Dynamic-NODE", 10), "Peg"] == f"0.25 [{lo:.2f}, {hi:.2f}] n=20"
+    # 5/20 [0.11, 0.47] against 10/20 [0.30, 0.70]: the intervals overlap, so "tied"; 8/10 against 27/30 too
+    sentence = dynamics_by_demos_sentence(d)
+    assert "at 10 train demos (1 task(s)) w/o Dynamic-NODE 0.25" in sentence and "tied with NODE-IL's 0.50" in sentence
+    assert "at 60 train demos" in sentence
+    # without the variant the sentence says it was not run (never a comparison out of nothing)
+    assert "no NODE-IL w/o Dynamic-NODE point" in dynamics_by_demos_sentence(d[d.method == "node_il"])
+    fig5_data_efficiency(metrics, ["peg_insertion"], {}, tmp_path / "f5.png", METHOD_LABELS, {})
+    assert (tmp_path / "f5.png").stat().st_size > 1000

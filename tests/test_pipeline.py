@@ -87,7 +87,9 @@ def test_every_stage_wrote_its_outputs(repo):
     assert all(m["roundtrip_max_abs_diff"] == 0.0 and m["alias"].endswith(f"@split{k}") and m["artifact_path"] == "policy"
                for v in reg.values() for k, m in v.items())
     sw = json.loads((root / "metrics/peg_insertion/sweep.json").read_text())
-    assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il"}
+    # every swept method, and NODE-IL w/o Dynamic-NODE (sweep.without_dynamics) on the same subsets
+    assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il", "node_il_wo_dynamics"}
+    assert sw["points"]["node_il_wo_dynamics"]["1"]["n_splits"] == 1
     assert sw["points"]["node_il"]["1"]["n_train"] == 1
     assert sw["points"]["node_il"]["1"]["n_splits"] == 1 and sw["points"]["node_il"]["1"]["episodes_per_split"] == 1
     # the baselines' learning curves: every method, every factor, with its budget (the x-axis)
@@ -100,7 +102,8 @@ def test_every_stage_wrote_its_outputs(repo):
     assert len(rows) == 8 and {"method", "factor", "budget", "success_rate", "objective"} <= set(rows.columns)
     assert "budget-limited" in t2
     for f in ("README.md", "table3_translation_error.csv", "fig_curves.png", "table5_ablation.csv", "fig3_tasks.png", "fig4_errors.png",
-              "fig5_data_efficiency.png", "fig6_noise.png", "table4_dynamics.md", "failures.md", "skills.md"):
+              "fig5_data_efficiency.png", "fig5_data_efficiency.md", "fig6_noise.png", "table4_dynamics.md", "failures.md",
+              "skills.md"):
         assert (root / "reports" / f).exists(), f
     assert "profile `smoke`" in (root / "reports/README.md").read_text()
     summary = json.loads((root / "summary.json").read_text())  # dvc exp show's short columns

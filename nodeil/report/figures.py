@@ -114,43 +114,73 @@ def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path
     plt.close(fig)
 
 
+#: the sweep's NODE-IL w/o Dynamic-NODE (nodeil.sweep.WITHOUT_DYNAMICS): its label, and its full-train
+#: point (the ablate stage's variant of that name, on the ablate stage's splits and episodes)
+WITHOUT_DYNAMICS, WITHOUT_DYNAMICS_LABEL, ABLATE_VARIANT = "node_il_wo_dynamics", "NODE-IL w/o Dynamic-NODE", "w/o Dynamic-NODE"
+FIG5_COLUMNS = ["task", "method", "source", "n_train", "success", "std", "k", "n", "lo", "hi"]
+
+
+def _point_row(task: str, method: str, source: str, n_train: int, summary: dict) -> dict:
+    """A Figure 5 point from a rollout summary (nodeil.evaluate.run.summarize): mean ± std over splits,
+    and the 95 % Wilson interval over all its episodes where the summary says how many (k is exact:
+    every split of a point has the same number of episodes)."""
+    from nodeil.report.tables import wilson_interval
+
+    row = {"task": task, "method": method, "source": source, "n_train": int(n_train),
+           "success": summary["success_rate_mean"], "std": summary["success_rate_std"],
+           "k": float("nan"), "n": float("nan"), "lo": float("nan"), "hi": float("nan")}
+    n = int(summary.get("n_splits", 0)) * int(summary.get("episodes_per_split", 0))
+    if n:
+        k = int(round(summary["success_rate_mean"] * n))
+        row.update(k=k, n=n, **dict(zip(("lo", "hi"), wilson_interval(k, n))))
+    return row
+
+
 def fig5_data(metrics: dict[str, dict], tasks: list[str], method_labels: dict[str, str] | None = None,
               paper: dict | None = None) -> pd.DataFrame:
-    """What Figure 5 draws: rows (task, method, source, n_train, success, std), ``source`` one of
-    "sweep" (metrics/<task>/sweep.json), "evaluate" (the full train set: all splits and test
-    episodes) and "paper" (its Table II number, drawn at our full train set; ``paper`` keyed by label)."""
+    """What Figure 5 draws: rows (task, method, source, n_train, success, std, k, n, lo, hi), ``source``
+    one of "sweep" (metrics/<task>/sweep.json), "evaluate" (the full train set: all splits and test
+    episodes; for NODE-IL w/o Dynamic-NODE the ablate stage's) and "paper" (its Table II number, drawn
+    at our full train set; ``paper`` keyed by label). [lo, hi] is the 95 % Wilson interval over the
+    point's k of n episodes."""
     method_labels, paper = method_labels or {}, paper or {}
     rows = []
     for task in tasks:
         sweep = metrics.get(task, {}).get("sweep", {})
         full_n = sweep.get("full_train")
         for method, pts in sorted(sweep.get("points", {}).items()):
-            rows += [{"task": task, "method": method, "source": "sweep", "n_train": int(n),
-                      "success": pts[n]["success_rate_mean"], "std": pts[n]["success_rate_std"]} for n in pts]
-            ev = metrics.get(task, {}).get("evaluate", {}).get(method)
-            if ev and full_n:
-                rows.append({"task": task, "method": method, "source": "evaluate", "n_train": int(full_n),
-                             "success": ev["success_rate_mean"], "std": ev["success_rate_std"]})
+            rows += [_point_row(task, method, "sweep", int(n), pts[n]) for n in pts]
+            if method == WITHOUT_DYNAMICS:
+                full = metrics.get(task, {}).get("ablate", {}).get(ABLATE_VARIANT)
+            else:
+                full = metrics.get(task, {}).get("evaluate", {}).get(method)
+            if full and full_n:
+                rows.append(_point_row(task, method, "evaluate", int(full_n), full))
             pv = (paper.get(method_labels.get(method, method)) or {}).get(task)
             if pv and full_n:
                 rows.append({"task": task, "method": method, "source": "paper", "n_train": int(full_n),
-                             "success": float(pv[0]), "std": float("nan")})
-    return pd.DataFrame(rows, columns=["task", "method", "source", "n_train", "success", "std"])
+                             "success": float(pv[0]), "std": float("nan"), "k": float("nan"), "n": float("nan"),
+                             "lo": float("nan"), "hi": float("nan")})
+    return pd.DataFrame(rows, columns=FIG5_COLUMNS)
 
 
 def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dict[str, str], path: Path,
                          method_labels: dict[str, str] | None = None, paper: dict | None = None) -> None:
-    """Success rate vs number of training demos, one panel per task, mean ± std over splits
-    (``fig5_data``); a star in the method's colour is the paper's Table II number."""
-    method_labels = method_labels or {}
+    """Success rate vs number of training demos, one panel per task: each point's rate over all its
+    episodes with its 95 % Wilson interval (``fig5_data``; mean ± std over splits where a point does
+    not say its episode count); a star in the method's colour is the paper's Table II number."""
+    method_labels = {**(method_labels or {}), WITHOUT_DYNAMICS: WITHOUT_DYNAMICS_LABEL}
     data = fig5_data(metrics, tasks, method_labels, paper)
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.4 * len(tasks), 3.2), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         d = data[data.task == task]
-        for method in dict.fromkeys(d["method"]):
+        for i, method in enumerate(dict.fromkeys(d["method"])):
             ours = d[(d.method == method) & (d.source != "paper")].sort_values("n_train", kind="stable")
-            line = ax.errorbar(ours.n_train, ours.success, yerr=ours["std"], marker="o", capsize=3,
-                               label=method_labels.get(method, method))
+            known = ours["n"].notna().to_numpy()
+            yerr = np.where(known, [ours.success - ours.lo, ours.hi - ours.success], ours["std"].to_numpy())
+            # w/o Dynamic-NODE dashed in NODE-IL's hue family; points nudged apart so intervals stay legible
+            line = ax.errorbar(ours.n_train + (i - 2) * 0.4, ours.success, yerr=yerr, marker="o", capsize=3,
+                               ls="--" if method == WITHOUT_DYNAMICS else "-", label=method_labels.get(method, method))
             theirs = d[(d.method == method) & (d.source == "paper")]
             if len(theirs):  # the paper's Table II number (70 train demos) beside our full train set
                 ax.plot(theirs.n_train, theirs.success, marker="*", ms=11, ls="none", color=line[0].get_color(), alpha=0.8)
@@ -159,11 +189,29 @@ def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dic
         ax.set_ylim(-0.05, 1.05)
     axes[0][0].set_ylabel("success rate")
     axes[0][-1].legend(fontsize=7)
-    fig.suptitle("Figure 5 — data efficiency (mean ± std over splits; ★ the paper's Table II, 70 train demos)")
+    fig.suptitle("Figure 5 — data efficiency (rate over all episodes, 95 % Wilson interval; "
+                 "★ the paper's Table II, 70 train demos)")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
+
+
+def fig5_table(data: pd.DataFrame, task_labels: dict[str, str], method_labels: dict[str, str]) -> pd.DataFrame:
+    """Figure 5 as a table: one row per (method, train demos), one column per task, each cell
+    "rate [lo, hi] n=…" (ours) — the paper gives no numbers for its Fig. 5, only Table II's 70-demo point."""
+    method_labels = {**method_labels, WITHOUT_DYNAMICS: WITHOUT_DYNAMICS_LABEL}
+    ours = data[data.source != "paper"]
+    order = list(method_labels)
+    rows = []
+    for (method, n_train), g in sorted(ours.groupby(["method", "n_train"]),
+                                       key=lambda kv: (order.index(kv[0][0]) if kv[0][0] in order else 99, kv[0][1])):
+        row = {"Method": method_labels.get(method, method), "train demos": int(n_train)}
+        for _, r in g.iterrows():
+            row[task_labels.get(r.task, r.task)] = (f"{r.success:.2f} [{r.lo:.2f}, {r.hi:.2f}] n={int(r.n)}"
+                                                    if r.n == r.n else f"{r.success:.2f} ± {r['std']:.2f}")
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def fig_curves(curves: dict[str, dict], labels: dict[str, str], method_labels: dict[str, str], path: Path) -> None:

@@ -404,6 +404,30 @@ def dynamics_claim(metrics: dict, tasks: list[str], ablated: list[str]) -> str:
             + "; ".join(text for _, text in parts) + f" (pooled over tasks; {WILSON_DEF}).")
 
 
+def dynamics_by_demos_sentence(fig5: pd.DataFrame) -> str:
+    """Figure 5's Dynamic-NODE sentence: at each number of train demos where the sweep ran both, NODE-IL
+    against NODE-IL w/o Dynamic-NODE, pooled over tasks (k of n episodes, Wilson intervals), "tied" where
+    the intervals overlap. ``fig5``: ``nodeil.report.figures.fig5_data``."""
+    from nodeil.report.figures import WITHOUT_DYNAMICS
+
+    ours = fig5[(fig5.source != "paper") & fig5["n"].notna()]
+    parts = []
+    for n_train in sorted(set(ours.n_train)):
+        at = ours[ours.n_train == n_train]
+        with_dyn, without = at[at.method == "node_il"], at[at.method == WITHOUT_DYNAMICS]
+        both = sorted(set(with_dyn.task) & set(without.task))
+        if not both:
+            continue
+        a = Successes(int(with_dyn[with_dyn.task.isin(both)].k.sum()), int(with_dyn[with_dyn.task.isin(both)].n.sum()))
+        b = Successes(int(without[without.task.isin(both)].k.sum()), int(without[without.task.isin(both)].n.sum()))
+        word = {-1: "below", 0: "tied with", 1: "above"}[_compare(b.interval, a.interval)]
+        parts.append(f"at {int(n_train)} train demos ({len(both)} task(s)) w/o Dynamic-NODE {b.fraction()} is {word} "
+                     f"NODE-IL's {a.fraction()}")
+    if not parts:
+        return "The sweep ran no NODE-IL w/o Dynamic-NODE point (sweep.without_dynamics) in this profile."
+    return "Pooled over tasks: " + "; ".join(parts) + "."
+
+
 def split_mean_std(episodes: pd.DataFrame, column: str) -> tuple[float, float]:
     """Mean ± population std over splits of each split's mean of ``column``: the evaluate stage's
     summary (nodeil.evaluate.run.summarize), recomputed on a subset of its episodes."""
