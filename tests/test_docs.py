@@ -94,3 +94,16 @@ def test_every_relative_link_resolves(source: Path):
         elif not resolved.exists():
             bad.append(f"{target} (no such file or folder: {rel})")
     assert not bad, f"{source.relative_to(ROOT)}: broken links: {bad}"
+
+
+def test_a_documented_state_size_is_the_tasks_own():
+    """"<Task>'s state x (N)" in docs/tasks.md is the task's state_dim (it said 28 after Peg Insertion's grew to 31)."""
+    from nodeil.tasks import get_task, task_names
+
+    found = re.findall(r"([A-Z][a-z]+(?: [A-Z][a-z]+)*)'s state x \((\d+)\)", (DOCS / "tasks.md").read_text())
+    assert found, "docs/tasks.md names no task's state size"
+    by_words = {t.replace("_", " ").title(): t for t in task_names()}
+    for name, dim in found:
+        task = by_words.get(name)
+        assert task is not None, f"docs/tasks.md: {name!r} is no task ({', '.join(task_names())})"
+        assert int(dim) == get_task(task).state_dim, f"docs/tasks.md: {name}'s state x ({dim}), the code has {get_task(task).state_dim}"
