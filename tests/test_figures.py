@@ -14,7 +14,8 @@ from nodeil.report.figures import (
     fig6_data,
     fig6_noise,
 )
-from nodeil.report.tables import METHOD_LABELS, dynamics_by_demos_sentence, paper_tables, wilson_interval
+from nodeil.report.intervals import wilson_interval
+from nodeil.report.tables import METHOD_LABELS, dynamics_by_demos_sentence, paper_tables
 
 
 def test_figure4_is_the_papers_three_high_precision_tasks():

@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from nodeil.report.intervals import Z95, wilson_interval
 from nodeil.report.tables import (
     SAME_EPISODES,
-    Z95,
     ablation_contradictions,
     ablation_rows,
     bootstrap_mean_interval,
@@ -22,7 +22,6 @@ from nodeil.report.tables import (
     same_episodes_success,
     table_rows,
     validation_rows,
-    wilson_interval,
 )
 
 

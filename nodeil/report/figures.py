@@ -15,6 +15,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from nodeil.io import atomic_path  # noqa: E402
+from nodeil.report.intervals import wilson_interval  # noqa: E402
+from nodeil.sweep import WITHOUT_DYNAMICS  # noqa: E402
 
 #: Figure 4's quantities: (column in the episodes CSV, axis label)
 FIG4_QUANTITIES = (("translation_error_m", "translation error (m)"), ("rotation_error_deg", "rotation error (deg)"))
@@ -116,7 +118,7 @@ def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path
 
 #: the sweep's NODE-IL w/o Dynamic-NODE (nodeil.sweep.WITHOUT_DYNAMICS): its label, and its full-train
 #: point (the ablate stage's variant of that name, on the ablate stage's splits and episodes)
-WITHOUT_DYNAMICS, WITHOUT_DYNAMICS_LABEL, ABLATE_VARIANT = "node_il_wo_dynamics", "NODE-IL w/o Dynamic-NODE", "w/o Dynamic-NODE"
+WITHOUT_DYNAMICS_LABEL, ABLATE_VARIANT = "NODE-IL w/o Dynamic-NODE", "w/o Dynamic-NODE"
 FIG5_COLUMNS = ["task", "method", "source", "n_train", "success", "std", "k", "n", "lo", "hi"]
 
 
@@ -124,8 +126,6 @@ def _point_row(task: str, method: str, source: str, n_train: int, summary: dict)
     """A Figure 5 point from a rollout summary (nodeil.evaluate.run.summarize): mean ± std over splits,
     and the 95 % Wilson interval over all its episodes where the summary says how many (k is exact:
     every split of a point has the same number of episodes)."""
-    from nodeil.report.tables import wilson_interval
-
     row = {"task": task, "method": method, "source": source, "n_train": int(n_train),
            "success": summary["success_rate_mean"], "std": summary["success_rate_std"],
            "k": float("nan"), "n": float("nan"), "lo": float("nan"), "hi": float("nan")}

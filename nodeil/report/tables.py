@@ -7,7 +7,6 @@ rather than take a difference of printed means for a result."""
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,13 +17,12 @@ import yaml
 
 from nodeil.io import atomic_path
 from nodeil.methods import labels as method_labels
+from nodeil.report.intervals import wilson_interval
 
 METHOD_LABELS = method_labels()  # {name: label} from the method registry, in the paper's column order
 TASK_LABELS = {"peg_insertion": "Peg Insertion", "kits_assembling": "Kits Assembling",
                "beaker_filling": "Beaker Filling", "excavating": "Excavating", "hanging": "Hanging"}
 PM = "mean ± std over splits (std: population std of the per-split means)"
-#: the two-sided 95 % normal quantile
-Z95 = 1.959964
 WILSON_DEF = "95 % Wilson interval over all n episodes (every split's, pooled)"
 WILSON = f"[ ]: {WILSON_DEF}"
 #: resamples of the percentile bootstrap behind the error intervals (fixed seed: same metrics, same report)
@@ -56,23 +54,6 @@ def load_metrics(metrics_dir: Path) -> dict[str, dict[str, Any]]:
         for f in sorted(metrics_dir.glob(f"*/{stage}_episodes.csv")):
             out.setdefault(f.parent.name, {})[f.stem] = pd.read_csv(f)
     return out
-
-
-def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """The Wilson score interval of a success rate ``k / n`` (95 % at the default ``z``).
-
-    Unlike p ± z·sqrt(p(1-p)/n) it stays inside [0, 1] and does not shrink to a point at k = 0 or
-    k = n: 10 successes of 10 episodes is [0.72, 1.00], not certainty. No episodes, no rate: n = 0
-    raises."""
-    if n <= 0:
-        raise ValueError(f"a success rate needs episodes: n={n}")
-    if not 0 <= k <= n:
-        raise ValueError(f"{k} successes of {n} episodes")
-    p, zz = k / n, z * z
-    centre = (p + zz / (2 * n)) / (1 + zz / n)
-    half = z * math.sqrt(p * (1 - p) / n + zz / (4 * n * n)) / (1 + zz / n)
-    # at k = 0 and k = n the bound is exactly 0 / 1; floating point would leave it 1e-17 off
-    return (0.0 if k == 0 else centre - half, 1.0 if k == n else centre + half)
 
 
 def bootstrap_mean_interval(values: np.ndarray, resamples: int = BOOTSTRAP_RESAMPLES,
@@ -408,7 +389,7 @@ def dynamics_by_demos_sentence(fig5: pd.DataFrame) -> str:
     """Figure 5's Dynamic-NODE sentence: at each number of train demos where the sweep ran both, NODE-IL
     against NODE-IL w/o Dynamic-NODE, pooled over tasks (k of n episodes, Wilson intervals), "tied" where
     the intervals overlap. ``fig5``: ``nodeil.report.figures.fig5_data``."""
-    from nodeil.report.figures import WITHOUT_DYNAMICS
+    from nodeil.sweep import WITHOUT_DYNAMICS
 
     ours = fig5[(fig5.source != "paper") & fig5["n"].notna()]
     parts = []
