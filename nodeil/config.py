@@ -428,8 +428,8 @@ def _build(cls: type, data: dict, path: str) -> Any:
         f = fields[missing[0]]
         default = f.default if f.default is not dataclasses.MISSING else "see the schema"
         raise ParamsError(f"missing key {where + missing[0]!r} ({f.metadata.get('help', 'a section')}; schema default: "
-                          f"{default!r}); every key must be set, the profiles in profiles/ are complete files "
-                          f"(the schema: python -m nodeil.registries)")
+                          f"{default!r}); every key must be set: profiles/default.yaml holds them all, a profile overlay "
+                          f"takes the rest from it (the schema: python -m nodeil.registries)")
     kwargs = {}
     for name, value in data.items():
         sub = f"{path}.{name}" if path else name
@@ -525,21 +525,27 @@ def read_yaml(path: str | Path) -> Any:
     key refused (naming it and its line). One reading for every reader: PyYAML reads YAML 1.1,
     where ``lr: 3e-4`` is the string '3e-4' while DVC hashes the float 0.0003, and it takes a
     duplicate key silently (the last one wins)."""
+    path = Path(path)
+    if not path.exists():
+        raise ParamsError(f"{path}: params file not found")
+    return parse_yaml(path.read_text(), str(path))
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """``read_yaml`` of a text (``source`` names it in every error): a merged profile is checked
+    with the same reader before it is written (``nodeil.profile``)."""
     from ruamel.yaml import YAML
     from ruamel.yaml.constructor import DuplicateKeyError
     from ruamel.yaml.error import YAMLError
 
-    path = Path(path)
-    if not path.exists():
-        raise ParamsError(f"{path}: params file not found")
     try:
-        data = YAML(typ="safe", pure=True).load(path.read_text())
+        data = YAML(typ="safe", pure=True).load(text)
     except DuplicateKeyError as e:
         mark = e.problem_mark
-        raise ParamsError(f"{path}: {e.problem} (line {mark.line + 1 if mark else '?'}): a key may appear once "
+        raise ParamsError(f"{source}: {e.problem} (line {mark.line + 1 if mark else '?'}): a key may appear once "
                           f"in a mapping; delete one of them") from None
     except YAMLError as e:
-        raise ParamsError(f"{path}: not valid YAML: {e}") from None
+        raise ParamsError(f"{source}: not valid YAML: {e}") from None
     return data or {}
 
 

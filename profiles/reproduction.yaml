@@ -1,163 +1,37 @@
 # Reproduction profile: the paper's *data protocol* (100 demos per task, 5 random 70/30 splits,
 # every test episode) at the default profile's laptop budgets (iterations, widths, baselines), a
 # few hours on 2 CPU cores. Run it beside the default with `bash scripts/reproduce.sh [tasks]`
-# (its reports land in reproduction/). Each departure from the paper's Table I is the
-# default's, commented below. Schema: `python -m nodeil.config`.
+# (its reports land in reproduction/). Its file, profiles/reproduction.yaml, holds only what differs
+# from profiles/default.yaml; each departure from the paper's Table I is the default's, commented
+# there. Schema: `python -m nodeil.registries`.
 base:
-  profile: reproduction
-  seed: 0
-  tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]
   n_splits: 5            # paper: 5
-  train_fraction: 0.7    # paper: 70 / 30
-  val_fraction: 0.15     # of each split's train demos, for checkpoint selection (never the test split)
   torch_threads: 2
-expert:
-  source: feedback       # feedback (state-feedback expert, u = f(x)) | planner (time-scripted mplib) | rl (SB3)
-  check_episodes: 5
-  min_success_rate: 0.3
-  rl: {algo: sac, total_timesteps: 20000, control_mode: pd_ee_delta_pose, max_episode_steps: 100, learning_starts: 1000}
-demos:
-  n_demos: 100           # paper: 100 (train 70 = 60 + 10 validation, test 30 per split)
-  max_attempts: 150
-  max_episode_steps: 600
-  action_noise: 0.0025   # paper: 0 (DART: executed targets perturbed, labels the expert's own)
-  tail_steps: 8          # Kits Assembling: expert steps past the first success (the release skill)
-  workers: 2             # feedback expert processes (demos identical at any worker count: one env per episode)
 maniskill:
-  replay_check: 3        # demos replayed through ManiSkill's replay tool (by actions, then by env states) in the maniskill stage
-  max_demos: 0             # every demo
-segment:
-  gripper_settle_tol: 0.0002
-  distance_threshold: 0.02
-  min_segment_steps: 2
-dynamics:
-  hidden: 320            # Table I
-  layers: 3              # Table I
-  augment_dim: 8
-  rollout_horizon: 8     # paper: 1 (one-step MSE); multi-step rollouts cut open-loop error (README: one-step training gave 2x worse 10-step error)
-  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
-  optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
-          weight_decay: 0.0001, batch_size: 16, iterations: 500, grad_clip: 1.0, val_every: 50}  # paper: 10k
-control:
-  hidden: 256            # paper: 640 (budget: 1 process, 2 cores)
-  layers: 3              # Table I
-  augment_dim: 8
-  horizon: 8
-  alpha: 500.0           # paper
-  beta: 100.0            # paper
-  first_state_weight: 100.0   # paper: 0
-  hidden_state_parts: [tcp_velocity]  # paper: [] (the policy sees the whole state)
-  input_noise: 0.3            # paper: 0
-  action_weight: 1000.0       # paper: 0 (states only); chosen on validation demos
-  action_weight_per_task: {hanging: 100.0}  # 1000 dropped Hanging to 0.33 on validation demos (ours)
-  iterations_per_task: {hanging: 3000}      # Hanging on validation demos: 0.87 at 2000, 0.97 at 3000 (ours)
-  gripper_weight: 50.0        # paper: 0 (states only)
-  switch_oversample: 1        # paper: 1
-  switch_oversample_per_task: {hanging: 20}  # paper: 1; Hanging on validation demos (5 splits x 10): 0.60 -> 1.00 (ours)
-  action_frame: relative      # paper: absolute
-  solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
-  optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
-          weight_decay: 0.0001, batch_size: 16, iterations: 2000, grad_clip: 1.0, val_every: 50}  # paper: 10k (3000 -> 2000: same validation success, Peg / Kits)
+  max_demos: 0           # every demo
 evaluate:
-  methods: [node_il, bc, gail, bco, gp_il]
-  max_steps_factor: 1.5
-  video_episodes: 1
-  workers: 2
-  switch_signal: plan_majority   # paper: first_action
-  switch_patience: 1
-  stall_steps: 40        # end stalled (at-rest) failing episodes early; paper: run to the limit
-  max_tcp_step: 0.02     # safety clamp on commanded TCP motion per step (m); paper: none
   episodes_per_split: 0  # every test episode (30 per split), as the paper
 validate:
-  methods: [node_il]
-  val_demo_episodes: 0
   fresh_episodes: 10
 fresh:
-  methods: [node_il, bc, gail, bco, gp_il]
   episodes_per_split: 10  # 50 fresh seeds per task
 ladder:                  # bash scripts/reproduce.sh --only ladder <task>: every rung, 3 splits
-  tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]
   rungs: [without_dynamics, action_weight_0, first_state_weight_0, gripper_weight_0, input_noise_0, hidden_state_parts_none, switch_oversample_1, action_frame_absolute, switch_signal_first_action, paper_pure]
   splits: 3
 videos:
-  methods: [node_il, bc, gail, bco, gp_il]
   max_frames: 300
-  sheet_frames: 6
 ablate:
-  tasks: [peg_insertion, kits_assembling]   # paper Table V
-  noise_sigmas: [0.1, 0.2]   # paper: 0.1 ... 0.5
-  splits: 2             # paper: 5 (budget)
-  without_dynamics: true
   episodes_per_split: 0  # = evaluate.episodes_per_split
-sweep:                   # Fig. 5 at the paper's points (10 ... 70 demos, 5 splits, every test episode); 70 = evaluate's point
+sweep:                   # Fig. 5 at the paper's points (10 ... 70 demos, 5 splits, every test episode; 70 = evaluate's point), NODE-IL w/o Dynamic-NODE at each (issue 29); bash scripts/reproduce.sh --only sweep <task>: ~1.7 h per task on 2 cores (estimate)
   train_demos: [10, 20, 30, 50]
   methods: [node_il, bc, gp_il]   # paper: also BCO, GAIL (at zero below 70 demos in the paper; ~1.5 h more per task here)
   splits: 5
   episodes_per_split: 0
-  without_dynamics: true # NODE-IL w/o Dynamic-NODE at every point (issue 29); bash scripts/reproduce.sh --only sweep <task>: ~1.7 h per task on 2 cores (estimate)
-baseline:                # stage baseline@<task>-<method> (a dvc matrix): the methods it fits
-  methods: [bc, bco, gail]
-bc:                      # paper: ManiSkill's BC baseline (MLP 3 x 256, Adam 3e-4, batch 1024, 1M iterations)
-  hidden: 128            # paper: 256
-  layers: 3
-  action_frame: relative # paper: absolute (raw u)
-  hidden_state_parts: [tcp_velocity]  # paper: [] (as NODE-IL's control.hidden_state_parts)
-  input_noise: 0.1       # paper: 0
-  switch_oversample: 20  # paper: 1 (plain BC never closed the gripper: 0/60 left the reach skill)
-  optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
-          weight_decay: 0.0, batch_size: 64, iterations: 1500, grad_clip: 1.0, val_every: 100}
-bco:                     # Torabi et al. 2018; the NODE-IL paper states no BCO budgets (paper profile: ours)
-  explore_steps: 1000    # pre-demonstration interactions, fresh seeds (paper profile: 20000)
-  explore_episode_steps: 100   # a reset re-builds the scene (~1 s): fewer, longer episodes
-  explore_pos_noise: 0.03
-  explore_rot_noise: 0.1
-  explore_gripper_flip: 0.05
-  alpha: 1               # post-demonstration iterations (paper profile: 5)
-  alpha_steps: 100       # per split per iteration (paper profile: 1000, i.e. Torabi's alpha = 0.05 of explore_steps)
-  alpha_pos_noise: 0.01
-  inverse_hidden: 128
-  inverse_layers: 3
-  inverse_optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
-                  weight_decay: 0.0, batch_size: 64, iterations: 800, grad_clip: 1.0, val_every: 100}
-  policy:
-    hidden: 128
-    layers: 3
-    action_frame: relative
-    hidden_state_parts: [tcp_velocity]
-    input_noise: 0.1
-    switch_oversample: 20
-    optim: {optimizer: adam, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,
-            weight_decay: 0.0, batch_size: 64, iterations: 800, grad_clip: 1.0, val_every: 100}
-gail:                    # imitation's GAIL; paper: ManiSkill2's GAIL with SAC, budget not stated
-  algo: ppo              # paper: sac
-  total_timesteps: 768   # per split (paper profile: 1000000, ours)
-  gen_train_timesteps: 256
-  batch_size: 64
-  learning_rate: 0.0003
-  demo_batch_size: 256
-  n_disc_updates_per_round: 4
-  max_episode_steps: 128
-  action_frame: relative
-  pos_scale: 0.07
-  rot_scale: 0.07
-  hidden: 64             # paper profile: 256
-  layers: 2
+gail:
   workers: 2             # split fits side by side on the 2 cores (reproduce.sh runs one stage at a time)
-gp_il:                   # GP-IL: Control-NODE through a GP dynamics model (paper gives no GP details)
-  n_points: 200          # transitions per (split, skill) GP (exact GP, O(n^3)); ours
-  iterations: 60         # Adam steps on the marginal likelihood; ours
-  lr: 0.1
-  noise_floor: 0.0001
-  control_iterations: 300  # Control-NODE iterations (paper: 10k, as NODE-IL); budget: GP-IL <= ~90 s per task
-  table4_horizon: 8      # open-loop window of Table IV's E_T / E_R (= control.horizon)
-  table4_windows: 256    # held-out windows per (split, skill)
-  timing_iterations: 10  # Dynamic-NODE iterations timed beside the GP fit
-curves:                  # baselines' learning curves (issue 12; the paper reports none): success vs budget
-  methods: [bc, bco, gail, gp_il]
+curves:
   factors: [0.25, 0.5, 1.0, 2.0, 4.0]   # x each method's budget above
-  split: 0
   episodes: 10           # validation episodes per point (fresh seeds the expert solves; never a test seed)
-  rise_tolerance: 0.1    # budget-limited: a larger budget gains more than this
 budgets:                 # per-task budgets: x each method's section above, where the task's learning curve flattens (curves stage)
   # Excavating's BCO curve still rose at 4x its section budget (0.10 at 1000 exploration steps, 0.80 at 4000);
   # GAIL never succeeded up to 4x (3072 generator steps) on any task, so Excavating (the task where BC and BCO

@@ -48,13 +48,13 @@ import sys
 
 import yaml
 
-from nodeil.config import read_yaml  # YAML 1.2, as DVC reads it (PyYAML would read 3e-4 as a string)
+from nodeil.profile import profile_data  # YAML 1.2, as DVC reads it (PyYAML would read 3e-4 as a string)
 
-params = read_yaml("profiles/reproduction.yaml")
+params = profile_data("reproduction")  # profiles/default.yaml with profiles/reproduction.yaml over it
 params["base"]["tasks"] = [sys.argv[1]]
 params["ablate"]["tasks"] = [t for t in params["ablate"]["tasks"] if t == sys.argv[1]]
 with open("params.yaml", "w") as f:
-    f.write("# written by scripts/reproduce.sh from profiles/reproduction.yaml\n")
+    f.write("# written by scripts/reproduce.sh: profiles/default.yaml with profiles/reproduction.yaml over it\n")
     yaml.safe_dump(params, f, sort_keys=False)
 EOF
     python -c "from nodeil.registries import load_checked; load_checked('params.yaml')"

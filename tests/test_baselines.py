@@ -326,10 +326,10 @@ def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_
     """The registry's contract, for every method it holds (a new one is tested the moment it
     registers): fit on 2 Peg Insertion demos with the smoke budgets, load split 0 as a Policy, act."""
     from nodeil.methods import Policy, fit_method, get_method
-    from nodeil.registries import load_params
+    from nodeil.profile import load_profile
 
     demos, bounds, splits = peg_data
-    p = load_params("profiles/smoke.yaml")
+    p = load_profile("smoke")
     fit = fit_method(method, peg, demos, bounds, splits, p, 0, tmp_path / method)
     assert fit.artifacts and all(Path(v).exists() for v in fit.artifacts.values())
     assert fit.history.iteration and np.isfinite(fit.history.train_loss).all()

@@ -7,6 +7,7 @@ import pytest
 import yaml
 
 from nodeil.config import ParamsError
+from nodeil.profile import load_profile, merged, profile_data
 from nodeil.registries import check_names, load_params, params_from_dict
 
 
@@ -15,14 +16,14 @@ def base():
     return yaml.safe_load(open("params.yaml"))
 
 
-@pytest.mark.parametrize("profile", ["params.yaml", "profiles/default.yaml", "profiles/paper.yaml"])
-def test_profiles_load(profile):
-    p = check_names(load_params(profile))
-    assert p.base.tasks
+def test_params_yaml_loads():
+    assert check_names(load_params("params.yaml")).base.tasks
 
 
 def test_paper_profile_is_the_papers_protocol():
-    p = load_params("profiles/paper.yaml")
+    """The paper's values, those its overlay sets and those it shares with the default (which only
+    profiles/default.yaml holds: a change of such a default value must fail here, not move the paper's)."""
+    p = load_profile("paper")
     assert (p.demos.n_demos, p.base.n_splits, p.base.train_fraction) == (100, 5, 0.7)
     for model in (p.dynamics, p.control):
         assert (model.solver.method, model.solver.adjoint, model.solver.rtol, model.solver.atol) == ("dopri5", True, 1e-3, 1e-3)
@@ -30,6 +31,10 @@ def test_paper_profile_is_the_papers_protocol():
         assert (model.optim.batch_size, model.optim.iterations, model.layers) == (16, 10000, 3)
     assert (p.dynamics.hidden, p.control.hidden, p.control.alpha, p.control.beta) == (320, 640, 500, 100)
     assert p.ablate.noise_sigmas == [0.1, 0.2, 0.3, 0.4, 0.5]
+    assert (p.dynamics.augment_dim, p.control.layers, p.evaluate.max_steps_factor) == (8, 3, 1.5)
+    assert (p.control.first_state_weight, p.control.action_weight, p.control.hidden_state_parts) == (0.0, 0.0, [])
+    assert (p.control.action_frame, p.evaluate.switch_signal, p.sweep.train_demos) == ("absolute", "first_action",
+                                                                                       [10, 20, 30, 50, 70])
 
 
 def _mutate(d, path, value):
@@ -128,15 +133,15 @@ def test_a_missing_key_is_an_error_naming_it(base, path):
 
 def test_val_fraction_that_empties_the_train_split_is_refused():
     """The reported case: 4 demos, val_fraction 0.8 wrote "train": [] for every split and exited 0."""
-    smoke = yaml.safe_load(open("profiles/smoke.yaml"))
+    smoke = profile_data("smoke")
     with pytest.raises(ParamsError, match=r"base.val_fraction=0.8 holds out 2 of the 2 train demos"):
         params_from_dict(_mutate(smoke, "base.val_fraction", 0.8))
 
 
-@pytest.mark.parametrize("profile", ["params.yaml", "profiles/default.yaml", "profiles/reproduction.yaml",
-                                     "profiles/paper.yaml", "profiles/smoke.yaml"])
-def test_every_profile_is_a_complete_file(profile):
-    load_params(profile)  # raises on any missing key
+@pytest.mark.parametrize("profile", ["default", "paper", "reproduction", "smoke"])
+def test_every_profile_merges_into_a_complete_file(profile):
+    p = load_profile(profile)  # raises on any missing or unknown key and any unknown name
+    assert p.base.profile == profile
 
 
 def test_missing_or_invalid_params_file(tmp_path):
@@ -181,7 +186,9 @@ def test_switching_profile_validates_first_and_importing_the_module_changes_noth
     with pytest.raises(SystemExit, match="one of: .*default"):
         profile.switch("nope", root)
     profile.switch("smoke", root)
-    assert (root / "params.yaml").read_bytes() == (root / "profiles" / "smoke.yaml").read_bytes()
+    assert (root / "params.yaml").read_text() == merged("smoke")
+    profile.switch("default", root)  # and back: the default file, byte for byte
+    assert (root / "params.yaml").read_bytes() == (root / "profiles" / "default.yaml").read_bytes()
 
 
 def test_method_sections_come_from_the_method_registry(base):
@@ -211,7 +218,7 @@ def test_params_survive_pickling_for_the_worker_pools():
     """The pools send params to spawned workers: the class params_type builds is rebuilt there."""
     import pickle
 
-    p = load_params("profiles/smoke.yaml")
+    p = load_profile("smoke")
     q = pickle.loads(pickle.dumps(p))
     assert q == p and type(q) is type(p) and q.gail == p.gail
 

@@ -7,11 +7,11 @@ import pytest
 
 from nodeil.experts.collect import ExpertTooWeakError, collect
 from nodeil.experts.measure import prepare_expert
-from nodeil.registries import load_params
+from nodeil.profile import load_profile
 
 
 def test_rl_expert_trains_saves_and_feeds_the_demos_stage(tmp_path, peg):
-    p = load_params("profiles/smoke.yaml")
+    p = load_profile("smoke")
     p = dataclasses.replace(p, expert=dataclasses.replace(p.expert, source="rl", check_episodes=2))
     summary, curve = prepare_expert(peg, p, tmp_path)
     assert (tmp_path / "rl_policy.pt").exists()

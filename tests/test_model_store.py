@@ -21,11 +21,11 @@ def bc_model(peg, tmp_path_factory):
     from synthetic_demos import random_walk_demos
 
     from nodeil.methods import fit_method, get_method
-    from nodeil.registries import load_params
+    from nodeil.profile import load_profile
 
     demos, bounds, splits = random_walk_demos(peg, 6, 20, (5, 10, 15))
     tmp = tmp_path_factory.mktemp("bc")
-    fit = fit_method("bc", peg, demos, bounds, splits, load_params("profiles/smoke.yaml"), 0, tmp / "bc")
+    fit = fit_method("bc", peg, demos, bounds, splits, load_profile("smoke"), 0, tmp / "bc")
     frame = pd.DataFrame([demos[0].states[0], demos[0].states[-1]], columns=state_columns(peg.state_dim))
     frame["skill"] = [0, len(peg.skills) - 1]
     policy = get_method("bc").load(fit.artifacts, peg, 0)

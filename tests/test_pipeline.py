@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from nodeil.profile import apply_overlay, switch
+
 pytestmark = pytest.mark.pipeline  # pytest -m "not pipeline" runs everything else
 
 REPO = Path(__file__).resolve().parents[1]
@@ -29,7 +31,7 @@ def _run(cmd, cwd, env):
 def repo(tmp_path_factory):
     root = tmp_path_factory.mktemp("pipeline") / "repo"
     shutil.copytree(REPO, root, ignore=IGNORE)
-    shutil.copyfile(root / "profiles" / "smoke.yaml", root / "params.yaml")
+    switch("smoke", root)  # params.yaml <- profiles/default.yaml with profiles/smoke.yaml over it
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}",
            "MLFLOW_TRACKING_URI": f"sqlite:///{root / 'mlflow.db'}", "MLFLOW_DISABLE_TELEMETRY": "true",
            # dvc exp commits experiments: give git an identity even on a machine without one
@@ -320,10 +322,9 @@ def test_a_new_method_is_its_module_and_its_params_section(repo):
     before = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
     shutil.copyfile(REPO / "tests" / "toy_method.py", root / "nodeil/methods/nearest.py")
     params = (root / "params.yaml").read_text()
-    lists = "methods: [node_il, bc, gail, bco, gp_il]"
-    edited = (params.replace("baseline: {methods: [bc, bco, gail]}", "baseline: {methods: [bc, bco, gail, nearest]}")
-              .replace(f"evaluate: {{{lists}", "evaluate: {methods: [node_il, bc, gail, bco, gp_il, nearest]")
-              .replace(f"sweep: {{train_demos: [1], {lists}", "sweep: {train_demos: [1], methods: [node_il, bc, gail, bco, gp_il, nearest]")
+    lists = "[node_il, bc, gail, bco, gp_il, nearest]"
+    edited = (apply_overlay(params, f"baseline: {{methods: [bc, bco, gail, nearest]}}\nevaluate: {{methods: {lists}}}\n"
+                                    f"sweep: {{methods: {lists}}}\n")
               + "nearest: {neighbours: 1}\n")
     assert edited.count("nearest") == 4, edited
     (root / "params.yaml").write_text(edited)
