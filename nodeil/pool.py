@@ -9,15 +9,30 @@ Each job is a top-level function plus picklable arguments, so a worker runs exac
 parent would; with ``workers <= 1`` jobs run in the parent, lazily, in submission order, on one
 torch thread like a worker. Results then do not depend on the worker count, as long as each job
 builds its own env and model and takes its seeds from its arguments. This module imports nothing
-of nodeil but ``nodeil.signals``, so any module (a method's fit included) can use it.
+of nodeil but ``nodeil.signals`` and ``nodeil.cluster`` (which imports nothing of nodeil, and imports
+``distributed`` only once ``NODEIL_SCHEDULER`` is set), so any module (a method's fit included) can use it.
+
+With ``NODEIL_SCHEDULER=tcp://host:port`` set, every job (at any ``workers``) goes to that Dask
+scheduler instead (nodeil.cluster, docs/cluster.md): the same function and arguments on a worker
+process of one torch thread, so the same results. A job's own pools (the sweep's GAIL fit, say)
+then run inline on its worker: the cluster already spreads the jobs.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor
-from typing import Any
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Protocol
+
+from nodeil.cluster import IN_CLUSTER_JOB, SCHEDULER_ENV, ClusterPool
+
+
+class Job(Protocol):
+    """What ``JobPool.submit`` returns: a Future, the inline stand-in, or a cluster job."""
+
+    def result(self) -> Any: ...
 
 
 def _worker_init() -> None:
@@ -62,21 +77,32 @@ class JobPool:
     """``with JobPool(workers) as pool: f = pool.submit(fn, *args); ...; f.result()``."""
 
     def __init__(self, workers: int):
-        self.workers = workers
+        self.workers = workers  # kept as given on a cluster too: callers cut their jobs by it
         self.ex: ProcessPoolExecutor | None = None
+        self.cluster: ClusterPool | None = None
 
     def __enter__(self) -> JobPool:
-        if self.workers > 1:
+        # inside a cluster job, its own pools run inline: a Dask worker is a daemon process, which may
+        # start no process pool, and the cluster already spreads the jobs
+        nested = IN_CLUSTER_JOB.get()
+        address = os.environ.get(SCHEDULER_ENV, "")
+        if address and not nested:
+            self.cluster = ClusterPool(address)
+        elif self.workers > 1 and not nested:
             self.ex = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
                                           initializer=_worker_init)
         return self
 
-    def submit(self, fn: Callable, *args: Any) -> Future | _Deferred:
+    def submit(self, fn: Callable, *args: Any) -> Job:
+        if self.cluster is not None:
+            return self.cluster.submit(fn, *args)
         if self.ex is None:
             return _Deferred(fn, args)
         return self.ex.submit(fn, *args)
 
     def __exit__(self, exc_type, *exc) -> None:
+        if self.cluster is not None:
+            self.cluster.close(failed=exc_type is not None)
         if self.ex is not None:
             if exc_type is not None:
                 # an error or a stop: the running jobs' results are unwanted, end their processes now

@@ -4,13 +4,12 @@ every job building its own env and policy, so the records do not depend on the w
 from __future__ import annotations
 
 from collections import Counter
-from concurrent.futures import Future
 from pathlib import Path
 
 import numpy as np
 
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, evaluate_policy
-from nodeil.pool import JobPool, _Deferred
+from nodeil.pool import Job, JobPool
 
 
 def evaluate_one_split(task_name: str, method: str, artifacts: dict[str, str], split: int, seeds: list[int],
@@ -28,7 +27,7 @@ def evaluate_one_split(task_name: str, method: str, artifacts: dict[str, str], s
 class PendingEvaluation:
     """Every split of one (method, artifacts, sigma) request, queued on a JobPool."""
 
-    def __init__(self, futures: dict[int, Future | _Deferred]):
+    def __init__(self, futures: dict[int, Job]):
         self.futures = futures
 
     def result(self) -> dict[int, list[EpisodeRecord]]:
