@@ -308,6 +308,28 @@ def test_sigkill_mid_stage_then_repro_completes_with_identical_results(repo):
         assert after[k] == before[k]
 
 
+def test_evaluate_and_sweep_on_a_dask_cluster_write_the_same_bytes(repo, tmp_path):
+    """NODEIL_SCHEDULER set (docs/cluster.md): a forced rerun of evaluate and sweep sends every job
+    to a real Dask cluster on 127.0.0.1 (two single-thread workers importing the scratch repo's code)
+    and writes the bytes the process pool wrote: the metrics, the episode tables, and dvc.lock (the
+    hash of every output: the rollout videos, the sweep's refitted models). The variable is no
+    param: nothing else reruns."""
+    from dask_cluster import local_cluster
+
+    root, env, _ = repo
+    files = ["metrics/peg_insertion/evaluate.json", "metrics/peg_insertion/evaluate_episodes.csv",
+             "metrics/peg_insertion/sweep.json", "metrics/peg_insertion/sweep_episodes.csv", "dvc.lock"]
+    before = {f: (root / f).read_bytes() for f in files}
+    with local_cluster(tmp_path / "dask", pythonpath=str(root)) as cluster:
+        out = _run("dvc repro -f -s evaluate@peg_insertion sweep@peg_insertion", root,
+                   {**env, "NODEIL_SCHEDULER": cluster.address})
+        ran = cluster.task_prefixes()
+    assert "Running stage 'evaluate@peg_insertion'" in out and "Running stage 'sweep@peg_insertion'" in out, out[-2000:]
+    assert {"evaluate_one_split", "render_video_job", "train_and_evaluate"} <= ran, ran  # on the cluster
+    assert [f for f in files if (root / f).read_bytes() != before[f]] == []
+    assert "Running stage" not in _run("dvc repro", root, env)  # switching executors invalidated nothing
+
+
 def test_a_new_method_is_its_module_and_its_params_section(repo):
     """A sixth method (tests/toy_method.py: nearest-neighbour replay) is one new module in
     nodeil/methods/ and params.yaml edits (its section, its name in the method lists), nothing else:
