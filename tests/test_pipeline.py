@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from nodeil.profile import apply_overlay, switch
+
 pytestmark = pytest.mark.pipeline  # pytest -m "not pipeline" runs everything else
 
 REPO = Path(__file__).resolve().parents[1]
@@ -29,7 +31,7 @@ def _run(cmd, cwd, env):
 def repo(tmp_path_factory):
     root = tmp_path_factory.mktemp("pipeline") / "repo"
     shutil.copytree(REPO, root, ignore=IGNORE)
-    shutil.copyfile(root / "profiles" / "smoke.yaml", root / "params.yaml")
+    switch("smoke", root)  # params.yaml <- profiles/default.yaml with profiles/smoke.yaml over it
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}",
            "MLFLOW_TRACKING_URI": f"sqlite:///{root / 'mlflow.db'}", "MLFLOW_DISABLE_TELEMETRY": "true",
            # dvc exp commits experiments: give git an identity even on a machine without one
@@ -87,7 +89,9 @@ def test_every_stage_wrote_its_outputs(repo):
     assert all(m["roundtrip_max_abs_diff"] == 0.0 and m["alias"].endswith(f"@split{k}") and m["artifact_path"] == "policy"
                for v in reg.values() for k, m in v.items())
     sw = json.loads((root / "metrics/peg_insertion/sweep.json").read_text())
-    assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il"}
+    # every swept method, and NODE-IL w/o Dynamic-NODE (sweep.without_dynamics) on the same subsets
+    assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il", "node_il_wo_dynamics"}
+    assert sw["points"]["node_il_wo_dynamics"]["1"]["n_splits"] == 1
     assert sw["points"]["node_il"]["1"]["n_train"] == 1
     assert sw["points"]["node_il"]["1"]["n_splits"] == 1 and sw["points"]["node_il"]["1"]["episodes_per_split"] == 1
     # the baselines' learning curves: every method, every factor, with its budget (the x-axis)
@@ -100,7 +104,8 @@ def test_every_stage_wrote_its_outputs(repo):
     assert len(rows) == 8 and {"method", "factor", "budget", "success_rate", "objective"} <= set(rows.columns)
     assert "budget-limited" in t2
     for f in ("README.md", "table3_translation_error.csv", "fig_curves.png", "table5_ablation.csv", "fig3_tasks.png", "fig4_errors.png",
-              "fig5_data_efficiency.png", "fig6_noise.png", "table4_dynamics.md", "failures.md", "skills.md"):
+              "fig5_data_efficiency.png", "fig5_data_efficiency.md", "fig6_noise.png", "table4_dynamics.md", "failures.md",
+              "skills.md"):
         assert (root / "reports" / f).exists(), f
     assert "profile `smoke`" in (root / "reports/README.md").read_text()
     summary = json.loads((root / "summary.json").read_text())  # dvc exp show's short columns
@@ -308,6 +313,28 @@ def test_sigkill_mid_stage_then_repro_completes_with_identical_results(repo):
         assert after[k] == before[k]
 
 
+def test_evaluate_and_sweep_on_a_dask_cluster_write_the_same_bytes(repo, tmp_path):
+    """NODEIL_SCHEDULER set (docs/cluster.md): a forced rerun of evaluate and sweep sends every job
+    to a real Dask cluster on 127.0.0.1 (two single-thread workers importing the scratch repo's code)
+    and writes the bytes the process pool wrote: the metrics, the episode tables, and dvc.lock (the
+    hash of every output: the rollout videos, the sweep's refitted models). The variable is no
+    param: nothing else reruns."""
+    from dask_cluster import local_cluster
+
+    root, env, _ = repo
+    files = ["metrics/peg_insertion/evaluate.json", "metrics/peg_insertion/evaluate_episodes.csv",
+             "metrics/peg_insertion/sweep.json", "metrics/peg_insertion/sweep_episodes.csv", "dvc.lock"]
+    before = {f: (root / f).read_bytes() for f in files}
+    with local_cluster(tmp_path / "dask", pythonpath=str(root)) as cluster:
+        out = _run("dvc repro -f -s evaluate@peg_insertion sweep@peg_insertion", root,
+                   {**env, "NODEIL_SCHEDULER": cluster.address})
+        ran = cluster.task_prefixes()
+    assert "Running stage 'evaluate@peg_insertion'" in out and "Running stage 'sweep@peg_insertion'" in out, out[-2000:]
+    assert {"evaluate_one_split", "render_video_job", "train_and_evaluate"} <= ran, ran  # on the cluster
+    assert [f for f in files if (root / f).read_bytes() != before[f]] == []
+    assert "Running stage" not in _run("dvc repro", root, env)  # switching executors invalidated nothing
+
+
 def test_a_new_method_is_its_module_and_its_params_section(repo):
     """A sixth method (tests/toy_method.py: nearest-neighbour replay) is one new module in
     nodeil/methods/ and params.yaml edits (its section, its name in the method lists), nothing else:
@@ -317,10 +344,9 @@ def test_a_new_method_is_its_module_and_its_params_section(repo):
     before = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
     shutil.copyfile(REPO / "tests" / "toy_method.py", root / "nodeil/methods/nearest.py")
     params = (root / "params.yaml").read_text()
-    lists = "methods: [node_il, bc, gail, bco, gp_il]"
-    edited = (params.replace("baseline: {methods: [bc, bco, gail]}", "baseline: {methods: [bc, bco, gail, nearest]}")
-              .replace(f"evaluate: {{{lists}", "evaluate: {methods: [node_il, bc, gail, bco, gp_il, nearest]")
-              .replace(f"sweep: {{train_demos: [1], {lists}", "sweep: {train_demos: [1], methods: [node_il, bc, gail, bco, gp_il, nearest]")
+    lists = "[node_il, bc, gail, bco, gp_il, nearest]"
+    edited = (apply_overlay(params, f"baseline: {{methods: [bc, bco, gail, nearest]}}\nevaluate: {{methods: {lists}}}\n"
+                                    f"sweep: {{methods: {lists}}}\n")
               + "nearest: {neighbours: 1}\n")
     assert edited.count("nearest") == 4, edited
     (root / "params.yaml").write_text(edited)
