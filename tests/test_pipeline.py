@@ -342,6 +342,10 @@ def test_a_new_method_is_its_module_and_its_params_section(repo):
     without rerunning any other method's fit. (Last in this file: it leaves the method in.)"""
     root, env, _ = repo
     before = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
+    # what the earlier tests and the pipeline's outputs left in git status (the scratch repo commits
+    # only its sources, before the first dvc repro): the new method must add exactly two entries
+    git_status = "git status --porcelain --untracked-files=all"
+    status_before = set(_run(git_status, root, env).splitlines())
     shutil.copyfile(REPO / "tests" / "toy_method.py", root / "nodeil/methods/nearest.py")
     params = (root / "params.yaml").read_text()
     lists = "[node_il, bc, gail, bco, gp_il, nearest]"
@@ -350,8 +354,10 @@ def test_a_new_method_is_its_module_and_its_params_section(repo):
               + "nearest: {neighbours: 1}\n")
     assert edited.count("nearest") == 4, edited
     (root / "params.yaml").write_text(edited)
-    changed = sorted(_run("git status --porcelain --untracked-files=all", root, env).splitlines())
-    assert changed == [" M params.yaml", "?? nodeil/methods/nearest.py"], changed
+    after = set(_run(git_status, root, env).splitlines())
+    assert " M params.yaml" in after and after - status_before <= {" M params.yaml", "?? nodeil/methods/nearest.py"}, \
+        sorted(after - status_before)
+    assert "?? nodeil/methods/nearest.py" in after - status_before, sorted(after - status_before)
     assert "baseline@peg_insertion-nearest" in _run("dvc stage list", root, env)
     out = _run("dvc repro", root, env)
     ran = {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage")}
