@@ -107,8 +107,19 @@ def test_figure5_points_carry_wilson_intervals_and_the_without_dynamics_curve(tm
     # 5/20 [0.11, 0.47] against 10/20 [0.30, 0.70]: the intervals overlap, so "tied"; 8/10 against 27/30 too
     sentence = dynamics_by_demos_sentence(d)
     assert "at 10 train demos (1 task(s)) w/o Dynamic-NODE 0.25" in sentence and "tied with NODE-IL's 0.50" in sentence
-    assert "at 60 train demos" in sentence
+    assert "at 60 train demos" not in sentence  # the full-train points are on different episodes: not compared
     # without the variant the sentence says it was not run (never a comparison out of nothing)
     assert "no NODE-IL w/o Dynamic-NODE point" in dynamics_by_demos_sentence(d[d.method == "node_il"])
     fig5_data_efficiency(metrics, ["peg_insertion"], {}, tmp_path / "f5.png", METHOD_LABELS, {})
     assert (tmp_path / "f5.png").stat().st_size > 1000
+
+
+def test_figure5_table_says_not_run_where_a_task_lacks_a_point():
+    """w/o Dynamic-NODE's full-train point comes from the ablate stage, which runs on some tasks only."""
+    sweep = {"full_train": 60, "points": {"node_il_wo_dynamics": {"5": _counted(0.5, 1, 4)}}}
+    metrics = {"peg_insertion": {"sweep": sweep, "ablate": {"w/o Dynamic-NODE": _counted(1.0, 2, 5)}},
+               "hanging": {"sweep": sweep}}
+    d = fig5_data(metrics, ["peg_insertion", "hanging"], METHOD_LABELS, {})
+    table = fig5_table(d, {"peg_insertion": "Peg", "hanging": "Hanging"}, METHOD_LABELS).set_index(["Method", "train demos"])
+    assert table.loc[("NODE-IL w/o Dynamic-NODE", 60), "Hanging"] == "not run"
+    assert table.loc[("NODE-IL w/o Dynamic-NODE", 60), "Peg"].startswith("1.00 [")

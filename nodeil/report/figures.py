@@ -211,7 +211,9 @@ def fig5_table(data: pd.DataFrame, task_labels: dict[str, str], method_labels: d
             row[task_labels.get(r.task, r.task)] = (f"{r.success:.2f} [{r.lo:.2f}, {r.hi:.2f}] n={int(r.n)}"
                                                     if r.n == r.n else f"{r.success:.2f} ± {r['std']:.2f}")
         rows.append(row)
-    return pd.DataFrame(rows)
+    # a (method, demos) point some task has and another lacks (w/o Dynamic-NODE's full-train point exists
+    # only where the ablate stage ran) says so, instead of a blank
+    return pd.DataFrame(rows).fillna("not run")
 
 
 def fig_curves(curves: dict[str, dict], labels: dict[str, str], method_labels: dict[str, str], path: Path) -> None:

@@ -391,7 +391,9 @@ def dynamics_by_demos_sentence(fig5: pd.DataFrame) -> str:
     the intervals overlap. ``fig5``: ``nodeil.report.figures.fig5_data``."""
     from nodeil.sweep import WITHOUT_DYNAMICS
 
-    ours = fig5[(fig5.source != "paper") & fig5["n"].notna()]
+    # sweep points only: the same subsets and test episodes for both (the full-train point of w/o
+    # Dynamic-NODE is the ablate stage's subset of evaluate's episodes; the claim sentence compares those)
+    ours = fig5[(fig5.source == "sweep") & fig5["n"].notna()]
     parts = []
     for n_train in sorted(set(ours.n_train)):
         at = ours[ours.n_train == n_train]
