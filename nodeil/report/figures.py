@@ -158,9 +158,9 @@ def fig5_data(metrics: dict[str, dict], tasks: list[str], method_labels: dict[st
                 rows.append(_point_row(task, method, "evaluate", int(full_n), full))
             pv = (paper.get(method_labels.get(method, method)) or {}).get(task)
             if pv and full_n:
+                # no std, count or interval: the DataFrame fills the missing columns with NaN
                 rows.append({"task": task, "method": method, "source": "paper", "n_train": int(full_n),
-                             "success": float(pv[0]), "std": float("nan"), "k": float("nan"), "n": float("nan"),
-                             "lo": float("nan"), "hi": float("nan")})
+                             "success": float(pv[0])})
     return pd.DataFrame(rows, columns=FIG5_COLUMNS)
 
 
