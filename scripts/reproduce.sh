@@ -52,7 +52,10 @@ from nodeil.profile import profile_data  # YAML 1.2, as DVC reads it (PyYAML wou
 
 params = profile_data("reproduction")  # profiles/default.yaml with profiles/reproduction.yaml over it
 params["base"]["tasks"] = [sys.argv[1]]
-params["ablate"]["tasks"] = [t for t in params["ablate"]["tasks"] if t == sys.argv[1]]
+# every other section's task list (ablate, ladder) must be a subset of base.tasks
+for name, section in params.items():
+    if name != "base" and isinstance(section, dict) and "tasks" in section:
+        section["tasks"] = [t for t in section["tasks"] if t == sys.argv[1]]
 with open("params.yaml", "w") as f:
     f.write("# written by scripts/reproduce.sh: profiles/default.yaml with profiles/reproduction.yaml over it\n")
     yaml.safe_dump(params, f, sort_keys=False)
