@@ -98,7 +98,8 @@ def dyn_setup(task, demos, bounds, splits, horizon):
     feat = EnsembleFeatures(task, _member_stats(task, demos, bounds, splits, members, True), True)
     train = _windows(demos, bounds, splits, members, horizon, "mask", "train")
     test_splits = [dict(s, val=s["test"]) for s in splits]  # held-out = split 0's *test* demos (benchmark only)
-    held = _windows(demos, bounds, test_splits, members, horizon, "mask", "val").subset(200, torch.Generator().manual_seed(0))
+    held = _windows(demos, bounds, test_splits, members, horizon, "mask",
+                    "val").subset(200, torch.Generator().manual_seed(0))
     return members, feat, train, held
 
 
@@ -166,7 +167,8 @@ def bench_control(task, data, iters, trained_dyn=None, horizon=10, batch=16, hid
         ctl = ControlNODE(len(members), task.state_dim, 7, 8, horizon, hidden, 3, 8, solver)
         opt = torch.optim.RMSprop(ctl.parameters(), lr=1e-3)  # Table I
         gen = torch.Generator().manual_seed(0)
-        n_it = iters if trained_dyn is not None else (3 if solver.adjoint else (5 if solver.method == "dopri5" else iters))
+        n_it = iters if trained_dyn is not None else (3 if solver.adjoint
+                                                      else (5 if solver.method == "dopri5" else iters))
         times = []
         for _ in range(n_it):
             x, u, m = train.sample(batch, gen)
@@ -408,7 +410,8 @@ def ensemble_iteration(task, E, threads, solver, dyn_horizon=1, ctl_horizon=10, 
             else:
                 train_step(opt, (ctl, dyn), plan_loss, dyn, ctl, x0, g)
             ts.append(time.perf_counter() - t0)
-        out[which] = statistics.median(ts[1:] or ts)  # iters=0: one untimed-warm-up-free iteration (the adjoint's ~100 s)
+        # iters=0: one untimed-warm-up-free iteration (the adjoint's ~100 s)
+        out[which] = statistics.median(ts[1:] or ts)
     torch.set_num_threads(1)
     return out
 
@@ -447,7 +450,8 @@ def main():
     iters = 40 if args.quick else 300
     print(f"default setting (profiles/default.yaml): {DEFAULT}")
 
-    print(f"\n== 1. Dynamic-NODE training, 3 members (split 0's skills), batch 16, 8-step rollouts, {iters} iterations ==")
+    print(f"\n== 1. Dynamic-NODE training, 3 members (split 0's skills), batch 16, 8-step rollouts, "
+          f"{iters} iterations ==")
     rows = bench_dynamics(task, data, iters, horizon=8)
     by = {r["setting"]: r for r in rows}
     paper, ref = by[PAPER], by[REFERENCE]
@@ -459,12 +463,13 @@ def main():
         ok_dyn[r["setting"]] = ok or r["setting"] == PAPER
         verdict = ("(reference)" if r["setting"] == REFERENCE else f"(n/a: {r['iters']} its)" if r["setting"] == PAPER
                    else "yes" if ok else "NO")
-        print(f"{r['setting']:28s} {r['s_per_iter']:8.4f} {paper['s_per_iter'] / r['s_per_iter']:7.1f}x {r['nfe']:6.1f} "
-              f"{r['one_step']:8.5f} {r['multi_step']:8.5f} {r['one_step_ref']:10.5f} "
+        print(f"{r['setting']:28s} {r['s_per_iter']:8.4f} {paper['s_per_iter'] / r['s_per_iter']:7.1f}x "
+              f"{r['nfe']:6.1f} {r['one_step']:8.5f} {r['multi_step']:8.5f} {r['one_step_ref']:10.5f} "
               f"{r['multi_step_ref']:10.5f} {verdict:>20s}")
     print("(errors: held-out feature MSE on split 0's test demos after the same iterations; '@ref' = the trained model "
-          "integrated with dopri5 rtol=atol=1e-3; the adjoint row trains fewer iterations, its errors are not comparable; "
-          "its gradients equal direct backprop's within 0.2 %, so 'dopri5, direct' is the paper setting's accuracy)")
+          "integrated with dopri5 rtol=atol=1e-3; the adjoint row trains fewer iterations, its errors are not "
+          "comparable; its gradients equal direct backprop's within 0.2 %, so 'dopri5, direct' is the paper setting's "
+          "accuracy)")
 
     citers = 15 if args.quick else 150
     print(f"\n== 2. Control-NODE training, paper shape (3 x 640, N = 10), 3 members, batch 16, {citers} iterations "
@@ -472,7 +477,8 @@ def main():
     crow = bench_control(task, data, citers, trained_dyn=ref["model"])
     (cpaper,) = bench_control(task, data, 3, settings={PAPER: SETTINGS[PAPER]})
     cref = next(r for r in crow if r["setting"] == REFERENCE)
-    print(f"{'setting':28s} {'s/iter':>8s} {'speed-up':>8s} {'held-out':>9s} {'held-out@ref':>12s} {'within 10% of dopri5':>20s}")
+    print(f"{'setting':28s} {'s/iter':>8s} {'speed-up':>8s} {'held-out':>9s} {'held-out@ref':>12s} "
+          f"{'within 10% of dopri5':>20s}")
     print(f"{PAPER:28s} {cpaper['s_per_iter']:8.3f} {1.0:7.1f}x {'':>9s} {'':>12s} {'(timed over 3 its)':>20s}")
     ok_ctl = {PAPER: True}
     for r in crow:
@@ -484,11 +490,13 @@ def main():
     print("(held-out = the Control-NODE loss, 500 x state MSE through the Dynamic-NODE, on split 0's test windows; "
           "'@ref' = both models integrated with dopri5 rtol=atol=1e-3)")
     eligible = [n for n in SETTINGS if ok_dyn.get(n) and ok_ctl.get(n) and n != PAPER]
-    fastest = min(eligible, key=lambda n: by[n]["s_per_iter"] + next(r["s_per_iter"] for r in crow if r["setting"] == n))
+    fastest = min(eligible, key=lambda n: by[n]["s_per_iter"]
+                  + next(r["s_per_iter"] for r in crow if r["setting"] == n))
     print(f"fastest setting within 10 % of dopri5 on both models: {fastest}; the default profile uses: {DEFAULT}")
     dflt_c = next(r for r in crow if r["setting"] == DEFAULT)
-    print(f"speed-up of the default over the paper's setting: Dynamic-NODE {paper['s_per_iter'] / by[DEFAULT]['s_per_iter']:.0f}x, "
-          f"Control-NODE {cpaper['s_per_iter'] / dflt_c['s_per_iter']:.0f}x")
+    print("speed-up of the default over the paper's setting: Dynamic-NODE "
+          f"{paper['s_per_iter'] / by[DEFAULT]['s_per_iter']:.0f}x, Control-NODE "
+          f"{cpaper['s_per_iter'] / dflt_c['s_per_iter']:.0f}x")
 
     print_memory(task)
 
@@ -521,7 +529,8 @@ def main():
         for threads in ((1,) if solver.adjoint else (1, 2)):
             per = {E: ensemble_iteration(task, E, threads, solver, iters=its) for E in sorted(set(members.values()))}
             hours = sum((per[E]["dynamics"] + per[E]["control"]) * 10_000 for E in members.values()) / 3600
-            detail = ", ".join(f"E={E}: dyn {v['dynamics']:.3f} + ctl {v['control']:.3f} s/iter" for E, v in per.items())
+            detail = ", ".join(f"E={E}: dyn {v['dynamics']:.3f} + ctl {v['control']:.3f} s/iter"
+                               for E, v in per.items())
             print(f"{label}, {threads} thread(s): {hours:8.1f} h = {hours / 24:.2f} days   ({detail})")
     print_queue(task)
 
@@ -544,7 +553,8 @@ def print_flops(task) -> None:
 
 
 def print_memory(task) -> None:
-    print("\n== 2b. Peak memory: RSS growth over training iterations (peak minus before), each setting in a fresh process ==")
+    print("\n== 2b. Peak memory: RSS growth over training iterations (peak minus before), "
+          "each setting in a fresh process ==")
     mem = bench_memory(task.state_dim)
     print(f"{'setting':28s} {'Dynamic-NODE MB':>16s} {'Control-NODE MB':>16s}   (shapes of sections 1 and 2)")
     for name in SETTINGS:

@@ -79,7 +79,8 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    print("| task | sim steps/s (pd_ee_pose + state) | expert success | replay-kept | demos/s | demos/CPU-s | mean demo steps |")
+    print("| task | sim steps/s (pd_ee_pose + state) | expert success | replay-kept | demos/s | demos/CPU-s "
+          "| mean demo steps |")
     print("|---|---|---|---|---|---|---|")
     for name in args.tasks or task_names():
         task = get_task(name)

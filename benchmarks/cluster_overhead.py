@@ -67,7 +67,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="peg_insertion")
     ap.add_argument("--episodes", type=int, default=16)
-    ap.add_argument("--jobs", type=int, default=4, help="jobs the episodes are cut into (the demos stage: 8 seeds a job)")
+    ap.add_argument("--jobs", type=int, default=4,
+                    help="jobs the episodes are cut into (the demos stage: 8 seeds a job)")
     ap.add_argument("--steps", type=int, default=600, help="episode step limit (demos.max_episode_steps)")
     ap.add_argument("--noops", type=int, default=200)
     ap.add_argument("--quick", action="store_true", help="4 episodes of 40 steps in 2 jobs, 20 no-op jobs")
@@ -82,7 +83,8 @@ def main() -> None:
     noise = load_params(Path(__file__).resolve().parents[1] / "profiles" / "default.yaml").demos.action_noise
     seeds = [SEED_BASE + i for i in range(args.episodes)]
     os.environ.pop(SCHEDULER_ENV, None)
-    print(f"{args.task}: {args.episodes} feedback-expert episodes (<= {args.steps} steps) in {args.jobs} jobs, 2 workers",
+    print(f"{args.task}: {args.episodes} feedback-expert episodes (<= {args.steps} steps) in {args.jobs} jobs, "
+          "2 workers",
           flush=True)
     local, t_pool = batch(args.task, seeds, args.jobs, args.steps, noise)
     print(f"  process pool (spawn + imports + batch)  {t_pool:7.1f} s", flush=True)

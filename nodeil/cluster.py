@@ -111,9 +111,9 @@ class ClusterJob:
         try:
             return self.future.result()
         except KilledWorker as e:
-            raise ClusterJobError(f"job {self.name} killed every worker that ran it (the last: {e.last_worker.address}); "
-                                  f"the scheduler at {self.address} gave up: read those workers' logs (out of memory? "
-                                  f"raise dask worker --memory-limit)") from None
+            raise ClusterJobError(f"job {self.name} killed every worker that ran it (the last: "
+                                  f"{e.last_worker.address}); the scheduler at {self.address} gave up: read those "
+                                  "workers' logs (out of memory? raise dask worker --memory-limit)") from None
         except (CancelledError, OSError) as e:
             if self.future.status == "error":  # the job's own error (a missing checkpoint, say), as it is
                 raise

@@ -4,8 +4,8 @@ Every section is a frozen dataclass. ``load_params`` rejects unknown keys, wrong
 out-of-range values *before any work starts*, naming the dotted key, the bad value and what is
 allowed; ``nodeil.registries.check_names`` then checks the task and method names against the
 registries (every stage runs both in ``nodeil.stage.begin``). This module imports nothing else
-of nodeil: every other module may import it. Field docstrings live in ``metadata["help"]`` so the schema documents itself
-(``python -m nodeil.registries`` prints it, method sections included).
+of nodeil: every other module may import it. Field docstrings live in ``metadata["help"]`` so the
+schema documents itself (``python -m nodeil.registries`` prints it, method sections included).
 """
 
 from __future__ import annotations
@@ -49,15 +49,16 @@ class SolverConfig:
     atol: float = _f(1e-3, "adaptive solvers: absolute tolerance (paper 1e-3)", lo=0, lo_open=True)
     adjoint: bool = _f(False, "backpropagate with the adjoint method (paper: true)")
     max_num_steps: int = _f(2000, "adaptive solvers: step budget per solve before the stage fails", lo=1)
-    dtype: Literal["float32", "float64"] = _f("float32", "the model's weights and ODE state (inputs are cast in, outputs "
-                                              "back); float64: ~2x slower here (benchmarks/bench_node.py)")
+    dtype: Literal["float32", "float64"] = _f("float32", "the model's weights and ODE state (inputs are cast in, "
+                                              "outputs back); float64: ~2x slower here (benchmarks/bench_node.py)")
 
 
 @dataclass(frozen=True)
 class OptimConfig:
     optimizer: Literal["rmsprop", "adam"] = _f("rmsprop", "optimizer (Table I: RMSProp)")
     lr: float = _f(1e-3, "learning rate (Table I: 1e-3)", lo=0, lo_open=True)
-    lr_schedule: Literal["step", "cosine", "constant"] = _f("step", "step = Table I's x0.1 per lr_decay_every iterations")
+    lr_schedule: Literal["step", "cosine", "constant"] = _f("step", "step = Table I's x0.1 per lr_decay_every "
+                                                            "iterations")
     lr_decay_every: int = _f(1000, "step schedule: iterations between decays (Table I: 100 epochs)", lo=1)
     lr_decay_factor: float = _f(0.1, "step schedule: decay factor (Table I: 0.1)", lo=0, hi=1, lo_open=True)
     weight_decay: float = _f(1e-4, "weight decay (Table I: 1e-4)", lo=0)
@@ -70,11 +71,14 @@ class OptimConfig:
 @dataclass(frozen=True)
 class BaseConfig:
     profile: str = _f("default", "name of the params profile (reported beside every number)")
-    seed: int = _f(0, "master seed: splits, training, evaluation noise", lo=0, hi=2**31 - 1)  # numpy and torch both take it
+    # numpy and torch both take it
+    seed: int = _f(0, "master seed: splits, training, evaluation noise", lo=0, hi=2**31 - 1)
     tasks: list[str] = _f(["peg_insertion"], "tasks to run (see nodeil.tasks.task_names())")
     n_splits: int = _f(5, "random train/test splits (paper: 5)", lo=1)
-    train_fraction: float = _f(0.7, "train share of the demos in each split (paper: 0.7)", lo=0, hi=1, lo_open=True, hi_open=True)
-    val_fraction: float = _f(0.15, "share of each split's *train* demos held out for checkpoint selection", lo=0, hi=1, hi_open=True)
+    train_fraction: float = _f(0.7, "train share of the demos in each split (paper: 0.7)", lo=0, hi=1, lo_open=True,
+                               hi_open=True)
+    val_fraction: float = _f(0.15, "share of each split's *train* demos held out for checkpoint selection", lo=0, hi=1,
+                             hi_open=True)
     torch_threads: int = _f(1, "torch intra-op threads per process (1 is fastest for these sizes here)", lo=1)
 
 
@@ -89,9 +93,9 @@ class RLConfig:
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    source: Literal["feedback", "planner", "rl"] = _f("feedback", "feedback = the task's state-feedback expert (u a function "
-                                                      "of x, run in pd_ee_pose; nodeil.experts.feedback); planner = the "
-                                                      "time-scripted privileged planner; rl = SB3 policy")
+    source: Literal["feedback", "planner", "rl"] = _f("feedback", "feedback = the task's state-feedback expert (u a "
+                                                      "function of x, run in pd_ee_pose; nodeil.experts.feedback); "
+                                                      "planner = the time-scripted privileged planner; rl = SB3 policy")
     check_episodes: int = _f(10, "episodes the expert stage runs to measure the expert's success rate", lo=1)
     min_success_rate: float = _f(0.3, "demos fail loudly if the expert's measured success is below this", lo=0, hi=1)
     rl: RLConfig = field(default_factory=RLConfig, metadata={"help": "the SB3 RL expert"})
@@ -104,9 +108,10 @@ class DemosConfig:
     max_episode_steps: int = _f(600, "step limit of one expert episode", lo=1)
     action_noise: float = _f(0.0, "feedback expert: std (m) of Gaussian noise on the executed TCP target while the "
                              "recorded action stays the expert's (DART: demos show how to steer back); 0 = paper", lo=0)
-    tail_steps: int = _f(8, "feedback expert, tasks whose last skill is a release (Kits Assembling): steps recorded past "
-                         "the first success, so the release skill is shown (it would be one step long)", lo=0)
-    workers: int = _f(1, "feedback expert: processes collecting episodes side by side (reruns with the same value are identical)", lo=1)
+    tail_steps: int = _f(8, "feedback expert, tasks whose last skill is a release (Kits Assembling): steps recorded "
+                         "past the first success, so the release skill is shown (it would be one step long)", lo=0)
+    workers: int = _f(1, "feedback expert: processes collecting episodes side by side (reruns with the same value are "
+                      "identical)", lo=1)
 
 
 @dataclass(frozen=True)
@@ -119,8 +124,10 @@ class ManiSkillConfig:
 
 @dataclass(frozen=True)
 class SegmentConfig:
-    gripper_settle_tol: float = _f(2e-4, "gripper rule: a grasp ends when the finger opening moves less than this (m/step)", lo=0, lo_open=True)
-    distance_threshold: float = _f(0.02, "distance rule: a skill ends within this TCP-to-target distance (m)", lo=0, lo_open=True)
+    gripper_settle_tol: float = _f(2e-4, "gripper rule: a grasp ends when the finger opening moves less than this "
+                                   "(m/step)", lo=0, lo_open=True)
+    distance_threshold: float = _f(0.02, "distance rule: a skill ends within this TCP-to-target distance (m)", lo=0,
+                                   lo_open=True)
     min_segment_steps: int = _f(2, "segments shorter than this are an error (bad demo)", lo=1)
 
 
@@ -142,16 +149,26 @@ class ControlConfig:
     horizon: int = _f(10, "N, actions predicted per plan", lo=1)
     alpha: float = _f(500.0, "weight of the state-sequence MSE (paper: 500)", lo=0)
     beta: float = _f(100.0, "weight of the terminal-state MSE (paper: 100)", lo=0)
-    first_state_weight: float = _f(0.0, "extra weight on x_1 (the state the MPC's applied action reaches); 0 = paper", lo=0)
-    hidden_state_parts: list[str] = _f([], "state parts the Control-NODE does not see (fed as their training mean); the Dynamic-NODE still rolls out the full state. [] = paper")
-    input_noise: float = _f(0.0, "std of Gaussian noise added to the planning state x_0 during training (standardised units; targets unchanged); 0 = paper", lo=0)
-    action_weight: float = _f(0.0, "weight of an MSE between the plan's pose targets and the demonstrated ones (standardised); 0 = paper", lo=0)
-    action_weight_per_task: dict[str, float] = _f({}, "action_weight for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
-    iterations_per_task: dict[str, int] = _f({}, "optim.iterations for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
-    gripper_weight: float = _f(0.0, "weight of an MSE on the predicted gripper command psi against the demos' (0 = paper: states only)", lo=0)
-    switch_oversample: int = _f(1, "repeat each training window whose first gripper command switches (the demo's one-step open / close) this many times (1 = paper)", lo=1)
-    switch_oversample_per_task: dict[str, int] = _f({}, "switch_oversample for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
-    action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning state's TCP, goal relative to the TCP")
+    first_state_weight: float = _f(0.0, "extra weight on x_1 (the state the MPC's applied action reaches); "
+                                   "0 = paper", lo=0)
+    hidden_state_parts: list[str] = _f([], "state parts the Control-NODE does not see (fed as their training mean); "
+                                       "the Dynamic-NODE still rolls out the full state. [] = paper")
+    input_noise: float = _f(0.0, "std of Gaussian noise added to the planning state x_0 during training (standardised "
+                            "units; targets unchanged); 0 = paper", lo=0)
+    action_weight: float = _f(0.0, "weight of an MSE between the plan's pose targets and the demonstrated ones "
+                              "(standardised); 0 = paper", lo=0)
+    action_weight_per_task: dict[str, float] = _f({}, "action_weight for the named tasks instead of the common one "
+                                                  "(chosen on validation demos); {} = the common one everywhere")
+    iterations_per_task: dict[str, int] = _f({}, "optim.iterations for the named tasks instead of the common one "
+                                             "(chosen on validation demos); {} = the common one everywhere")
+    gripper_weight: float = _f(0.0, "weight of an MSE on the predicted gripper command psi against the demos' "
+                               "(0 = paper: states only)", lo=0)
+    switch_oversample: int = _f(1, "repeat each training window whose first gripper command switches (the demo's "
+                                "one-step open / close) this many times (1 = paper)", lo=1)
+    switch_oversample_per_task: dict[str, int] = _f({}, "switch_oversample for the named tasks instead of the common "
+                                                    "one (chosen on validation demos); {} = the common one everywhere")
+    action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning "
+                                                       "state's TCP, goal relative to the TCP")
     solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
     optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
 
@@ -164,7 +181,8 @@ class ControlConfig:
         if task_name in self.switch_oversample_per_task:
             cfg = dataclasses.replace(cfg, switch_oversample=self.switch_oversample_per_task[task_name])
         if task_name in self.iterations_per_task:
-            cfg = dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim, iterations=self.iterations_per_task[task_name]))
+            cfg = dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim,
+                                                                     iterations=self.iterations_per_task[task_name]))
         return cfg
 
 
@@ -174,10 +192,17 @@ class EvaluateConfig:
     max_steps_factor: float = _f(1.5, "episode step limit = this x the longest demo", lo=1)
     video_episodes: int = _f(1, "rollout videos rendered per task (split 0's first test episodes)", lo=0)
     workers: int = _f(2, "parallel evaluation processes (one torch thread each)", lo=1)
-    switch_signal: Literal["first_action", "plan_majority"] = _f("first_action", "reach hands over to grasp when u_0 closes the gripper (first_action, paper) or when most of the plan's N commands close it (plan_majority: u_0's close is a 1-step event the regression blurs)")
-    switch_patience: int = _f(1, "closed-gripper commands in a row before the policy hands reach over to grasp (1 = paper's rule)", lo=1)
-    stall_steps: int = _f(0, "end an episode as failed once the TCP and fingers have moved < 1 mm for this many steps (a deterministic rollout at rest stays at rest); 0 = run to the step limit", lo=0)
-    max_tcp_step: float = _f(0.0, "safety clamp: a commanded TCP target at most this far (m) from the current TCP; 0 = off (paper)", lo=0)
+    switch_signal: Literal["first_action", "plan_majority"] = _f("first_action", "reach hands over to grasp when u_0 "
+                                                                 "closes the gripper (first_action, paper) or when "
+                                                                 "most of the plan's N commands close it "
+                                                                 "(plan_majority: u_0's close is a 1-step event the "
+                                                                 "regression blurs)")
+    switch_patience: int = _f(1, "closed-gripper commands in a row before the policy hands reach over to grasp "
+                              "(1 = paper's rule)", lo=1)
+    stall_steps: int = _f(0, "end an episode as failed once the TCP and fingers have moved < 1 mm for this many steps "
+                          "(a deterministic rollout at rest stays at rest); 0 = run to the step limit", lo=0)
+    max_tcp_step: float = _f(0.0, "safety clamp: a commanded TCP target at most this far (m) from the current TCP; "
+                             "0 = off (paper)", lo=0)
     episodes_per_split: int = _f(0, "test episodes evaluated per split (the first of each split's test list; 0 = all, "
                                  "the paper's protocol); evaluate and ablate", lo=0)
 
@@ -195,11 +220,14 @@ class VideosConfig:
 
 @dataclass(frozen=True)
 class AblateConfig:
-    tasks: list[str] = _f(["peg_insertion", "kits_assembling"], "tasks ablated (a subset of base.tasks; paper Table V: Peg Insertion, Kits Assembling)")
-    noise_sigmas: list[float] = _f([0.1, 0.2, 0.3, 0.4, 0.5], "std of Gaussian noise on the standardised observed state (paper: 0.1..0.5)")
+    tasks: list[str] = _f(["peg_insertion", "kits_assembling"], "tasks ablated (a subset of base.tasks; paper Table V: "
+                          "Peg Insertion, Kits Assembling)")
+    noise_sigmas: list[float] = _f([0.1, 0.2, 0.3, 0.4, 0.5], "std of Gaussian noise on the standardised observed "
+                                   "state (paper: 0.1..0.5)")
     splits: int = _f(5, "ablate on the first this-many splits", lo=1)
     without_dynamics: bool = _f(True, "also train/evaluate NODE-IL without Dynamic-NODE")
-    episodes_per_split: int = _f(0, "test episodes per ablated split (the first of evaluate's); 0 = evaluate.episodes_per_split", lo=0)
+    episodes_per_split: int = _f(0, "test episodes per ablated split (the first of evaluate's); "
+                                 "0 = evaluate.episodes_per_split", lo=0)
 
 
 @dataclass(frozen=True)
@@ -208,9 +236,12 @@ class ValidateConfig:
     validation demos' initial states and on fresh expert-solved seeds in no split; never a test
     seed. Every tuned departure of the default profile is chosen on these rollouts."""
 
-    methods: list[str] = _f(["node_il"], "methods validated (a subset of evaluate.methods; the baselines' budgets are chosen by the curves stage)")
-    val_demo_episodes: int = _f(0, "validation demos rolled out per split (the first of each split's val list; 0 = all)", lo=0)
-    fresh_episodes: int = _f(5, "fresh expert-solved seeds (in no split) rolled out by every split's policy; 0 = none", lo=0)
+    methods: list[str] = _f(["node_il"], "methods validated (a subset of evaluate.methods; the baselines' budgets are "
+                            "chosen by the curves stage)")
+    val_demo_episodes: int = _f(0, "validation demos rolled out per split (the first of each split's val list; "
+                                "0 = all)", lo=0)
+    fresh_episodes: int = _f(5, "fresh expert-solved seeds (in no split) rolled out by every split's policy; "
+                             "0 = none", lo=0)
 
 
 @dataclass(frozen=True)
@@ -220,7 +251,8 @@ class FreshConfig:
     seeds; reported beside Table II, never used for a choice."""
 
     methods: list[str] = _f(["node_il"], "methods rolled out (a subset of evaluate.methods)")
-    episodes_per_split: int = _f(10, "fresh seeds per split (distinct across splits: a task gets n_splits x this)", lo=1)
+    episodes_per_split: int = _f(10, "fresh seeds per split (distinct across splits: a task gets n_splits x this)",
+                                 lo=1)
 
 
 @dataclass(frozen=True)
@@ -229,7 +261,8 @@ class LadderConfig:
     back to the paper's value, refit and rolled out on the validate stage's seeds (never a test seed)."""
 
     tasks: list[str] = _f([], "tasks laddered (a subset of base.tasks; [] = no ladder stage)")
-    rungs: list[str] = _f(["without_dynamics"], "rungs run (nodeil.ladder.RUNGS: without_dynamics, action_weight_0, ..., paper_pure)")
+    rungs: list[str] = _f(["without_dynamics"], "rungs run (nodeil.ladder.RUNGS: without_dynamics, action_weight_0, "
+                          "..., paper_pure)")
     splits: int = _f(3, "ladder the first this-many splits (3: the issue's protocol)", lo=1)
 
 
@@ -237,11 +270,13 @@ class LadderConfig:
 class SweepConfig:
     """Data efficiency (paper Fig. 5): retrain every method on nested subsets of each split's train demos."""
 
-    train_demos: list[int] = _f([10, 20, 30, 50, 70], "numbers of training demos per point (capped at the split's train set; the full set is the evaluate stage's point)")
+    train_demos: list[int] = _f([10, 20, 30, 50, 70], "numbers of training demos per point (capped at the split's "
+                                "train set; the full set is the evaluate stage's point)")
     methods: list[str] = _f(["node_il"], "methods swept (registry names)")
     splits: int = _f(5, "sweep on the first this-many splits", lo=1)
     episodes_per_split: int = _f(0, "test episodes per split per point (0 = the whole test split)", lo=0)
-    without_dynamics: bool = _f(False, "also sweep NODE-IL w/o Dynamic-NODE (Table V's ablation: the same Control-NODE fit on the demonstrated actions) at every point")
+    without_dynamics: bool = _f(False, "also sweep NODE-IL w/o Dynamic-NODE (Table V's ablation: the same Control-NODE "
+                                "fit on the demonstrated actions) at every point")
 
 
 @dataclass(frozen=True)
@@ -249,11 +284,15 @@ class CurvesConfig:
     """The baselines' learning curves (nodeil.curves): success on validation episodes that no split
     tests on, against each method's budget scaled by ``factors``."""
 
-    methods: list[str] = _f(["bc", "bco", "gail", "gp_il"], "methods whose budget curve is measured (those whose registry record has a budget)")
-    factors: list[float] = _f([0.5, 1.0, 2.0], "budgets as multiples of each method's profile budget; must hold 1.0 (the profile's own) and one above it, which tells whether the curve flattened there")
+    methods: list[str] = _f(["bc", "bco", "gail", "gp_il"], "methods whose budget curve is measured (those whose "
+                            "registry record has a budget)")
+    factors: list[float] = _f([0.5, 1.0, 2.0], "budgets as multiples of each method's profile budget; must hold 1.0 "
+                              "(the profile's own) and one above it, which tells whether the curve flattened there")
     split: int = _f(0, "the split whose train demos every point fits on (its test demos are never used)", lo=0)
-    episodes: int = _f(6, "validation episodes per point: fresh seeds, kept where the task's feedback expert succeeds", lo=1)
-    rise_tolerance: float = _f(0.1, "a profile budget is budget-limited when a larger budget gains more success than this on the validation episodes", lo=0)
+    episodes: int = _f(6, "validation episodes per point: fresh seeds, kept where the task's feedback expert "
+                       "succeeds", lo=1)
+    rise_tolerance: float = _f(0.1, "a profile budget is budget-limited when a larger budget gains more success than "
+                               "this on the validation episodes", lo=0)
 
 
 @dataclass(frozen=True)
@@ -263,7 +302,8 @@ class BudgetsConfig:
     Every stage that fits the method (its own, curves, sweep) uses the scaled budget, and the
     curves stage's factors are multiples of it."""
 
-    factor_per_task: dict[str, dict[str, float]] = _f({}, "{task: {method: factor}}, e.g. {excavating: {bco: 4.0}}; {} = every method's section budget on every task")
+    factor_per_task: dict[str, dict[str, float]] = _f({}, "{task: {method: factor}}, e.g. {excavating: {bco: 4.0}}; "
+                                                      "{} = every method's section budget on every task")
 
 
 @dataclass(frozen=True)
@@ -272,7 +312,8 @@ class BaselineConfig:
     one method's model for every split. A method listed here is fitted by that stage (methods whose
     record names a stage of their own, NODE-IL and GP-IL, are fitted there)."""
 
-    methods: list[str] = _f(["bc", "bco", "gail"], "methods the baseline stage fits (registry names; their record's stage is 'baseline')")
+    methods: list[str] = _f(["bc", "bco", "gail"], "methods the baseline stage fits (registry names; their record's "
+                            "stage is 'baseline')")
 
 
 @dataclass(frozen=True)
@@ -419,7 +460,8 @@ def _build(cls: type, data: dict, path: str) -> Any:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         where = f"{path}." if path else ""
-        raise ParamsError(f"unknown key {where}{unknown[0]!r}; allowed keys{' in ' + path if path else ''}: {', '.join(fields)}")
+        raise ParamsError(f"unknown key {where}{unknown[0]!r}; allowed keys{' in ' + path if path else ''}: "
+                          f"{', '.join(fields)}")
     # every key must be given: a key deleted from params.yaml used to take the schema's default
     # silently (often the paper's value, not the profile's), so the run was not what the file said
     missing = [n for n, f in fields.items() if n not in data and not f.metadata.get("optional")]
@@ -428,8 +470,8 @@ def _build(cls: type, data: dict, path: str) -> Any:
         f = fields[missing[0]]
         default = f.default if f.default is not dataclasses.MISSING else "see the schema"
         raise ParamsError(f"missing key {where + missing[0]!r} ({f.metadata.get('help', 'a section')}; schema default: "
-                          f"{default!r}); every key must be set: profiles/default.yaml holds them all, a profile overlay "
-                          f"takes the rest from it (the schema: python -m nodeil.registries)")
+                          f"{default!r}); every key must be set: profiles/default.yaml holds them all, a profile "
+                          "overlay takes the rest from it (the schema: python -m nodeil.registries)")
     kwargs = {}
     for name, value in data.items():
         sub = f"{path}.{name}" if path else name
@@ -476,8 +518,8 @@ def _validate_semantics(p: Params) -> None:
     n_val = int(round(n_train * p.base.val_fraction))  # as nodeil.data.segment.make_splits cuts them
     if n_train - n_val < 1:
         raise ParamsError(f"base.val_fraction={p.base.val_fraction} holds out {n_val} of the {n_train} train demos "
-                          f"(demos.n_demos={p.demos.n_demos} x base.train_fraction={p.base.train_fraction}), leaving none "
-                          f"to fit on; lower base.val_fraction or raise demos.n_demos")
+                          f"(demos.n_demos={p.demos.n_demos} x base.train_fraction={p.base.train_fraction}), leaving "
+                          "none to fit on; lower base.val_fraction or raise demos.n_demos")
     for key, per_task, low in (("action_weight_per_task", p.control.action_weight_per_task, 0),
                                ("iterations_per_task", p.control.iterations_per_task, 1),
                                ("switch_oversample_per_task", p.control.switch_oversample_per_task, 1)):

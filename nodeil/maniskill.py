@@ -62,7 +62,8 @@ def _record_chunk(task_name: str, items: list[tuple[int, int, np.ndarray, np.nda
                 raise ExportMismatchError(
                     f"{task_name} demo traj_{index} (seed {seed}) did not reproduce from its seed on a fresh env "
                     f"({len(ep.actions)} steps against the demo's {len(actions)}); the demos were collected by "
-                    f"another code version or other demos.* params: rerun the demos stage (dvc repro demos@{task_name})")
+                    "another code version or other demos.* params: rerun the demos stage "
+                    f"(dvc repro demos@{task_name})")
             env.flush_trajectory()
         finally:
             env.close()
@@ -81,7 +82,8 @@ def export_demos(task, demo_dir: Path, out_dir: Path, max_episode_steps: int, ac
     from nodeil.progress import bar
 
     demos = load_demos(demo_dir, task)
-    items = [(i, d.seed, d.states.astype(np.float32), d.actions.astype(np.float32)) for i, d in enumerate(demos[:max_demos])]
+    items = [(i, d.seed, d.states.astype(np.float32), d.actions.astype(np.float32))
+             for i, d in enumerate(demos[:max_demos])]
     with atomic_path(out_dir) as tmp:
         parts = tmp.parent / "episodes"
         parts.mkdir()

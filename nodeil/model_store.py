@@ -142,7 +142,8 @@ def save_policy_model(path: Path, task_name: str, method: str, artifacts: dict[s
 
 
 def log_policy_model(client: Any, run_id: str, task_name: str, method: str, artifacts: dict[str, Path], split: int,
-                     state_dim: int, pip_requirements: list[str], input_example: Any = None) -> tuple[str, dict[str, str]]:
+                     state_dim: int, pip_requirements: list[str],
+                     input_example: Any = None) -> tuple[str, dict[str, str]]:
     """Save the model and log it to ``run_id`` under ``policy/``; (``runs:/<run_id>/policy``, the
     model's file hashes, taken from the saved copy before it was logged)."""
     tmp = Path(tempfile.mkdtemp())

@@ -98,8 +98,8 @@ def _nodes(text: str) -> dict[Path_, _Node]:
             if parent.path is not None:
                 path = (*parent.path, str(key.value))
                 node = nodes[path] = _Node(key.start_mark.index, key.end_mark.index, ev.start_mark.index,
-                                           ev.end_mark.index, isinstance(ev, CollectionStartEvent) and not ev.flow_style,
-                                           parent.flow)
+                                           ev.end_mark.index,
+                                           isinstance(ev, CollectionStartEvent) and not ev.flow_style, parent.flow)
         if isinstance(ev, CollectionStartEvent):
             stack.append(_Frame(path, isinstance(ev, MappingStartEvent), bool(ev.flow_style), node))
         else:

@@ -48,7 +48,8 @@ def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     # one thread per worker process: two 1-thread processes beat one 2-thread process here, and
-    # 2 threads per process under contention were catastrophically slow (measured: a 2-thread torch job beside any other load ran 20-50x slower)
+    # 2 threads per process under contention were catastrophically slow (measured: a 2-thread torch
+    # job beside any other load ran 20-50x slower)
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
 

@@ -146,7 +146,8 @@ def check_command(params: str = "params.yaml", out: Path = CHECK_OUT) -> int:
     try:
         load_checked(params)
     except ParamsError as e:
-        print(f"params error: {e}\n(nothing else ran and no output was deleted; fix {params} and rerun)", file=sys.stderr)
+        print(f"params error: {e}\n(nothing else ran and no output was deleted; fix {params} and rerun)",
+              file=sys.stderr)
         return 2
     out.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(out) as tmp:

@@ -208,7 +208,8 @@ def report(root: Path = TIMINGS_DIR, metrics_dir: Path = METRICS_DIR) -> Path:
                   "Both dynamics models timed side by side in one process (the gp_il stage; Dynamic-NODE's "
                   "training time = its measured per-iteration time x its iterations).", "",
                   t4[["Task", "Dynamics", "train (s)", "step (ms)"]].to_markdown(index=False), ""]
-    rates = [{"task": t, "stage": s, "key": k, "value": round(float(v), 2)} for t in tasks for s, tree in timings[t].items()
+    rates = [{"task": t, "stage": s, "key": k, "value": round(float(v), 2)}
+             for t in tasks for s, tree in timings[t].items()
              for k, v in tree.items() if k.endswith("per_second") and isinstance(v, (int, float))]
     if rates:
         import pandas as pd

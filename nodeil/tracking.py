@@ -290,7 +290,8 @@ def _cli(argv: list[str]) -> None:
     elif len(argv) == 3 and argv[0] == "close-parent":
         client.set_terminated(argv[1], status="FINISHED" if argv[2] == "0" else "FAILED")
     else:
-        raise SystemExit("usage: python -m nodeil.tracking open-parent NAME | close-parent RUN_ID EXIT_STATUS | serve [PORT]")
+        raise SystemExit("usage: python -m nodeil.tracking open-parent NAME | close-parent RUN_ID EXIT_STATUS "
+                         "| serve [PORT]")
 
 
 if __name__ == "__main__":

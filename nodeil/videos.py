@@ -58,7 +58,8 @@ def film_job(task_name: str, method: str, artifacts: dict[str, str], pick: dict[
     policy = load_policy(method, {k: Path(v) for k, v in artifacts.items()}, task, pick["split"])
 
     def named(rec) -> Path:  # by what it shows: the seed on a fresh env need not end as evaluate's episode did
-        return Path(out_dir) / f"{method}_{'success' if rec.success else 'failure'}_split{pick['split']}_seed{pick['seed']}.mp4"
+        return Path(out_dir) / (f"{method}_{'success' if rec.success else 'failure'}_split{pick['split']}"
+                                f"_seed{pick['seed']}.mp4")
 
     rec, frames, path = film_rollout(task, policy, pick["seed"], opts, named, stride, last_state=True)
     idx = np.unique(np.linspace(0, len(frames) - 1, sheet_frames).round().astype(int))

@@ -23,5 +23,5 @@ def main() -> None:
     ctx.done([out / "control_node.pt", ctx.metrics_path("control")])
 
 
-if __name__ == "__main__":  # spawned evaluation workers re-import this module
+if __name__ == "__main__":
     main()

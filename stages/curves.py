@@ -45,14 +45,17 @@ def main() -> None:
                 budgets[method, f] = budget(pf, method, task.name)
                 if math.isclose(f, 1.0):
                     fit_metrics[method, f] = read_json(ctx.metrics_path(method), f"{method} metrics")
-                    rollouts[method, f] = pool.submit(evaluate_one_split, task.name, method, {k: str(v) for k, v in artifact_map(ctx.task_artifacts, [method]).items()},
+                    rollouts[method, f] = pool.submit(evaluate_one_split, task.name, method,
+                                                      {k: str(v)
+                                                       for k, v in artifact_map(ctx.task_artifacts, [method]).items()},
                                                       split["split"], seeds, opts, 0.0, eval_seed)
                 else:
                     fits[method, f] = pool.submit(fit_point, method, task.name, demos, bounds, split, pf, p.base.seed,
                                                   out / f"{method}_x{f:g}")
         for key, job in fits.items():
             artifacts, fit_metrics[key] = job.result()
-            rollouts[key] = pool.submit(evaluate_one_split, task.name, key[0], artifacts, 0, seeds, opts, 0.0, eval_seed)
+            rollouts[key] = pool.submit(evaluate_one_split, task.name, key[0], artifacts, 0, seeds, opts, 0.0,
+                                        eval_seed)
         records = {key: [EpisodeRecord.from_dict(r) for r in job.result()] for key, job in rollouts.items()}
     summary, rows = {}, []
     for method in p.curves.methods:

@@ -14,7 +14,8 @@ def main() -> None:
     out = ctx.art("dynamics")
     with start_run(ctx.task_name, "dynamics", ctx.flat, ctx.hash) as run:
         hist, metrics = fit_dynamics(task, demos, bounds, splits, p.dynamics, p.control.action_frame == "relative",
-                                     p.base.seed, out / "dynamic_node.pt", resume_ckpt=out.parent / ".dynamics.resume.pt")
+                                     p.base.seed, out / "dynamic_node.pt",
+                                     resume_ckpt=out.parent / ".dynamics.resume.pt")
         log_history(run, "dynamics", hist)
         run.log_metrics(metrics)
         plot_history(out / "loss.png", f"Dynamic-NODE — {task.name}", hist)
@@ -24,5 +25,5 @@ def main() -> None:
     ctx.done([out / "dynamic_node.pt", ctx.metrics_path("dynamics")])
 
 
-if __name__ == "__main__":  # spawned evaluation workers re-import this module
+if __name__ == "__main__":
     main()

@@ -17,7 +17,8 @@ def main() -> None:
     demos, bounds, splits = training_data(ctx, task)
     out = ctx.art("evaluate")
     artifacts = artifact_map(ctx.task_artifacts, p.evaluate.methods)  # what each method's record loads
-    test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][: p.evaluate.episodes_per_split or None] for s in splits}
+    test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][: p.evaluate.episodes_per_split or None]
+                  for s in splits}
     opts = RolloutOptions.from_params(p, demos)
     for method in p.evaluate.methods:  # a broken checkpoint fails here, not after the other methods' episodes
         load_policy(method, artifacts, task, splits[0]["split"])

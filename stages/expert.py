@@ -27,5 +27,5 @@ def main() -> None:
     ctx.done([out / "expert.json", ctx.metrics_path("expert")])
 
 
-if __name__ == "__main__":  # spawned evaluation workers re-import this module
+if __name__ == "__main__":
     main()

@@ -34,5 +34,5 @@ def main() -> None:
     ctx.done([out / GP_FILE, out / CONTROL_FILE, ctx.metrics_path("gp_il"), t4_path])
 
 
-if __name__ == "__main__":  # spawned evaluation workers re-import this module
+if __name__ == "__main__":
     main()

@@ -22,7 +22,8 @@ def main() -> None:
                 bounds.append(segment_demo(task, d.states, d.actions, p.segment.gripper_settle_tol,
                                            p.segment.distance_threshold, p.segment.min_segment_steps))
             except ValueError as e:
-                raise SystemExit(f"segment: demo traj_{i} (seed {d.seed}) in {ctx.art('demos')}/trajectory.h5: {e}") from None
+                raise SystemExit(f"segment: demo traj_{i} (seed {d.seed}) in {ctx.art('demos')}/trajectory.h5: "
+                                 f"{e}") from None
         splits = make_splits(len(demos), p.base.n_splits, p.base.train_fraction, p.base.val_fraction, p.base.seed)
         lengths = np.array([[b - a for a, b in bb] for bb in bounds])
         summary = {f"{name}_steps_mean": float(lengths[:, k].mean()) for k, name in enumerate(task.skills)}
@@ -37,5 +38,5 @@ def main() -> None:
     ctx.done([out / "segments.json", out / "splits.json"])
 
 
-if __name__ == "__main__":  # spawned evaluation workers re-import this module
+if __name__ == "__main__":
     main()

@@ -25,5 +25,5 @@ def main() -> None:
     ctx.done([ctx.metrics_path("skill_eval")])
 
 
-if __name__ == "__main__":  # spawned evaluation workers re-import this module
+if __name__ == "__main__":
     main()

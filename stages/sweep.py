@@ -37,14 +37,15 @@ def main() -> None:
                 jobs[n, method] = pool.submit(train_and_evaluate, method, task.name, demos, bounds, sub, p, p.base.seed,
                                               out / f"{method}_n{n}", test_seeds, opts, p.base.seed + 2)
             if p.sweep.without_dynamics:
-                jobs[n, WITHOUT_DYNAMICS] = pool.submit(train_and_evaluate_without_dynamics, task.name, demos, bounds, sub,
-                                                        p, p.base.seed, out / f"{WITHOUT_DYNAMICS}_n{n}", test_seeds,
-                                                        opts, p.base.seed + 2)
+                jobs[n, WITHOUT_DYNAMICS] = pool.submit(train_and_evaluate_without_dynamics, task.name, demos, bounds,
+                                                        sub, p, p.base.seed, out / f"{WITHOUT_DYNAMICS}_n{n}",
+                                                        test_seeds, opts, p.base.seed + 2)
         results = {key: job.result() for key, job in jobs.items()}
     for (n, method), per_split in results.items():
         s = {**summarize(per_split), "n_train": n}
         summary.setdefault(method, {})[str(n)] = s
-        rows += [{"method": method, "n_train": n, "split": k, **r.to_dict()} for k, recs in per_split.items() for r in recs]
+        rows += [{"method": method, "n_train": n, "split": k, **r.to_dict()} for k, recs in per_split.items()
+                 for r in recs]
         with start_run(task.name, "sweep", ctx.flat, ctx.hash, method=method, extra_tags={"n_train": str(n)}) as run:
             run.log_metrics(s)
     episodes_csv = ctx.metrics_path("sweep").with_name("sweep_episodes.csv")

@@ -36,7 +36,8 @@ def main() -> None:
         pending = {m: submit_evaluation(pool, task.name, m, artifacts, seeds, opts, seed=p.base.seed)
                    for m in p.validate.methods}
         results = {m: job.result() for m, job in pending.items()}
-    source = {s: {"source": VAL_DEMO} for v in val_seeds.values() for s in v} | {s: {"source": FRESH_VAL} for s in fresh}
+    source = ({s: {"source": VAL_DEMO} for v in val_seeds.values() for s in v}
+              | {s: {"source": FRESH_VAL} for s in fresh})
     episodes_csv, summary = record_rollouts(ctx, results, source)
     for method, per_split in results.items():
         recs = [r for rs in per_split.values() for r in rs]

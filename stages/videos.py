@@ -25,14 +25,16 @@ def main() -> None:
     stride = stride_for(opts.max_steps, p.videos.max_frames)
     artifacts = {k: str(v) for k, v in artifact_map(ctx.task_artifacts, p.videos.methods).items()}
     with JobPool(p.evaluate.workers) as pool:  # the longest (failures: up to the step limit) first
-        jobs = [pool.submit(film_job, task.name, pk["method"], artifacts, pk, opts, stride, p.videos.sheet_frames, str(out))
+        jobs = [pool.submit(film_job, task.name, pk["method"], artifacts, pk, opts, stride, p.videos.sheet_frames,
+                            str(out))
                 for pk in sorted(picks, key=lambda pk: -pk["evaluate_length"])]
         records = [j.result() for j in jobs]
     order = {(pk["method"], pk["outcome"]): i for i, pk in enumerate(picks)}
     records.sort(key=lambda r: order[(r["method"], r["outcome"])])
     sheet = ctx.metrics_path("videos").with_suffix(".png")
-    contact_sheet(records, f"{task.name}: every method's test rollouts, a success and a failure each where evaluate had "
-                           f"both (filmed every {'step' if stride == 1 else f'{stride} steps'}, first to last state)", sheet, method_labels())
+    contact_sheet(records, f"{task.name}: every method's test rollouts, a success and a failure each where evaluate "
+                           f"had both (filmed every {'step' if stride == 1 else f'{stride} steps'}, first to last "
+                           "state)", sheet, method_labels())
     metrics = {"stride": stride, **summary(records)}
     write_json(ctx.metrics_path("videos"), metrics)
     for r in records:

@@ -34,7 +34,8 @@ class ToyTask(Task):
     skills = ("reach", "place")
     segmentation_rule = "distance"
     high_precision = False
-    state_parts = (StatePart("tcp_pose", 7, "pose"), StatePart("obj", 3, "pos"), StatePart("gripper_opening", 1, "scalar"))
+    state_parts = (StatePart("tcp_pose", 7, "pose"), StatePart("obj", 3, "pos"),
+                   StatePart("gripper_opening", 1, "scalar"))
     quat_refs = {"tcp_pose": np.array([0.0, 1.0, 0.0, 0.0])}
     workspace_low = np.array([-0.5, -0.5, 0.0])
     workspace_high = np.array([0.5, 0.5, 0.5])
@@ -128,7 +129,8 @@ def test_bc_recovers_a_known_linear_policy(toy, tmp_path, frame):
 
 def test_bc_is_deterministic_and_seed_dependent(toy, tmp_path):
     demos, bounds = toy
-    cfg = BCConfig(hidden=32, layers=2, input_noise=0.1, optim=OptimConfig(optimizer="adam", iterations=50, val_every=25))
+    cfg = BCConfig(hidden=32, layers=2, input_noise=0.1,
+                   optim=OptimConfig(optimizer="adam", iterations=50, val_every=25))
     sd = []
     for name, seed in (("a", 0), ("b", 0), ("c", 1)):
         fit_bc(TOY, demos, bounds, SPLITS, cfg, seed, tmp_path / name / "bc.pt")
@@ -210,7 +212,8 @@ def test_bco_core_recovers_a_known_linear_policy(toy):
             x = nxt
     X, U, XN = map(np.stack, (xs, us, xn))
     data = MemberData(bco.inverse_inputs(X, XN), bco.inverse_targets(TOY, X, U))
-    inverse, _ = fit_regressor("inv", [data, data], [data, data], 64, 2, dataclasses.replace(FAST, iterations=1500), 0, [7])
+    inverse, _ = fit_regressor("inv", [data, data], [data, data], 64, 2, dataclasses.replace(FAST, iterations=1500),
+                               0, [7])
     labels = [bco.label_demos(TOY, inverse, e, demos) for e in range(2)]
     errs = bco._label_errors(TOY, demos, SPLITS, labels)
     assert errs["label_pos_error_mm"] < 3.0 and errs["label_gripper_agreement"] == 1.0, errs  # steps: ~20 mm
@@ -251,7 +254,8 @@ TEST_SEED = 7777  # a reset seed no demo used (evaluation needs only the initial
 TINY_BCO = BCOConfig(explore_steps=30, explore_episode_steps=15, alpha=1, alpha_steps=10,
                      inverse_hidden=16, inverse_layers=2,
                      inverse_optim=OptimConfig(optimizer="adam", iterations=20, val_every=10),
-                     policy=BCConfig(hidden=16, layers=2, optim=OptimConfig(optimizer="adam", iterations=20, val_every=10)))
+                     policy=BCConfig(hidden=16, layers=2,
+                                     optim=OptimConfig(optimizer="adam", iterations=20, val_every=10)))
 TINY_GAIL = GAILConfig(total_timesteps=32, gen_train_timesteps=16, batch_size=16, demo_batch_size=32,
                        n_disc_updates_per_round=1, max_episode_steps=16, hidden=16, layers=1)
 
@@ -309,7 +313,8 @@ def test_gail_splits_fitted_side_by_side_give_the_same_checkpoint(peg, peg_data,
     from nodeil.methods.gail import fit_gail
 
     demos, bounds, _ = peg_data
-    splits = [{"split": 0, "train": [0, 1], "val": [], "test": []}, {"split": 1, "train": [1, 0], "val": [], "test": []}]
+    splits = [{"split": 0, "train": [0, 1], "val": [], "test": []},
+              {"split": 1, "train": [1, 0], "val": [], "test": []}]
     for workers in (1, 2):
         fit_gail(peg, demos, bounds, splits, dataclasses.replace(TINY_GAIL, workers=workers), 0,
                  tmp_path / f"w{workers}" / "gail.pt", 2e-4, 0.02)

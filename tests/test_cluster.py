@@ -108,7 +108,8 @@ def test_an_unreachable_scheduler_fails_in_seconds_naming_the_address(monkeypatc
 
 
 def test_without_the_variable_distributed_is_never_imported():
-    code = ("import sys\nfrom nodeil.pool import JobPool\nwith JobPool(1) as pool:\n    assert pool.submit(abs, -3).result() == 3\n"
+    code = ("import sys\nfrom nodeil.pool import JobPool\nwith JobPool(1) as pool:\n"
+            "    assert pool.submit(abs, -3).result() == 3\n"
             "assert 'distributed' not in sys.modules, 'distributed imported'\n")
     env = {k: v for k, v in os.environ.items() if k != SCHEDULER_ENV}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)

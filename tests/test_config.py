@@ -26,7 +26,8 @@ def test_paper_profile_is_the_papers_protocol():
     p = load_profile("paper")
     assert (p.demos.n_demos, p.base.n_splits, p.base.train_fraction) == (100, 5, 0.7)
     for model in (p.dynamics, p.control):
-        assert (model.solver.method, model.solver.adjoint, model.solver.rtol, model.solver.atol) == ("dopri5", True, 1e-3, 1e-3)
+        assert ((model.solver.method, model.solver.adjoint, model.solver.rtol, model.solver.atol)
+                == ("dopri5", True, 1e-3, 1e-3))
         assert (model.optim.optimizer, model.optim.lr, model.optim.weight_decay) == ("rmsprop", 1e-3, 1e-4)
         assert (model.optim.batch_size, model.optim.iterations, model.layers) == (16, 10000, 3)
     assert (p.dynamics.hidden, p.control.hidden, p.control.alpha, p.control.beta) == (320, 640, 500, 100)
@@ -69,18 +70,27 @@ def _mutate(d, path, value):
     ("ablate.splits", 99, "ablate.splits: 99 exceeds base.n_splits"),
     ("ablate.tasks", ["juggling"], "ablate.tasks[0]: 'juggling' is not in base.tasks; allowed: peg_insertion"),
     ("sweep.methods", ["node_il", "dagger"], "sweep.methods[1]: unknown method 'dagger'; allowed: "),
-    ("videos.methods", ["node_il", "dagger"], "videos.methods[1]: 'dagger' is not evaluated; allowed (evaluate.methods): node_il, bc"),
+    ("videos.methods", ["node_il", "dagger"],
+     "videos.methods[1]: 'dagger' is not evaluated; allowed (evaluate.methods): node_il, bc"),
     ("sweep.train_demos", [10, 0], "sweep.train_demos[1]: 0 is out of range; allowed: [1, inf)"),
     ("sweep.splits", 9, "sweep.splits: 9 exceeds base.n_splits"),
-    ("control.action_weight_per_task", {"juggling": 5.0}, "control.action_weight_per_task: unknown task 'juggling'; allowed tasks: "),
-    ("control.action_weight_per_task", {"hanging": "big"}, "control.action_weight_per_task.hanging: expected a number, got 'big'"),
-    ("control.action_weight_per_task", {"hanging": -1.0}, "control.action_weight_per_task.hanging: -1.0 is out of range"),
+    ("control.action_weight_per_task", {"juggling": 5.0},
+     "control.action_weight_per_task: unknown task 'juggling'; allowed tasks: "),
+    ("control.action_weight_per_task", {"hanging": "big"},
+     "control.action_weight_per_task.hanging: expected a number, got 'big'"),
+    ("control.action_weight_per_task", {"hanging": -1.0},
+     "control.action_weight_per_task.hanging: -1.0 is out of range"),
     ("control.action_weight_per_task", [1.0], "control.action_weight_per_task: expected a mapping of str to float"),
-    ("control.iterations_per_task", {"juggling": 5}, "control.iterations_per_task: unknown task 'juggling'; allowed tasks: "),
-    ("control.iterations_per_task", {"hanging": 2.5}, "control.iterations_per_task.hanging: expected an integer, got 2.5"),
-    ("control.iterations_per_task", {"hanging": 0}, "control.iterations_per_task.hanging: 0 is out of range; allowed: [1, inf)"),
-    ("control.switch_oversample_per_task", {"juggling": 5}, "control.switch_oversample_per_task: unknown task 'juggling'; allowed tasks: "),
-    ("control.switch_oversample_per_task", {"hanging": 0}, "control.switch_oversample_per_task.hanging: 0 is out of range; allowed: [1, inf)"),
+    ("control.iterations_per_task", {"juggling": 5},
+     "control.iterations_per_task: unknown task 'juggling'; allowed tasks: "),
+    ("control.iterations_per_task", {"hanging": 2.5},
+     "control.iterations_per_task.hanging: expected an integer, got 2.5"),
+    ("control.iterations_per_task", {"hanging": 0},
+     "control.iterations_per_task.hanging: 0 is out of range; allowed: [1, inf)"),
+    ("control.switch_oversample_per_task", {"juggling": 5},
+     "control.switch_oversample_per_task: unknown task 'juggling'; allowed tasks: "),
+    ("control.switch_oversample_per_task", {"hanging": 0},
+     "control.switch_oversample_per_task.hanging: 0 is out of range; allowed: [1, inf)"),
     ("control.switch_oversample", 0, "control.switch_oversample: 0 is out of range"),
     ("control.optim.lr", float("nan"), "control.optim.lr: expected a finite number, got nan"),
     ("control.alpha", float("inf"), "control.alpha: expected a finite number, got inf"),
@@ -89,10 +99,12 @@ def _mutate(d, path, value):
     ("ablate.noise_sigmas", [0.1, float("inf")], "ablate.noise_sigmas[1]: expected a finite number"),
     ("base.val_fraction", 0.995, "base.val_fraction=0.995 holds out 70 of the 70 train demos"),
     ("base.seed", 2**32, "base.seed: 4294967296 is out of range; allowed: [0, 2147483647]"),
-    ("curves.methods", ["bc", "node_il"], "curves.methods[1]: 'node_il' has no learning-curve budget; allowed: bc, bco, gail, gp_il"),
+    ("curves.methods", ["bc", "node_il"],
+     "curves.methods[1]: 'node_il' has no learning-curve budget; allowed: bc, bco, gail, gp_il"),
     ("curves.methods", [], "curves.methods: the method list is empty; allowed: bc, bco, gail, gp_il"),
     ("curves.factors", [0.5, 2.0], "curves.factors: [0.5, 2.0] must hold 1.0 (the profile's own budget)"),
-    ("curves.factors", [0.5, 1.0], "curves.factors: [0.5, 1.0] must hold 1.0 (the profile's own budget) and a factor above 1"),
+    ("curves.factors", [0.5, 1.0],
+     "curves.factors: [0.5, 1.0] must hold 1.0 (the profile's own budget) and a factor above 1"),
     ("curves.factors", [-1.0, 1.0, 2.0], "curves.factors[0]: -1.0 is out of range; allowed: (0, inf)"),
     ("curves.split", 3, "curves.split: 3 is not a split; allowed: [0, 2]"),
     ("curves.episodes", 0, "curves.episodes: 0 is out of range; allowed: [1, inf]"),

@@ -36,13 +36,15 @@ def test_scaling_multiplies_exactly_the_budget_keys(p):
 def test_task_budgets_scale_only_the_named_task_and_apply_once(p):
     """budgets.factor_per_task scales a method's budget keys for its task alone (as a curve factor
     would), and empties the table, so a fit that applies it again gets the same params."""
-    q = dataclasses.replace(p, budgets=dataclasses.replace(p.budgets, factor_per_task={"excavating": {"bco": 4.0, "gail": 8.0}}))
+    q = dataclasses.replace(p, budgets=dataclasses.replace(p.budgets,
+                                                           factor_per_task={"excavating": {"bco": 4.0, "gail": 8.0}}))
     exc = task_budgets(q, "excavating")
     assert exc.bco.explore_steps == 4 * p.bco.explore_steps and exc.bco.alpha_steps == 4 * p.bco.alpha_steps
     assert exc.gail.total_timesteps == 8 * p.gail.total_timesteps
     assert exc.bc == p.bc and exc.gp_il == p.gp_il and exc.budgets.factor_per_task == {}
     assert task_budgets(exc, "excavating") == exc
-    assert exc == dataclasses.replace(scaled_params(scaled_params(p, "bco", 4.0, "excavating"), "gail", 8.0, "excavating"))
+    assert exc == dataclasses.replace(scaled_params(scaled_params(p, "bco", 4.0, "excavating"), "gail", 8.0,
+                                                    "excavating"))
     other = task_budgets(q, "peg_insertion")
     assert other == dataclasses.replace(p, budgets=other.budgets) and other.bco == p.bco
     assert task_budgets(p, "excavating") == p  # the default profile's empty table changes nothing
@@ -75,7 +77,8 @@ def test_gp_il_zero_iterations_resolve_to_the_control_budget_of_the_task(p):
     q = dataclasses.replace(p, gp_il=dataclasses.replace(p.gp_il, control_iterations=0))
     assert budget(q, "gp_il", "hanging") == p.control.iterations_per_task["hanging"]
     assert budget(q, "gp_il", "peg_insertion") == p.control.optim.iterations
-    assert scaled_params(q, "gp_il", 0.5, "hanging").gp_il.control_iterations == p.control.iterations_per_task["hanging"] // 2
+    assert (scaled_params(q, "gp_il", 0.5, "hanging").gp_il.control_iterations
+            == p.control.iterations_per_task["hanging"] // 2)
     assert scaled_params(p, "gp_il", 2.0, "peg_insertion").gp_il.n_points == 2 * p.gp_il.n_points
 
 
@@ -128,7 +131,8 @@ def test_table2_marks_budget_limited_cells_only():
           "gail": {"success_rate_mean": 0.0, "success_rate_std": 0.0}}
     metrics = {"peg_insertion": {"evaluate": ev, "curves": _record(True)},
                "kits_assembling": {"evaluate": ev, "curves": _record(False)}}
-    df = table_rows(metrics, "success_rate", "table2_success", ["peg_insertion", "kits_assembling"], 2, mark_budget=True)
+    df = table_rows(metrics, "success_rate", "table2_success", ["peg_insertion", "kits_assembling"], 2,
+                    mark_budget=True)
     row = df[df.Model == "BC (ours)"].iloc[0]
     assert row["Peg Insertion"].endswith(BUDGET_MARK) and not row["Kits Assembling"].endswith(BUDGET_MARK)
     assert not df[df.Model == "GAIL (ours)"].iloc[0]["Peg Insertion"].endswith(BUDGET_MARK)

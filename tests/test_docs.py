@@ -106,4 +106,5 @@ def test_a_documented_state_size_is_the_tasks_own():
     for name, dim in found:
         task = by_words.get(name)
         assert task is not None, f"docs/tasks.md: {name!r} is no task ({', '.join(task_names())})"
-        assert int(dim) == get_task(task).state_dim, f"docs/tasks.md: {name}'s state x ({dim}), the code has {get_task(task).state_dim}"
+        assert int(dim) == get_task(task).state_dim, (f"docs/tasks.md: {name}'s state x ({dim}), the code has "
+                                                      f"{get_task(task).state_dim}")

@@ -61,7 +61,8 @@ def test_pose_mul_and_inv_bit_identical(both):
     x = Pose.create_from_pq(torch.tensor(rng.normal(size=(4, 3)), dtype=torch.float32), _quats(rng, 4, torch.float32))
     y = Pose.create_from_pq(torch.tensor(rng.normal(size=(4, 3)), dtype=torch.float32), _quats(rng, 4, torch.float32))
     one = Pose.create_from_pq(torch.tensor([[0.1, -0.2, 0.3]]), _quats(rng, 2, torch.float32)[1:])
-    cases = (lambda: x * y, lambda: x.inv(), lambda: (x * y.inv()).inv(), lambda: one * x,  # broadcast: ManiSkill's path
+    cases = (lambda: x * y, lambda: x.inv(), lambda: (x * y.inv()).inv(),
+             lambda: one * x,  # broadcast: ManiSkill's path
              lambda: x[:1] * sapien.Pose([0.0, 0.0, 0.05], [0.0, 1.0, 0.0, 0.0]))  # a sapien.Pose: ManiSkill's path
     for fn in cases:
         theirs, ours = both(fn)
@@ -105,7 +106,8 @@ def test_peg_insertion_episode_states_identical(both):
         tcp = x0[:7].copy()
         states = []
         for k in range(25):  # descend towards the peg while opening, then closing, the gripper
-            target = np.concatenate([task.normalize_pos(tcp[:3] + [0.0, 0.0, -0.004 * k]), tcp[3:7], [1.0 if k < 15 else -1.0]])
+            target = np.concatenate([task.normalize_pos(tcp[:3] + [0.0, 0.0, -0.004 * k]), tcp[3:7],
+                                     [1.0 if k < 15 else -1.0]])
             env.step(task.env_action(env, target))
             states.append(task.state(env))
         return torch.tensor(np.stack(states)), task.metrics(env)

@@ -16,7 +16,8 @@ def _tiny(peg, tmp_path):
              for i in range(6)]
     bounds = [[(0, 4), (4, 6), (6, 9), (9, 12)] for _ in demos]  # peg: four skills
     splits = make_splits(6, 2, 0.67, 0.25, 0)
-    cfg = DynamicsConfig(hidden=16, augment_dim=2, rollout_horizon=2, optim=OptimConfig(iterations=2, val_every=1, batch_size=4))
+    cfg = DynamicsConfig(hidden=16, augment_dim=2, rollout_horizon=2,
+                         optim=OptimConfig(iterations=2, val_every=1, batch_size=4))
     fit_dynamics(peg, demos, bounds, splits, cfg, True, 0, tmp_path / "d.pt")
     return tmp_path / "d.pt"
 
@@ -189,10 +190,12 @@ def test_a_stopped_stage_ends_its_workers_and_mlflow_run_and_writes_nothing(tmp_
         parent.kill()
     deadline = time.time() + 60
     while time.time() < deadline and any(os.path.exists(f"/proc/{p}") and
-                                         "Z" not in open(f"/proc/{p}/stat").read().split()[2] for p in {stage, *workers}):
+                                         "Z" not in open(f"/proc/{p}/stat").read().split()[2]
+                                         for p in {stage, *workers}):
         time.sleep(0.2)
     parent.wait(timeout=10)
-    alive = [p for p in {stage, *workers} if os.path.exists(f"/proc/{p}") and "Z" not in open(f"/proc/{p}/stat").read().split()[2]]
+    alive = [p for p in {stage, *workers} if os.path.exists(f"/proc/{p}")
+             and "Z" not in open(f"/proc/{p}/stat").read().split()[2]]
     assert not alive, f"still running: {alive}"
     assert not out.exists() and not list(tmp_path.glob(".out.txt.*"))
     assert MlflowClient(uri).get_run(run_id).info.status == "KILLED"

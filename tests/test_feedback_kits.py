@@ -1,5 +1,6 @@
 """Kits Assembling state-feedback expert on the real simulator: success, determinism, lead, skills
-(the place and release skills and their state rules), grasp checks, and the reach_target goal (the TCP's place pose) on numpy and torch alike."""
+(the place and release skills and their state rules), grasp checks, and the reach_target goal (the
+TCP's place pose) on numpy and torch alike."""
 
 import numpy as np
 import pytest

@@ -1,6 +1,7 @@
 """Peg Insertion state-feedback expert on the real simulator: success on fresh seeds (also with the
 DART execution noise the default demos use), same state -> same action, bounded steps and small
-command lead, the four gripper-rule skills (the insert entered by its state rule), grasp checks, and the grasp goal on numpy and torch."""
+command lead, the four gripper-rule skills (the insert entered by its state rule), grasp checks, and
+the grasp goal on numpy and torch."""
 
 import numpy as np
 import pytest

@@ -120,6 +120,7 @@ def test_figure5_table_says_not_run_where_a_task_lacks_a_point():
     metrics = {"peg_insertion": {"sweep": sweep, "ablate": {"w/o Dynamic-NODE": _counted(1.0, 2, 5)}},
                "hanging": {"sweep": sweep}}
     d = fig5_data(metrics, ["peg_insertion", "hanging"], METHOD_LABELS, {})
-    table = fig5_table(d, {"peg_insertion": "Peg", "hanging": "Hanging"}, METHOD_LABELS).set_index(["Method", "train demos"])
+    table = fig5_table(d, {"peg_insertion": "Peg", "hanging": "Hanging"},
+                       METHOD_LABELS).set_index(["Method", "train demos"])
     assert table.loc[("NODE-IL w/o Dynamic-NODE", 60), "Hanging"] == "not run"
     assert table.loc[("NODE-IL w/o Dynamic-NODE", 60), "Peg"].startswith("1.00 [")

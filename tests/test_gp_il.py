@@ -129,7 +129,8 @@ def _demos(peg, n=6, T=14):
 
 OPT = OptimConfig(iterations=6, val_every=3, batch_size=4, lr_schedule="cosine", grad_clip=1.0)
 CCFG = ControlConfig(hidden=16, augment_dim=2, horizon=3, optim=OPT)
-GCFG = GPILConfig(n_points=30, iterations=5, control_iterations=4, table4_horizon=3, table4_windows=8, timing_iterations=2)
+GCFG = GPILConfig(n_points=30, iterations=5, control_iterations=4, table4_horizon=3, table4_windows=8,
+                  timing_iterations=2)
 
 
 def test_gp_il_is_deterministic_and_round_trips(peg, tmp_path):
@@ -138,7 +139,8 @@ def test_gp_il_is_deterministic_and_round_trips(peg, tmp_path):
     for name, seed in (("a", 0), ("b", 0), ("c", 1)):
         _, chist, metrics = fit_gp_il(peg, demos, bounds, splits, GCFG, CCFG, seed, tmp_path / name)
         assert metrics["control_iterations"] == 4 and chist.iteration[-1] == 4
-        runs.append([torch.load(tmp_path / name / f, weights_only=False)["state_dict"] for f in (GP_FILE, CONTROL_FILE)])
+        runs.append([torch.load(tmp_path / name / f, weights_only=False)["state_dict"]
+                     for f in (GP_FILE, CONTROL_FILE)])
     for sa, sb in zip(runs[0], runs[1]):
         assert all(torch.equal(sa[k], sb[k]) for k in sa)
     assert not torch.equal(runs[0][1]["encode.weight"], runs[2][1]["encode.weight"])
@@ -169,7 +171,8 @@ def test_gp_il_is_deterministic_and_round_trips(peg, tmp_path):
 def test_gp_il_budget_wins_over_the_control_nodes_per_task_iterations(peg, tmp_path):
     """control.iterations_per_task is NODE-IL's budget; GP-IL trains gp_il.control_iterations."""
     demos, bounds, splits = _demos(peg)
-    ccfg = dataclasses.replace(CCFG, iterations_per_task={"peg_insertion": 9}, action_weight_per_task={"peg_insertion": 3.0})
+    ccfg = dataclasses.replace(CCFG, iterations_per_task={"peg_insertion": 9},
+                               action_weight_per_task={"peg_insertion": 3.0})
     _, chist, metrics = fit_gp_il(peg, demos, bounds, splits, GCFG, ccfg, 0, tmp_path)
     assert metrics["control_iterations"] == 4 and chist.iteration[-1] == 4
     cfg = torch.load(tmp_path / CONTROL_FILE, weights_only=False)["config"]

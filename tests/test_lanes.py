@@ -9,7 +9,8 @@ def test_each_task_gets_its_own_stages_and_the_report_is_left_for_the_end():
     names = ["expert@peg", "expert@kits", "demos@peg", "ablate@peg", "demos@kits", "report", "sweep@kits"]
     got = task_targets(names, ["kits", "peg"])
     assert list(got) == ["kits", "peg"]  # lanes take tasks in base.tasks order
-    assert got == {"kits": ["expert@kits", "demos@kits", "sweep@kits"], "peg": ["expert@peg", "demos@peg", "ablate@peg"]}
+    assert got == {"kits": ["expert@kits", "demos@kits", "sweep@kits"],
+                   "peg": ["expert@peg", "demos@peg", "ablate@peg"]}
     assert not any("report" in t for ts in got.values() for t in ts)
 
 

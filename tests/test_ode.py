@@ -89,7 +89,8 @@ def test_shapes_and_augmentation():
     assert out.shape == (3, 7, 6, 8)
     assert ctl.zdim == 8 + 4
     # MPC's "solve only to the first action" gives the same u_0 as the full plan (fixed-step solver)
-    assert torch.allclose(ctl(x, torch.zeros(3, 7, 7), steps=1)[:, :, 0], ctl(x, torch.zeros(3, 7, 7))[:, :, 0], atol=1e-6)
+    assert torch.allclose(ctl(x, torch.zeros(3, 7, 7), steps=1)[:, :, 0], ctl(x, torch.zeros(3, 7, 7))[:, :, 0],
+                          atol=1e-6)
 
 
 def test_ensemble_members_are_independent_models():

@@ -17,8 +17,9 @@ from nodeil.profile import apply_overlay, switch
 pytestmark = pytest.mark.pipeline  # pytest -m "not pipeline" runs everything else
 
 REPO = Path(__file__).resolve().parents[1]
-IGNORE = shutil.ignore_patterns(".venv", ".reproduction", "artifacts", "metrics", "mlflow.db", ".git", "cache", "tmp", "reports",
-                                "__pycache__", "*.egg-info", ".pytest_cache", ".mypy_cache", ".ruff_cache", "dvc.lock")
+IGNORE = shutil.ignore_patterns(".venv", ".reproduction", "artifacts", "metrics", "mlflow.db", ".git", "cache", "tmp",
+                                "reports", "__pycache__", "*.egg-info", ".pytest_cache", ".mypy_cache", ".ruff_cache",
+                                "dvc.lock")
 
 
 def _run(cmd, cwd, env):
@@ -55,7 +56,8 @@ def test_every_stage_wrote_its_outputs(repo):
     assert {d.name for d in (root / "artifacts/peg_insertion/methods").iterdir()} == {"bc", "bco", "gail", "gp_il"}
     # the demos as a ManiSkill trajectory file that ManiSkill's replay tool replays
     ms = json.loads((root / "metrics/peg_insertion/maniskill.json").read_text())
-    assert ms["reproduced_bit_for_bit"] == 1.0 and ms["replay_env_states_success"] == 1.0 and ms["replay_env_states_episodes"] == 1
+    assert (ms["reproduced_bit_for_bit"] == 1.0 and ms["replay_env_states_success"] == 1.0
+            and ms["replay_env_states_episodes"] == 1)
     assert (root / "artifacts/peg_insertion/control/control_node.pt").exists()
     assert list((root / "artifacts/peg_insertion/evaluate").glob("rollout_split0_seed*.mp4"))
     # every method on film: its first success and first failure of the evaluate stage, where it had each
@@ -86,11 +88,13 @@ def test_every_stage_wrote_its_outputs(repo):
     # every evaluated policy is a registered MLflow model that acts as the policy does
     reg = json.loads((root / "registry/peg_insertion.json").read_text())
     assert set(reg) == set(every) and all(set(v) == {"0", "1"} for v in reg.values())
-    assert all(m["roundtrip_max_abs_diff"] == 0.0 and m["alias"].endswith(f"@split{k}") and m["artifact_path"] == "policy"
+    assert all(m["roundtrip_max_abs_diff"] == 0.0 and m["alias"].endswith(f"@split{k}")
+               and m["artifact_path"] == "policy"
                for v in reg.values() for k, m in v.items())
     sw = json.loads((root / "metrics/peg_insertion/sweep.json").read_text())
     # every swept method, and NODE-IL w/o Dynamic-NODE (sweep.without_dynamics) on the same subsets
-    assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il", "node_il_wo_dynamics"}
+    assert sw["full_train"] == 2 and set(sw["points"]) == {"node_il", "bc", "gail", "bco", "gp_il",
+                                                           "node_il_wo_dynamics"}
     assert sw["points"]["node_il_wo_dynamics"]["1"]["n_splits"] == 1
     assert sw["points"]["node_il"]["1"]["n_train"] == 1
     assert sw["points"]["node_il"]["1"]["n_splits"] == 1 and sw["points"]["node_il"]["1"]["episodes_per_split"] == 1
@@ -103,9 +107,9 @@ def test_every_stage_wrote_its_outputs(repo):
     rows = pd.read_csv(root / "metrics/peg_insertion/curves.csv")
     assert len(rows) == 8 and {"method", "factor", "budget", "success_rate", "objective"} <= set(rows.columns)
     assert "budget-limited" in t2
-    for f in ("README.md", "table3_translation_error.csv", "fig_curves.png", "table5_ablation.csv", "fig3_tasks.png", "fig4_errors.png",
-              "fig5_data_efficiency.png", "fig5_data_efficiency.md", "fig6_noise.png", "table4_dynamics.md", "failures.md",
-              "skills.md"):
+    for f in ("README.md", "table3_translation_error.csv", "fig_curves.png", "table5_ablation.csv", "fig3_tasks.png",
+              "fig4_errors.png", "fig5_data_efficiency.png", "fig5_data_efficiency.md", "fig6_noise.png",
+              "table4_dynamics.md", "failures.md", "skills.md"):
         assert (root / "reports" / f).exists(), f
     assert "profile `smoke`" in (root / "reports/README.md").read_text()
     summary = json.loads((root / "summary.json").read_text())  # dvc exp show's short columns
@@ -148,12 +152,14 @@ def test_mlflow_has_a_run_per_stage_and_finds_evaluate_runs_by_tag(repo):
     names = {r.info.run_name for r in runs}
     for stage in ("expert", "demos", "segment", "dynamics", "control"):
         assert f"peg_insertion__{stage}" in names
-    assert {"peg_insertion__evaluate__node_il__split0", "peg_insertion__evaluate__node_il__split1", "all__report"} <= names
+    assert {"peg_insertion__evaluate__node_il__split0", "peg_insertion__evaluate__node_il__split1",
+            "all__report"} <= names
     split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0'")
     # (sets: the forced rerun above ran every stage a second time, with runs of the same names)
     assert sorted({r.info.run_name for r in split0}) == [f"peg_insertion__evaluate__{m}__split0"
                                                          for m in ("bc", "bco", "gail", "gp_il", "node_il")]
-    split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0' and tags.method = 'node_il'")
+    split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0' and "
+                                "tags.method = 'node_il'")
     assert {r.info.run_name for r in split0} == {"peg_insertion__evaluate__node_il__split0"}
     r = split0[0]
     assert {"git_commit", "git_dirty", "params_hash", "dvc_stage"} <= set(r.data.tags)
@@ -204,7 +210,8 @@ def test_a_misspelt_key_stops_repro_before_any_output_is_deleted(repo):
     (root / "params.yaml").write_text(params.replace("check_episodes: 1", "check_episode: 1", 1))
     try:
         r = subprocess.run("dvc repro", cwd=root, env=env, shell=True, capture_output=True, text=True)
-        lanes = subprocess.run([sys.executable, "-m", "nodeil.lanes"], cwd=root, env=env, capture_output=True, text=True)
+        lanes = subprocess.run([sys.executable, "-m", "nodeil.lanes"], cwd=root, env=env, capture_output=True,
+                               text=True)
     finally:
         (root / "params.yaml").write_text(params)
     assert r.returncode != 0 and "expert.'check_episode'" in r.stdout + r.stderr, r.stdout[-2000:] + r.stderr[-2000:]
@@ -289,7 +296,8 @@ def test_sigkill_mid_stage_then_repro_completes_with_identical_results(repo):
     path = root / "metrics/peg_insertion/control.json"
     before = json.loads(path.read_text())
     params = (root / "params.yaml").read_text()
-    slow = params.replace("iterations: 6, grad_clip: 1.0, val_every: 3}\nevaluate", "iterations: 400, grad_clip: 1.0, val_every: 3}\nevaluate")
+    slow = params.replace("iterations: 6, grad_clip: 1.0, val_every: 3}\nevaluate",
+                          "iterations: 400, grad_clip: 1.0, val_every: 3}\nevaluate")
     assert slow != params
     (root / "params.yaml").write_text(slow)
     try:

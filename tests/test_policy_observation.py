@@ -55,7 +55,8 @@ def test_policy_observation_goal_is_node_ils_goal(name, relative):
     obs = task.policy_observation(x, skills, hidden, relative)
     assert obs.dtype == np.float64 and obs.shape == (40, len(dims) + G + K) == (40, task.policy_observation_dim(hidden))
     if hidden:
-        assert len(dims) == task.state_dim - (task.part_slice("tcp_velocity").stop - task.part_slice("tcp_velocity").start)
+        assert len(dims) == task.state_dim - (task.part_slice("tcp_velocity").stop
+                                              - task.part_slice("tcp_velocity").start)
     np.testing.assert_array_equal(obs[:, : len(dims)], x[:, dims])
     np.testing.assert_array_equal(obs[:, len(dims) + G:], np.eye(K)[skills])
     goal = obs[:, len(dims): len(dims) + G]
@@ -124,7 +125,8 @@ def test_bc_policy_acts_on_the_goal_and_round_trips(toy_data, tmp_path):
         moved[7:10] += 0.05  # the object (the toy's goal, hidden from the state columns) moves
         assert not np.allclose(loaded.act(moved, 0), loaded.act(x, 0))
     fit_bc(TOY, demos, bounds, SPLITS, TINY, 0, tmp_path / "again" / "bc.pt")  # the stage's path writes the same
-    np.testing.assert_array_equal(MLPPolicy(TOY, tmp_path / "again" / "bc.pt", 0).act(x, 1), MLPPolicy(TOY, path, 0).act(x, 1))
+    np.testing.assert_array_equal(MLPPolicy(TOY, tmp_path / "again" / "bc.pt", 0).act(x, 1),
+                                  MLPPolicy(TOY, path, 0).act(x, 1))
 
 
 def test_bc_refuses_a_checkpoint_without_the_goal(toy_data, tmp_path, monkeypatch):
@@ -191,7 +193,8 @@ def test_gail_observation_holds_the_goal(toy_data, tmp_path):
     def write(path, m, s):
         save_checkpoint(path, "gail_policy", {"config": config, "task": task.name, "state_dim": D, "n_skills": K,
                                               "splits": [0], "members": [{"split": 0, "state_dict": net.state_dict(),
-                                                                          "obs_mean": m.tolist(), "obs_std": s.tolist()}]})
+                                                                          "obs_mean": m.tolist(),
+                                                                          "obs_std": s.tolist()}]})
 
     write(tmp_path / CHECKPOINT, mean, std)
     policy = GAILPolicy(task, tmp_path / CHECKPOINT, 0)

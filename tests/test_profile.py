@@ -41,7 +41,8 @@ def test_merged_profiles_hold_their_own_values_and_the_defaults():
     assert {n: q.base.profile for n, q in p.items()} == {n: n for n in PROFILES}
     assert (p["default"].base.n_splits, p["smoke"].base.n_splits, p["reproduction"].base.n_splits,
             p["paper"].base.n_splits) == (3, 2, 5, 5)
-    assert (p["smoke"].base.tasks, p["smoke"].demos.n_demos, p["smoke"].control.optim.iterations) == (["peg_insertion"], 4, 6)
+    assert ((p["smoke"].base.tasks, p["smoke"].demos.n_demos, p["smoke"].control.optim.iterations)
+            == (["peg_insertion"], 4, 6))
     assert p["reproduction"].base.torch_threads == 2 and len(p["reproduction"].ladder.rungs) == 10
     assert p["reproduction"].budgets.factor_per_task == {"excavating": {"bco": 4.0, "gail": 8.0}}
     # what an overlay does not set is the default's
@@ -53,7 +54,8 @@ def test_sections_merge_while_lists_and_value_mappings_replace():
     paper, default = load_profile("paper", ROOT), load_profile("default", ROOT)
     assert default.control.action_weight_per_task == {"hanging": 100.0}
     assert paper.control.action_weight_per_task == {}  # a value mapping: replaced, so it can be emptied
-    assert (paper.dynamics.solver.method, paper.dynamics.solver.rtol, paper.dynamics.solver.dtype) == ("dopri5", 1e-3, "float32")
+    assert ((paper.dynamics.solver.method, paper.dynamics.solver.rtol, paper.dynamics.solver.dtype)
+            == ("dopri5", 1e-3, "float32"))
     assert load_profile("smoke", ROOT).fresh.methods == ["node_il", "bc"]
 
 
@@ -89,7 +91,8 @@ def test_merged_text_keeps_the_defaults_layout_and_comments():
 
 def test_an_unknown_overlay_key_names_the_key_and_the_file(root):
     (root / "profiles/typo.yaml").write_text("control:\n  hiden: 5\n")
-    with pytest.raises(ParamsError, match=r"profiles/typo.yaml: unknown key 'control.hiden': profiles/default.yaml has no"):
+    with pytest.raises(ParamsError,
+                       match=r"profiles/typo.yaml: unknown key 'control.hiden': profiles/default.yaml has no"):
         merged("typo", root)
     (root / "profiles/typo.yaml").write_text("dynamics: {optim: {iteratons: 5}}\n")
     with pytest.raises(ParamsError, match=r"profiles/typo.yaml: unknown key 'dynamics.optim.iteratons'"):
@@ -98,7 +101,8 @@ def test_an_unknown_overlay_key_names_the_key_and_the_file(root):
     with pytest.raises(ParamsError, match=r"profiles/typo.yaml: base.profile is 'smoke'"):
         merged("typo", root)
     (root / "profiles/typo.yaml").write_text("control: {horizon: 0}\n")  # the merge is checked by the schema
-    with pytest.raises(ParamsError, match=r"profiles/typo.yaml over profiles/default.yaml: control.horizon: 0 is out of range"):
+    with pytest.raises(ParamsError,
+                       match=r"profiles/typo.yaml over profiles/default.yaml: control.horizon: 0 is out of range"):
         merged("typo", root)
 
 

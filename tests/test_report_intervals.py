@@ -59,7 +59,8 @@ def _episodes(method: str, successes: list[int], splits: int = 3, col: str = "me
     """Per-episode records of one method: ``successes`` dealt over ``splits`` splits, seed 1000 + index."""
     per = len(successes) // splits
     return pd.DataFrame({col: method, "split": [i // per for i in range(len(successes))],
-                         "seed": [1000 + i % per for i in range(len(successes))], "success": [float(s) for s in successes],
+                         "seed": [1000 + i % per for i in range(len(successes))],
+                         "success": [float(s) for s in successes],
                          "translation_error_m": 0.01, "rotation_error_deg": 2.0})
 
 
@@ -94,7 +95,8 @@ def _ablated(node_successes: list[int]) -> dict:
     """A task evaluated on 3 splits x 4 episodes and ablated on the first 2 episodes of splits 0 and 1."""
     ev = _evaluate({"node_il": (12, 12)})
     ev["evaluate_episodes"] = _episodes("node_il", node_successes)
-    ab = pd.concat([_episodes(v, [1, 1, 1, 1], splits=2, col="variant") for v in ("w/o Dynamic-NODE", "noise_sigma=0.2")])
+    ab = pd.concat([_episodes(v, [1, 1, 1, 1], splits=2, col="variant")
+                    for v in ("w/o Dynamic-NODE", "noise_sigma=0.2")])
     ab["seed"] = ab["seed"] % 2 + 1000  # seeds 1000, 1001 of splits 0 and 1: the evaluate seeds' subset
     ab = ab[ab["seed"].isin([1000, 1001])]
     return {**ev, "ablate_episodes": ab,

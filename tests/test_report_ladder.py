@@ -11,11 +11,13 @@ from nodeil.report.tables import dynamics_claim, ladder_rows, ladder_successes
 
 def _metrics(default_k: int, without_k: int, n: int = 20) -> dict:
     seeds = {"0": list(range(n // 2)), "1": list(range(n // 2))}
-    val = pd.DataFrame([{"method": "node_il", "split": int(k), "seed": s, "success": float(i + int(k) * n // 2 < default_k)}
+    val = pd.DataFrame([{"method": "node_il", "split": int(k), "seed": s,
+                         "success": float(i + int(k) * n // 2 < default_k)}
                         for k, ss in seeds.items() for i, s in enumerate(ss)])
     val = pd.concat([val, val.assign(method="bc")])  # another method's rows are not the default's
     lad = pd.DataFrame([{"rung": "without_dynamics", "split": int(k), "seed": s,
-                         "success": float(i + int(k) * n // 2 < without_k)} for k, ss in seeds.items() for i, s in enumerate(ss)])
+                         "success": float(i + int(k) * n // 2 < without_k)} for k, ss in seeds.items()
+                        for i, s in enumerate(ss)])
     return {"peg_insertion": {"validate_episodes": val, "ladder_episodes": lad,
                               "ladder": {"seeds": seeds, "without_dynamics": {"changes": {"dynamics": "none"}},
                                          "not_run": {"dopri5 + adjoint": "too slow"}}}}

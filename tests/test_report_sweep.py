@@ -101,7 +101,8 @@ def test_a_diverged_simulation_ends_the_episode_as_a_flagged_failure(peg):
 def test_the_summary_holds_each_tasks_table2_success_under_short_names():
     from nodeil.report.tables import summary_metrics
 
-    metrics = {"peg_insertion": {"evaluate": {"node_il": {"success_rate_mean": 0.93333333}, "bc": {"success_rate_mean": 0.0},
+    metrics = {"peg_insertion": {"evaluate": {"node_il": {"success_rate_mean": 0.93333333},
+                                              "bc": {"success_rate_mean": 0.0},
                                               "wall_seconds": 12.0}},
                "kits_assembling": {}}
     assert summary_metrics(metrics, ["peg_insertion", "kits_assembling"]) == {

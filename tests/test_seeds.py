@@ -58,8 +58,10 @@ def test_only_the_reporting_stages_read_the_test_split():
     seen = {(str(p.relative_to(ROOT)), fn) for p in sorted([*ROOT.glob("stages/*.py"), *ROOT.glob("nodeil/**/*.py")])
             for fn in _test_split_reads(p)}
     # nested functions show as themselves and their enclosing function: keep the outermost listed one
-    assert seen - set(TEST_SPLIT_READERS) == set(), "new readers of the test split: " + str(sorted(seen - set(TEST_SPLIT_READERS)))
-    assert set(TEST_SPLIT_READERS) - seen == set(), "listed readers that no longer read it: " + str(sorted(set(TEST_SPLIT_READERS) - seen))
+    assert seen - set(TEST_SPLIT_READERS) == set(), ("new readers of the test split: "
+                                                     + str(sorted(seen - set(TEST_SPLIT_READERS))))
+    assert set(TEST_SPLIT_READERS) - seen == set(), ("listed readers that no longer read it: "
+                                                     + str(sorted(set(TEST_SPLIT_READERS) - seen)))
 
 
 def test_no_fit_or_choice_stage_depends_on_test_results():
@@ -67,7 +69,8 @@ def test_no_fit_or_choice_stage_depends_on_test_results():
     validate) never depend on a test-split reader's metrics; only videos and report read them."""
     stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
     readers = {Path(f).stem for f, _ in TEST_SPLIT_READERS if f.startswith("stages/")}
-    produced = {s: [k for entry in stages[s].get("do", stages[s]).get(kind, []) for k in (entry if isinstance(entry, dict) else [entry])]
+    produced = {s: [k for entry in stages[s].get("do", stages[s]).get(kind, [])
+                    for k in (entry if isinstance(entry, dict) else [entry])]
                 for s in stages for kind in ("metrics", "plots")}
     test_metrics = {f for s in readers for f in produced.get(s, [])}
     dependents = set()

@@ -141,7 +141,8 @@ def _nodeil_imports() -> dict[str, set[str]]:
                     up = package.split(".")[: len(package.split(".")) - node.level + 1]
                     base = ".".join(up + ([node.module] if node.module else []))
                 if base.startswith("nodeil"):
-                    deps |= {owner(f"{base}.{a.name}") if f"{base}.{a.name}" in files else owner(base) for a in node.names}
+                    deps |= {owner(f"{base}.{a.name}") if f"{base}.{a.name}" in files else owner(base)
+                             for a in node.names}
         graph[mod] = deps - {mod, None}
     return graph
 

@@ -70,7 +70,8 @@ def test_piece_in_slot_succeeds_and_near_misses_fail(env, kits):
     assert m["yaw_error_deg"] == pytest.approx(12.0, abs=0.05)
     _place_piece(env, 3, [0, 0, 0.01])  # aligned but lying on the 10 mm walls: not in the slot
     m = kits.metrics(env)
-    assert m["success"] == 0.0 and m["translation_error_m"] < 1e-5 and m["height_error_m"] == pytest.approx(0.01, abs=1e-5)
+    assert (m["success"] == 0.0 and m["translation_error_m"] < 1e-5
+            and m["height_error_m"] == pytest.approx(0.01, abs=1e-5))
 
 
 def test_dense_reward_is_normalised_and_maximal_on_success(env):

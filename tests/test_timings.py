@@ -66,9 +66,11 @@ def test_separate_rewrites_metrics_files_and_mirrors_timings(tmp_path, monkeypat
     timings.separate([m / "evaluate.json", m / "episodes.csv", m / "quality_only.json", Path("reports")],
                      stage_file=m / "evaluate.json", wall_seconds=42.0)
     assert json.loads((m / "evaluate.json").read_text()) == {"bc": {"success_rate_mean": 0.5}}
-    assert json.loads(Path("timings/peg/evaluate.json").read_text()) == {"bc": {"plan_ms_mean": 1.5}, "wall_seconds": 42.0}
+    assert json.loads(Path("timings/peg/evaluate.json").read_text()) == {"bc": {"plan_ms_mean": 1.5},
+                                                                         "wall_seconds": 42.0}
     assert _rows((m / "episodes.csv").read_text()) == [["method", "split", "seed", "success", "failure"],
-                                                       ["bc", "0", "7", "1.0", "a, quoted"], ["bc", "0", "8", "0.0", "stalled"]]
+                                                       ["bc", "0", "7", "1.0", "a, quoted"],
+                                                       ["bc", "0", "8", "0.0", "stalled"]]
     assert _rows(Path("timings/peg/episodes.csv").read_text()) == [["method", "split", "seed", "plan_ms"],
                                                                    ["bc", "0", "7", "0.9"], ["bc", "0", "8", "1.1"]]
     assert (m / "quality_only.json").read_bytes() == before_quality_only
@@ -96,7 +98,8 @@ def test_stage_seconds_prefer_this_checkout_then_the_committed_snapshot(tmp_path
 
 def test_snapshot_and_report(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    for task, stage, s in (("peg_insertion", "demos", 80.04), ("peg_insertion", "control", 250.0), ("hanging", "demos", 9.0),
+    for task, stage, s in (("peg_insertion", "demos", 80.04), ("peg_insertion", "control", 250.0),
+                           ("hanging", "demos", 9.0),
                            ("hanging", "bco", 20.0)):  # a baseline matrix instance's file is named after its method
         timings.separate([], stage_file=Path(f"metrics/{task}/{stage}.json"), wall_seconds=s)
     got = timings.snapshot(path=tmp_path / "snap.json")
@@ -124,7 +127,8 @@ def test_committed_stage_snapshot_covers_every_default_stage():
         if "foreach" in body:
             names = [f"{stage}@{t}" for t in values(body["foreach"])]
         elif "matrix" in body:  # baseline@<task>-<method>
-            names = [f"{stage}@{t}-{m}" for t in values(body["matrix"]["task"]) for m in values(body["matrix"]["method"])]
+            names = [f"{stage}@{t}-{m}" for t in values(body["matrix"]["task"])
+                     for m in values(body["matrix"]["method"])]
         else:
             continue
         missing += [n for n in names if n not in snap]

@@ -18,9 +18,12 @@ def test_pick_episodes_takes_the_first_success_and_failure_split_0_first():
         {"method": "gail", "split": 0, "seed": 8, "success": 0.0, "length": 91},
         {"method": "node_il", "split": 2, "seed": 9, "success": 1.0, "length": 20},
     ])
-    got = [(p["method"], p["outcome"], p["split"], p["seed"]) for p in pick_episodes(ev, ["node_il", "bc", "gail", "bco"])]
-    # node_il: only a success (split 2); bc: split 0's success before split 1's; gail: never succeeded; bco: not evaluated
-    assert got == [("node_il", "success", 2, 9), ("bc", "success", 0, 8), ("bc", "failure", 0, 7), ("gail", "failure", 0, 7)]
+    got = [(p["method"], p["outcome"], p["split"], p["seed"])
+           for p in pick_episodes(ev, ["node_il", "bc", "gail", "bco"])]
+    # node_il: only a success (split 2); bc: split 0's success before split 1's; gail: never succeeded;
+    # bco: not evaluated
+    assert got == [("node_il", "success", 2, 9), ("bc", "success", 0, 8), ("bc", "failure", 0, 7),
+                   ("gail", "failure", 0, 7)]
 
 
 @pytest.mark.parametrize("max_steps, max_frames", [(64, 50), (900, 50), (49, 50), (50, 50), (1, 2), (600, 300)])

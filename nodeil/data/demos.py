@@ -66,7 +66,8 @@ def save_demos(out_dir: Path, task: Task, episodes: list[Episode], env_id: str, 
                 g.create_dataset("obs", data=ep.states.astype(np.float32))
                 g.create_dataset("actions", data=ep.actions.astype(np.float32))
                 if ep.env_states:
-                    g.create_dataset("env_states", data=np.stack([np.asarray(s) for s in ep.env_states]).astype(np.float32))
+                    g.create_dataset("env_states",
+                                     data=np.stack([np.asarray(s) for s in ep.env_states]).astype(np.float32))
                 succ = np.zeros(T, dtype=bool)
                 succ[-1] = ep.success
                 g.create_dataset("success", data=succ)
@@ -98,7 +99,8 @@ def _check_record(f: h5py.File, meta: dict, task: Task, h5_path: Path, json_path
                 "state layout": (attrs.get("state_layout"), json.dumps(task.state_layout()))}
     for what, (in_h5, expected) in recorded.items():
         if in_h5 != expected:
-            raise DemoFileError(f"{h5_path} holds {what} {in_h5!r}, {json_path} / task {task.name!r} say {expected!r}: {rerun}")
+            raise DemoFileError(f"{h5_path} holds {what} {in_h5!r}, {json_path} / task {task.name!r} say {expected!r}: "
+                                f"{rerun}")
     listed = {f"traj_{ep['episode_id']}" for ep in meta["episodes"]}
     stored = {k for k in f.keys() if k.startswith("traj_")}
     if stored != listed or attrs.get("n_episodes") != len(listed):
@@ -143,7 +145,8 @@ def load_demos(demo_dir: str | Path, task: Task) -> list[Demo]:
                     raise DemoFileError(f"{h5_path}:{key}: contains NaN/Inf")
                 if len(act) != ep.get("elapsed_steps", len(act)):
                     raise DemoFileError(f"{h5_path}:{key} has {len(act)} steps, {json_path.name} records "
-                                        f"{ep['elapsed_steps']}: the two files are not one recording; rerun the demos stage")
+                                        f"{ep['elapsed_steps']}: the two files are not one recording; rerun the demos "
+                                        "stage")
                 demos.append(Demo(seed=int(ep["episode_seed"]), states=obs, actions=act))
     except OSError as e:  # h5py's error for truncated / corrupt files
         raise DemoFileError(f"demo file {h5_path} is unreadable (truncated or corrupt: {e}); "

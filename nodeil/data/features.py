@@ -10,8 +10,8 @@ g (G,) skill goal from ``task.goal``. Learned models only ever see standardised 
 * goal features     (g - [tcp(x_0), 0] - mean_g) / std_g        (relative) or (g - mean_g) / std_g
   with g - [tcp(x_0), 0] = Task.goal_in_frame (the frame BC, BCO and GAIL see the goal in, too)
 
-Statistics come from the member's *train* demos only; the gripper flag psi is left unscaled. Std is floored (STD_FLOOR) so that
-near-constant dimensions (e.g. a fixed hole height) do not amplify noise.
+Statistics come from the member's *train* demos only; the gripper flag psi is left unscaled. Std is
+floored (STD_FLOOR) so that near-constant dimensions (e.g. a fixed hole height) do not amplify noise.
 """
 
 from __future__ import annotations

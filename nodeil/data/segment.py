@@ -6,8 +6,8 @@
   skill 2 (reach target). Later skills are entered by state rules (``task.entry_rules``, like the
   distance rule): Kits Assembling's place (the piece near its pocket) and release (the piece
   rests in it, ``task.release_ready(x)``). A closed gripper that
-  holds nothing (``task.empty_grasp(x)``: finger opening ~ 0) is not a grasp: from skill 1 or 2 the tracker goes back to skill 0, so the reach
-  policy re-opens and tries again instead of "carrying" air.
+  holds nothing (``task.empty_grasp(x)``: finger opening ~ 0) is not a grasp: from skill 1 or 2 the
+  tracker goes back to skill 0, so the reach policy re-opens and tries again instead of "carrying" air.
 * ``distance`` rule (tasks without grasping): skill k ends once the TCP is within ``threshold``
   of skill k's target position (``task.goal(x, k)[:3]``).
 
@@ -56,7 +56,8 @@ class SkillTracker:
                 self.skill, self._closed_count, self._prev_opening = 0, 0, None
                 self.regrasps += 1
                 return 0
-            if self.skill == 1 and self._prev_opening is not None and abs(opening - self._prev_opening) < self.settle_tol:
+            if (self.skill == 1 and self._prev_opening is not None
+                    and abs(opening - self._prev_opening) < self.settle_tol):
                 self.skill = 2
             if self.skill >= 3 and self.task.leaves(self.skill, x):
                 self.skill -= 1  # the precondition is lost: back to the skill that leads into it
@@ -93,8 +94,8 @@ def segment_demo(task: Task, states: np.ndarray, actions: np.ndarray, settle_tol
         tracker.commanded(float(actions[t, -1]))
         if tracker.exits:
             # skills must be contiguous stretches of the demo; an exit rule is an online recovery
-            raise ValueError(f"step {t}: the exit rule of skill {labels[-1] + 1} ({task.skills[labels[-1] + 1]}) holds on "
-                             f"a demo; widen the task's exit rule (Task.exit_rules) or check the expert")
+            raise ValueError(f"step {t}: the exit rule of skill {labels[-1] + 1} ({task.skills[labels[-1] + 1]}) holds "
+                             "on a demo; widen the task's exit rule (Task.exit_rules) or check the expert")
     labels_arr = np.asarray(labels)
     bounds = []
     for k in range(len(task.skills)):

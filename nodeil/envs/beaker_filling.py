@@ -152,7 +152,8 @@ class BeakerFillingEnv(BaseEnv):
         half_chord = BEAKER_R_OUT * np.tan(np.pi / BEAKER_WALL_BOXES)  # adjacent boxes overlap: no gaps
         for k in range(BEAKER_WALL_BOXES):
             a = 2 * np.pi * k / BEAKER_WALL_BOXES
-            pose = sapien.Pose(p=[(BEAKER_R_IN + t / 2) * np.cos(a), (BEAKER_R_IN + t / 2) * np.sin(a), BEAKER_HEIGHT / 2],
+            pose = sapien.Pose(p=[(BEAKER_R_IN + t / 2) * np.cos(a), (BEAKER_R_IN + t / 2) * np.sin(a),
+                                  BEAKER_HEIGHT / 2],
                                q=[np.cos(a / 2), 0, 0, np.sin(a / 2)])
             b.add_box_collision(pose, half_size=[t / 2, half_chord, BEAKER_HEIGHT / 2], material=mat)
         b.add_visual_from_file(str(BEAKER_GLB), scale=[BEAKER_SCALE] * 3)

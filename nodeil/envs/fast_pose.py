@@ -116,7 +116,8 @@ def uninstall() -> None:
 
     if not _ORIGINAL:
         return
-    _rebind({quaternion_raw_multiply: _ORIGINAL["quaternion_raw_multiply"], quaternion_apply: _ORIGINAL["quaternion_apply"]})
+    _rebind({quaternion_raw_multiply: _ORIGINAL["quaternion_raw_multiply"],
+             quaternion_apply: _ORIGINAL["quaternion_apply"]})
     Pose.__mul__, Pose.inv = _ORIGINAL["pose_mul"], _ORIGINAL["pose_inv"]  # type: ignore[method-assign]
     _ORIGINAL.clear()
 

@@ -62,8 +62,8 @@ from nodeil.tasks.hanging import (
 # simulator settles it: the joint drives are effectively much softer than rigid-link statics with
 # BEND_STIFFNESS predicts (~60x at the root joint; cause not found), so it is measured, not derived.
 # Regenerate after changing the strip's constants: ``python -m nodeil.envs.hanging`` prints it.
-REST_BEND: tuple[float, ...] = (0.3262, 0.1605, 0.1319, 0.1070, 0.0857, 0.0675, 0.0522, 0.0394, 0.0286, 0.0198, 0.0126, 0.0071,
-                              0.0032, 0.0008, 0.0000)
+REST_BEND: tuple[float, ...] = (0.3262, 0.1605, 0.1319, 0.1070, 0.0857, 0.0675, 0.0522, 0.0394, 0.0286, 0.0198, 0.0126,
+                                0.0071, 0.0032, 0.0008, 0.0000)
 
 
 @register_env("NodeilHanging-v1", max_episode_steps=150)

@@ -67,7 +67,8 @@ class GeometryPegInsertionSideEnv(PegInsertionSideEnv):
         builder.add_box_collision(half_size=[length, width, width])
         for sign, color in ((1, "#EC7357"), (-1, "#EDF6F9")):  # orange head, white tail
             mat = sapien.render.RenderMaterial(base_color=sapien_utils.hex2rgba(color), roughness=0.5, specular=0.5)
-            builder.add_box_visual(sapien.Pose([sign * length / 2, 0, 0]), half_size=[length / 2, width, width], material=mat)
+            builder.add_box_visual(sapien.Pose([sign * length / 2, 0, 0]), half_size=[length / 2, width, width],
+                                   material=mat)
         builder.initial_pose = sapien.Pose(p=[0, 0, 0.1])
         builder.set_scene_idxs([i])
         peg = builder.build(f"peg_{i}")

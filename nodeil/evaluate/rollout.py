@@ -172,7 +172,8 @@ def evaluate_policy(task: Task, policy, seeds: list[int], opts: RolloutOptions, 
 
     env = task.make_env(POLICY_CONTROL_MODE, opts.max_steps + 10)
     try:
-        return [rollout(task, env, policy, s, opts, noise_sigma, noise_seed + i) for i, s in enumerate(bar(seeds, desc=desc))]
+        return [rollout(task, env, policy, s, opts, noise_sigma, noise_seed + i)
+                for i, s in enumerate(bar(seeds, desc=desc))]
     finally:
         env.close()
 

@@ -45,7 +45,8 @@ def submit_evaluation(pool: JobPool, task_name: str, method: str, artifacts: dic
 
 
 def evaluate_splits(task_name: str, method: str, artifacts: dict[str, Path], test_seeds: dict[int, list[int]],
-                    opts: RolloutOptions, workers: int, sigma: float = 0.0, seed: int = 0) -> dict[int, list[EpisodeRecord]]:
+                    opts: RolloutOptions, workers: int, sigma: float = 0.0,
+                    seed: int = 0) -> dict[int, list[EpisodeRecord]]:
     """One request on a pool of its own (callers with several requests share one JobPool)."""
     with JobPool(min(workers, len(test_seeds))) as pool:
         return submit_evaluation(pool, task_name, method, artifacts, test_seeds, opts, sigma, seed).result()

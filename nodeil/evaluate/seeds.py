@@ -43,7 +43,8 @@ def candidate_seeds(range_base: int, base_seed: int, n: int) -> list[int]:
     if n > RANGE_WIDTH:
         raise ValueError(f"{n} seeds exceed a range's {RANGE_WIDTH} per base.seed")
     if not 0 <= base_seed < RANGES_APART // RANGE_WIDTH:  # past it, one range's seeds run into the next's
-        raise ValueError(f"base.seed={base_seed}: fresh seed ranges hold base.seed in [0, {RANGES_APART // RANGE_WIDTH})")
+        raise ValueError(f"base.seed={base_seed}: fresh seed ranges hold base.seed in [0, "
+                         f"{RANGES_APART // RANGE_WIDTH})")
     return [range_base + RANGE_WIDTH * base_seed + i for i in range(n)]
 
 

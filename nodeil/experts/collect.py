@@ -20,7 +20,8 @@ class ExpertTooWeakError(RuntimeError):
     pass
 
 
-def expert_episode(task: Task, source: str, env, seed: int, rl_model=None, max_steps: int = 600) -> tuple[bool, np.ndarray]:
+def expert_episode(task: Task, source: str, env, seed: int, rl_model=None,
+                   max_steps: int = 600) -> tuple[bool, np.ndarray]:
     """Run the expert once; return (expert success, its TCP-pose actions (T, 8): as sent for the
     feedback expert, hindsight-relabelled for the others)."""
     if source == "feedback":

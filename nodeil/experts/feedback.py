@@ -5,7 +5,9 @@ time-scripted planner (timed refinement moves; targets far ahead of a lagging pd
 is not, and the learned skills could not redo their own training demos (issue 11). A feedback
 expert reads nothing but the state vector x: its phase comes from x, and its target stays a
 clipped step from the current TCP, so the lead of the command over where the TCP gets stays
-small and ``same state -> same action`` holds by construction (tests/test_feedback_experts.py).
+small and ``same state -> same action`` holds by construction
+(tests/test_feedback_{peg,kits,beaker,excavating,hanging}.py:
+``test_action_is_a_function_of_the_state_alone``).
 
 Episodes are recorded as they run (pd_ee_pose, the policy's control mode): the stored states
 are the ones the expert acted on, the stored actions the ones it sent. No relabelling, no replay.

@@ -50,5 +50,6 @@ def prepare_expert(task: Task, p: Params, out: Path) -> tuple[dict, dict | None]
     check_s = time.perf_counter() - t1
     summary = {"source": p.expert.source, "success_rate": wins / p.expert.check_episodes,
                "check_episodes": p.expert.check_episodes, "train_seconds": train_s,
-               "steps_per_second": steps / max(check_s, 1e-9), "episodes_per_second": p.expert.check_episodes / max(check_s, 1e-9)}
+               "steps_per_second": steps / max(check_s, 1e-9),
+               "episodes_per_second": p.expert.check_episodes / max(check_s, 1e-9)}
     return summary, curve

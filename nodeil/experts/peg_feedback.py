@@ -134,7 +134,8 @@ def expert_action(task: Task, x: np.ndarray) -> np.ndarray:
         gp, gq = grasp_pose(g)
         xy_err = float(np.linalg.norm((gp - tcp_p)[:2]))
         rot_err = float(quat_angle_deg(gq, tcp_q))
-        at_grasp = xy_err < CLOSE_XY_TOL and abs(float(tcp_p[2] - gp[2])) < CLOSE_Z_TOL and rot_err < DESCEND_ROT_TOL_DEG
+        at_grasp = (xy_err < CLOSE_XY_TOL and abs(float(tcp_p[2] - gp[2])) < CLOSE_Z_TOL
+                    and rot_err < DESCEND_ROT_TOL_DEG)
         if at_grasp:
             return step_towards(task, x, gp, gq, -1.0, MAX_POS_STEP, MAX_ROT_STEP)
         # a funnel: the height allowed above the grasp point grows with the horizontal (and

@@ -64,7 +64,8 @@ def method_sections() -> dict[str, type]:
 
 
 def labels() -> dict[str, str]:
-    """{name: label} in the tables' column order (the paper's: BC, GAIL, BCO, GP-IL, NODE-IL; new methods before NODE-IL)."""
+    """{name: label} in the tables' column order (the paper's: BC, GAIL, BCO, GP-IL, NODE-IL; new methods
+    before NODE-IL)."""
     return {m.name: m.label for m in sorted(_registry().values(), key=lambda m: (m.column, m.name))}
 
 

@@ -45,11 +45,15 @@ from nodeil.train.loop import History
 class BCConfig:
     hidden: int = option(256, "hidden width of the MLP (ManiSkill's BC baseline: 256)", lo=1)
     layers: int = option(3, "hidden layers (ManiSkill's BC baseline: 3)", lo=1)
-    action_frame: Literal["relative", "absolute"] = option("relative", "relative: TCP position targets as offsets from the current TCP (NODE-IL's frame); absolute: raw u")
+    action_frame: Literal["relative", "absolute"] = option("relative", "relative: TCP position targets as offsets from "
+                                                           "the current TCP (NODE-IL's frame); absolute: raw u")
     hidden_state_parts: list[str] = option([], "state parts the policy does not see (dropped from its input)")
-    input_noise: float = option(0.0, "std of Gaussian noise on the standardised training inputs (targets unchanged); 0 = plain BC", lo=0)
-    switch_oversample: int = option(1, "repeat each gripper-switch step this many times in the training set (1 = plain BC)", lo=1)
-    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training (one MLP per split, all splits batched)"})
+    input_noise: float = option(0.0, "std of Gaussian noise on the standardised training inputs (targets unchanged); "
+                                "0 = plain BC", lo=0)
+    switch_oversample: int = option(1, "repeat each gripper-switch step this many times in the training set "
+                                    "(1 = plain BC)", lo=1)
+    optim: OptimConfig = field(default_factory=OptimConfig,
+                               metadata={"help": "training (one MLP per split, all splits batched)"})
 
 
 CHECKPOINT = "bc.pt"
@@ -124,7 +128,8 @@ def train_state_std(task: Task, demos: list[Demo], splits) -> list[list[float]]:
 
 def policy_payload(task: Task, model: EnsembleRegressor, cfg: BCConfig, demos: list[Demo], splits
                    ) -> dict[str, Any]:
-    return {"state_std": train_state_std(task, demos, splits), "state_dict": model.state_dict(), "model": regressor_meta(model, cfg.hidden, cfg.layers),
+    return {"state_std": train_state_std(task, demos, splits), "state_dict": model.state_dict(),
+            "model": regressor_meta(model, cfg.hidden, cfg.layers),
             "config": dataclasses.asdict(cfg), "task": task.name, "state_dim": task.state_dim,
             "n_skills": len(task.skills), "splits": [s["split"] for s in splits],
             "n_train": [len(s["train"]) for s in splits]}
@@ -146,7 +151,8 @@ class MLPPolicy:
     def __init__(self, task: Task, path: Path, split: int, kind: str = "bc_policy"):
         ck = load_checkpoint(path, kind, task.name, task.state_dim)
         if split not in ck["splits"]:
-            raise ValueError(f"{path} holds splits {ck['splits']}, not split {split}; rerun its stage with base.n_splits")
+            raise ValueError(f"{path} holds splits {ck['splits']}, not split {split}; rerun its stage with "
+                             "base.n_splits")
         if ck["n_skills"] != len(task.skills):
             raise ValueError(f"{path} was trained for {ck['n_skills']} skills, task {task.name} has {len(task.skills)}")
         self.task, self.member = task, ck["splits"].index(split)

@@ -39,14 +39,20 @@ from nodeil.train.loop import History
 
 @dataclass(frozen=True)
 class BCOConfig:
-    explore_steps: int = option(2000, "pre-demonstration exploration: simulator steps of random TCP-pose actions (shared by all splits; fresh seeds)", lo=1)
+    explore_steps: int = option(2000, "pre-demonstration exploration: simulator steps of random TCP-pose actions "
+                                "(shared by all splits; fresh seeds)", lo=1)
     explore_episode_steps: int = option(50, "exploration episode length before the next reset", lo=1)
-    explore_pos_noise: float = option(0.03, "exploration: TCP target offset from the current TCP, uniform per axis in +-this (m)", lo=0)
+    explore_pos_noise: float = option(0.03, "exploration: TCP target offset from the current TCP, uniform per axis in "
+                                      "+-this (m)", lo=0)
     explore_rot_noise: float = option(0.1, "exploration: TCP target rotation, uniform per axis in +-this (rad)", lo=0)
-    explore_gripper_flip: float = option(0.05, "exploration: per-step probability that the gripper command flips", lo=0, hi=1)
-    alpha: int = option(1, "BCO(alpha): post-demonstration iterations (policy explores, inverse model refit, demos relabelled, BC refit)", lo=0)
-    alpha_steps: int = option(300, "simulator steps per split per post-demonstration iteration (train demo seeds)", lo=1)
-    alpha_pos_noise: float = option(0.01, "post-demonstration exploration: Gaussian noise std on the policy's TCP target (m)", lo=0)
+    explore_gripper_flip: float = option(0.05, "exploration: per-step probability that the gripper command flips", lo=0,
+                                         hi=1)
+    alpha: int = option(1, "BCO(alpha): post-demonstration iterations (policy explores, inverse model refit, demos "
+                        "relabelled, BC refit)", lo=0)
+    alpha_steps: int = option(300, "simulator steps per split per post-demonstration iteration (train demo seeds)",
+                              lo=1)
+    alpha_pos_noise: float = option(0.01, "post-demonstration exploration: Gaussian noise std on the policy's TCP "
+                                    "target (m)", lo=0)
     inverse_hidden: int = option(256, "hidden width of the inverse dynamics MLP", lo=1)
     inverse_layers: int = option(3, "hidden layers of the inverse dynamics MLP", lo=1)
     inverse_optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "inverse-model training"})
@@ -206,7 +212,8 @@ def _fit_per_split_labels(task: Task, demos: list[Demo], bounds, splits, cfg: BC
     hidden, rel = cfg.policy.hidden_state_parts, cfg.policy.action_frame == "relative"
     train = [member_data(task, demos, bounds, s["train"], hidden, rel, labels[e], cfg.policy.switch_oversample)
              for e, s in enumerate(splits)]
-    val = [member_data(task, demos, bounds, s["val"] or s["train"], hidden, rel, labels[e]) for e, s in enumerate(splits)]
+    val = [member_data(task, demos, bounds, s["val"] or s["train"], hidden, rel, labels[e])
+           for e, s in enumerate(splits)]
     return fit_regressor("bco_policy", train, val, cfg.policy.hidden, cfg.policy.layers, cfg.policy.optim, seed,
                          GRIPPER, cfg.policy.input_noise)
 
@@ -246,7 +253,8 @@ def _label_errors(task: Task, demos: list[Demo], splits, labels: list[list[np.nd
     for e, s in enumerate(splits):
         for i in s["train"]:
             true, lab = demos[i].actions, labels[e][i]
-            pos_mm.append(np.linalg.norm(task.denormalize_pos(lab[:, :3]) - task.denormalize_pos(true[:, :3]), axis=1) * 1000)
+            pos_mm.append(np.linalg.norm(task.denormalize_pos(lab[:, :3]) - task.denormalize_pos(true[:, :3]), axis=1)
+                          * 1000)
             grip.append(np.sign(lab[:, -1]) == np.sign(true[:, -1]))
     return {f"{prefix}label_pos_error_mm": float(np.concatenate(pos_mm).mean()),
             f"{prefix}label_gripper_agreement": float(np.concatenate(grip).mean())}

@@ -10,8 +10,9 @@ rewards of old transitions go stale as the discriminator moves; imitation does n
 The online env is nodeil.methods.policy_env.PolicyEnv (observation: the declared policy
 observation, state + the skill's goal + skill one-hot, state and goal standardised by the split's
 train demos; the goal in the action frame, a param; reset from the split's train demo seeds,
-fixed horizon). Why the goal: every method gets the same inputs as NODE-IL's Control-NODE, (x, g). Expert transitions come from
-the split's train demos, their actions mapped into the same action frame. One generator per
+fixed horizon). Why the goal: every method gets the same inputs as NODE-IL's Control-NODE, (x, g).
+Expert transitions come from the split's train demos, their actions mapped into the same action
+frame. One generator per
 split; the discriminator (imitation's BasicRewardNet on (obs, action), input-normalised) is
 discarded after training.
 """
@@ -48,18 +49,22 @@ from nodeil.train.loop import History, notify
 class GAILConfig:
     algo: Literal["ppo", "sac"] = option("ppo", "generator optimiser (imitation's main path: PPO; the paper: SAC)")
     total_timesteps: int = option(2048, "generator environment steps per split", lo=1)
-    gen_train_timesteps: int = option(256, "generator steps per adversarial round (PPO: its rollout length n_steps)", lo=1)
+    gen_train_timesteps: int = option(256, "generator steps per adversarial round (PPO: its rollout length n_steps)",
+                                      lo=1)
     batch_size: int = option(64, "generator minibatch size", lo=1)
     learning_rate: float = option(3e-4, "generator learning rate", lo=0, lo_open=True)
     demo_batch_size: int = option(256, "expert transitions per discriminator update", lo=1)
     n_disc_updates_per_round: int = option(4, "discriminator updates per round", lo=1)
     max_episode_steps: int = option(100, "online episode length (fixed horizon: no early termination)", lo=1)
-    action_frame: Literal["relative", "absolute"] = option("relative", "relative: a moves the TCP target from the current TCP; absolute: a = u")
-    pos_scale: float = option(0.07, "relative frame: metres of TCP offset per unit action (demos' largest step: ~7 cm)", lo=0, lo_open=True)
+    action_frame: Literal["relative", "absolute"] = option("relative", "relative: a moves the TCP target from the "
+                                                           "current TCP; absolute: a = u")
+    pos_scale: float = option(0.07, "relative frame: metres of TCP offset per unit action "
+                              "(demos' largest step: ~7 cm)", lo=0, lo_open=True)
     rot_scale: float = option(0.07, "relative frame: quaternion change per unit action", lo=0, lo_open=True)
     hidden: int = option(256, "hidden width of the policy / value / discriminator MLPs", lo=1)
     layers: int = option(2, "hidden layers of those MLPs", lo=1)
-    workers: int = option(1, "processes fitting the splits side by side (one torch thread each; the generators do not depend on it)", lo=1)
+    workers: int = option(1, "processes fitting the splits side by side (one torch thread each; the generators do not "
+                          "depend on it)", lo=1)
 
 
 CHECKPOINT = "gail.pt"
@@ -102,8 +107,9 @@ def _frame(task: Task, cfg: GAILConfig) -> ActionFrame:
 def _make_algo(cfg: GAILConfig, venv: Any, seed: int) -> Any:
     from stable_baselines3 import PPO, SAC
 
-    kwargs: dict[str, Any] = {"policy_kwargs": {"net_arch": [cfg.hidden] * cfg.layers}, "learning_rate": cfg.learning_rate,
-              "batch_size": cfg.batch_size, "seed": seed, "device": "cpu", "verbose": 0}
+    kwargs: dict[str, Any] = {"policy_kwargs": {"net_arch": [cfg.hidden] * cfg.layers},
+              "learning_rate": cfg.learning_rate, "batch_size": cfg.batch_size, "seed": seed, "device": "cpu",
+              "verbose": 0}
     if cfg.algo == "ppo":
         return PPO("MlpPolicy", venv, n_steps=cfg.gen_train_timesteps, **kwargs)
     return SAC("MlpPolicy", venv, learning_starts=min(cfg.gen_train_timesteps, cfg.total_timesteps // 2), **kwargs)
@@ -132,8 +138,8 @@ def fit_gail_split(task: Task, demos: list[Demo], bounds, split: dict, cfg: GAIL
     exp = expert_arrays(task, demos, bounds, split["train"], frame, rel, mean, std)
     val = expert_arrays(task, demos, bounds, split["val"] or split["train"], frame, rel, mean, std)
     seeds = [demos[i].seed for i in split["train"]]
-    venv = DummyVecEnv([lambda: PolicyEnv(task, seeds, cfg.max_episode_steps, mean, std, frame, settle_tol, threshold, seed,
-                                          goal_relative=rel)])
+    venv = DummyVecEnv([lambda: PolicyEnv(task, seeds, cfg.max_episode_steps, mean, std, frame, settle_tol, threshold,
+                                          seed, goal_relative=rel)])
     venv.seed(seed)
     hist = History()
     with tempfile.TemporaryDirectory(prefix="gail_log_") as logdir:
@@ -229,7 +235,8 @@ class GAILPolicy:
 
         ck = load_checkpoint(path, "gail_policy", task.name, task.state_dim)
         if split not in ck["splits"]:
-            raise ValueError(f"{path} holds splits {ck['splits']}, not split {split}; rerun its stage with base.n_splits")
+            raise ValueError(f"{path} holds splits {ck['splits']}, not split {split}; rerun its stage with "
+                             "base.n_splits")
         cfg = GAILConfig(**ck["config"])
         entry = ck["members"][ck["splits"].index(split)]
         self.task, self.frame, self.relative = task, _frame(task, cfg), goal_relative(cfg)
@@ -237,8 +244,9 @@ class GAILPolicy:
         n = observation_width(task)
         if len(self.mean) + len(task.skills) != n:
             # a checkpoint from before the goal was in the observation (state + skill one-hot)
-            raise CheckpointError(f"checkpoint {path} was trained on observations of width {len(self.mean) + len(task.skills)}, "
-                                  f"but task {task.name!r}'s (state + goal + skill one-hot) is {n}; rerun its stage")
+            raise CheckpointError(f"checkpoint {path} was trained on observations of width "
+                                  f"{len(self.mean) + len(task.skills)}, but task {task.name!r}'s (state + goal + "
+                                  f"skill one-hot) is {n}; rerun its stage")
         obs_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
         act_space = gym.spaces.Box(-1.0, 1.0, (8,), np.float32)
         self.policy = _policy_class(cfg.algo)(obs_space, act_space, lambda _: 0.0, net_arch=[cfg.hidden] * cfg.layers)

@@ -48,14 +48,19 @@ class GPILConfig:
     """GP-IL: NODE-IL's Control-NODE trained through a Gaussian-process dynamics model (the paper
     states no GP details: kernel, subsample and budgets here are ours)."""
 
-    n_points: int = option(200, "transitions per (split, skill) GP, subsampled from its train demos (exact GP: O(n^3) time, O(n^2) memory per output)", lo=2)
+    n_points: int = option(200, "transitions per (split, skill) GP, subsampled from its train demos (exact GP: O(n^3) "
+                           "time, O(n^2) memory per output)", lo=2)
     iterations: int = option(60, "Adam steps on the exact marginal likelihood (kernel hyperparameters)", lo=0)
     lr: float = option(0.1, "Adam learning rate of the hyperparameter fit", lo=0, lo_open=True)
-    noise_floor: float = option(1e-4, "lower bound of the GP noise variance (standardised targets): keeps the kernel matrix well conditioned", lo=0, lo_open=True)
-    control_iterations: int = option(300, "Control-NODE iterations through the GP; 0 = control.optim.iterations (the rest of the Control-NODE config is control.*)", lo=0)
-    table4_horizon: int = option(8, "Table IV: open-loop steps of each held-out window the dynamics models roll out", lo=1)
+    noise_floor: float = option(1e-4, "lower bound of the GP noise variance (standardised targets): keeps the kernel "
+                                "matrix well conditioned", lo=0, lo_open=True)
+    control_iterations: int = option(300, "Control-NODE iterations through the GP; 0 = control.optim.iterations (the "
+                                     "rest of the Control-NODE config is control.*)", lo=0)
+    table4_horizon: int = option(8, "Table IV: open-loop steps of each held-out window the dynamics models roll out",
+                                 lo=1)
     table4_windows: int = option(256, "Table IV: held-out windows per (split, skill), seeded subsample (0 = all)", lo=0)
-    timing_iterations: int = option(10, "Table IV: Dynamic-NODE training iterations timed beside the GP fit (its training time = per-iteration time x its iterations)", lo=1)
+    timing_iterations: int = option(10, "Table IV: Dynamic-NODE training iterations timed beside the GP fit (its "
+                                    "training time = per-iteration time x its iterations)", lo=1)
 
 
 GP_FILE = "gp_dynamics.pt"
@@ -114,7 +119,8 @@ def fit_gp(task: Task, demos: list[Demo], bounds, splits, cfg: GPILConfig, relat
         "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in stats],
         "relative": relative, "task": task.name, "state_dim": task.state_dim, "n_points": int(x.shape[1]),
         "counts": counts.tolist()})
-    metrics = {"gp_train_seconds": train_s, "gp_n_points_max": float(counts.max()), "gp_n_points_min": float(counts.min()),
+    metrics = {"gp_train_seconds": train_s, "gp_n_points_max": float(counts.max()),
+               "gp_n_points_min": float(counts.min()),
                "gp_val_one_step_mse": hist[-1][2] if hist else float("nan"),
                "gp_neg_mll_final": hist[-1][1] if hist else float("nan")}
     return hist, metrics

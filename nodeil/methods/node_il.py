@@ -49,7 +49,8 @@ def _member_stats(task: Task, demos: list[Demo], bounds, splits, members, relati
             us.append(d.actions[a:b])
             T = len(d.actions)
             for k in range(horizon):  # plan targets u_{t+k} relative to the planning state x_t
-                ds.append(d.actions[np.minimum(np.arange(a, b) + k, T - 1)] - action_offset(task, d.states[a:b], relative))
+                ds.append(d.actions[np.minimum(np.arange(a, b) + k, T - 1)]
+                          - action_offset(task, d.states[a:b], relative))
         out.append(MemberStats.fit(task, skill, np.concatenate(xs), np.concatenate(us), relative, np.concatenate(ds)))
     return out
 
@@ -70,9 +71,11 @@ def load_checkpoint(path: Path, kind: str) -> dict[str, Any]:
     try:
         ck = load_torch(path)
     except Exception as e:
-        raise CheckpointError(f"checkpoint {path} is unreadable ({type(e).__name__}: {e}); delete it and rerun its stage") from e
+        raise CheckpointError(f"checkpoint {path} is unreadable ({type(e).__name__}: {e}); delete it and rerun its "
+                              "stage") from e
     if not isinstance(ck, dict) or ck.get("kind") != kind:
-        raise CheckpointError(f"checkpoint {path} holds {ck.get('kind') if isinstance(ck, dict) else type(ck)!r}, expected {kind!r}")
+        raise CheckpointError(f"checkpoint {path} holds {ck.get('kind') if isinstance(ck, dict) else type(ck)!r}, "
+                              f"expected {kind!r}")
     return ck
 
 
@@ -175,7 +178,8 @@ def load_dynamics(path: Path, task: Task, members: list[tuple[int, int]] | None 
     cfg = ck["config"]
     solver = SolverConfig(**cfg["solver"])
     stored = [tuple(m) for m in ck["members"]]
-    model = DynamicNODE(len(stored), task.state_dim, ACTION_DIM, cfg["hidden"], cfg["layers"], cfg["augment_dim"], solver)
+    model = DynamicNODE(len(stored), task.state_dim, ACTION_DIM, cfg["hidden"], cfg["layers"], cfg["augment_dim"],
+                        solver)
     _restore(model, ck, path)
     stats = [MemberStats.from_dict(d) for d in ck["stats"]]
     if members is not None and list(members) != stored:
@@ -183,7 +187,8 @@ def load_dynamics(path: Path, task: Task, members: list[tuple[int, int]] | None 
         if missing:
             raise CheckpointError(f"{path} has no Dynamic-NODE for (split, skill) {missing}; rerun the dynamics stage")
         idx = [stored.index(m) for m in members]
-        sub = DynamicNODE(len(idx), task.state_dim, ACTION_DIM, cfg["hidden"], cfg["layers"], cfg["augment_dim"], solver)
+        sub = DynamicNODE(len(idx), task.state_dim, ACTION_DIM, cfg["hidden"], cfg["layers"], cfg["augment_dim"],
+                          solver)
         sub.load_state_dict({k: (v[idx] if k.startswith("field.") else v) for k, v in model.state_dict().items()})
         model, stats = sub, [stats[i] for i in idx]
         ck = {**ck, "members": list(members)}
@@ -275,13 +280,15 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
                cfg.optim, seed, resume_ckpt,
                fingerprint=fit_fingerprint(cfg, relative, seed, demos, bounds, splits, dynamics_path, dynamics_loader),
                frozen=(dyn,) if isinstance(dyn, torch.nn.Module) else ())
-    metrics = {"train_seconds": time.perf_counter() - t0, "val_loss_best": float(hist.val_loss and min(hist.val_loss) or 0)}
+    metrics = {"train_seconds": time.perf_counter() - t0,
+               "val_loss_best": float(hist.val_loss and min(hist.val_loss) or 0)}
     with torch.no_grad():  # action error of the plan's first step on held-out windows (raw units)
         x, u, _ = val_batch
         x0 = x[:, :, 0]
         uhat = feat.control_to_action(model(feat.state(x0) * mask, feat.goal(goals(x0), x0), steps=1), x0)[:, :, 0]
         pos = task.workspace_high - task.workspace_low
-        metrics["val_first_action_pos_mm"] = float(((uhat[..., :3] - u[:, :, 0, :3]) * torch.tensor(pos / 2)).norm(dim=-1).mean() * 1000)
+        metrics["val_first_action_pos_mm"] = float(((uhat[..., :3] - u[:, :, 0, :3])
+                                                    * torch.tensor(pos / 2)).norm(dim=-1).mean() * 1000)
         metrics.update(first_action_errors(task, model, feat, mask, goals, members, {
             "train": train, "val": _windows(demos, bounds, splits, members, N, "hold", "val")}, seed))
     save_checkpoint(out, "control_node", model, {
@@ -294,8 +301,9 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
 @torch.no_grad()
 def first_action_errors(task: Task, model: ControlNODE, feat: EnsembleFeatures, mask: torch.Tensor, goals,
                         members: list[tuple[int, int]], windows: dict[str, Windows], seed: int) -> dict[str, float]:
-    """Per skill, on train and validation windows (never the test split: no fit reads it): mean distance (mm) between the plan's first TCP target
-    and the demonstrated one, beside the "hold still" baseline (target = the current TCP). A skill
+    """Per skill, on train and validation windows (never the test split: no fit reads it): mean distance
+    (mm) between the plan's first TCP target and the demonstrated one, beside the "hold still"
+    baseline (target = the current TCP). A skill
     whose error is not well below holding still has not learnt to move (issue 11)."""
     half = torch.tensor((task.workspace_high - task.workspace_low) / 2)
     tcp = task.part_slice("tcp_pose")
@@ -362,7 +370,8 @@ class NodeILPolicy:
             e, E = self.index[skill], self.model.encode.weight.shape[0]
             m = self.model
             single = ControlNODE(1, self.task.state_dim, self.task.goal_dim, ACTION_DIM, m.horizon,
-                                 m.field.mlp.out.weight.shape[1], len(m.field.mlp.hidden), m.zdim - ACTION_DIM, m.solver)
+                                 m.field.mlp.out.weight.shape[1], len(m.field.mlp.hidden), m.zdim - ACTION_DIM,
+                                 m.solver)
             single.load_state_dict({k: v[e:e + 1] for k, v in m.state_dict().items()})
             single.eval()
             feat = EnsembleFeatures(self.task, [_stats_of(self.feat)[e]], self.feat.relative)
@@ -393,7 +402,8 @@ def _fit(task: Task, demos: list[Demo], bounds, splits, p: Any, seed: int, out: 
     dyn, ctrl = out / "dynamic_node.pt", out / "control_node.pt"
     _, dmetrics = fit_dynamics(task, demos, bounds, splits, p.dynamics, p.control.action_frame == "relative", seed, dyn)
     hist, cmetrics = fit_control(task, demos, bounds, splits, p.control, dyn, seed, ctrl)
-    return FitResult({"control": ctrl, "dynamics": dyn}, {**{f"dynamics_{k}": v for k, v in dmetrics.items()}, **cmetrics},
+    return FitResult({"control": ctrl, "dynamics": dyn},
+                     {**{f"dynamics_{k}": v for k, v in dmetrics.items()}, **cmetrics},
                      hist)
 
 

@@ -65,7 +65,8 @@ class EnsembleRegressor(nn.Module):
         self.hidden = nn.ModuleList(EnsembleLinear(members, a, b) for a, b in zip(dims[:-1], dims[1:]))
         self.out = EnsembleLinear(members, hidden, d_out)
         for name, d in (("mean_in", d_in), ("std_in", d_in), ("mean_out", d_out), ("std_out", d_out)):
-            self.register_buffer(name, torch.zeros(members, 1, d) if name.startswith("mean") else torch.ones(members, 1, d))
+            self.register_buffer(name, torch.zeros(members, 1, d) if name.startswith("mean")
+                                 else torch.ones(members, 1, d))
 
     def set_stats(self, data: list[MemberData], unscaled_targets: list[int]) -> None:
         for e, d in enumerate(data):

@@ -60,7 +60,8 @@ def fig4_errors(episodes: dict[str, pd.DataFrame], path: Path, labels: dict[str,
                 ax.set_ylabel(label)
             if i == 0:
                 ax.set_title(labels.get(task, task))
-    fig.suptitle(f"Figure 4 — errors at episode end, every test episode of every split (log scale; 0 drawn at {FIG4_FLOOR:g})")
+    fig.suptitle("Figure 4 — errors at episode end, every test episode of every split (log scale; 0 drawn at "
+                 f"{FIG4_FLOOR:g})")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
@@ -83,7 +84,8 @@ def fig6_data(ablate: dict[str, dict], base: dict[str, dict], paper: dict) -> pd
             continue
         if task in base:
             pts = [(0.0, base[task]["success_rate_mean"], base[task]["success_rate_std"])] + pts
-        rows += [{"task": task, "source": "ours", "sigma": float(x), "success": float(y), "std": float(e)} for x, y, e in pts]
+        rows += [{"task": task, "source": "ours", "sigma": float(x), "success": float(y), "std": float(e)}
+                 for x, y, e in pts]
         pv = [(0.0, paper["NODE-IL"].get(task, {}).get("R_S"))] + [
             (s, paper.get(f"noise sigma={s:g}", {}).get(task, {}).get("R_S")) for s in sigmas]
         rows += [{"task": task, "source": "paper", "sigma": float(x), "success": float(v[0]), "std": float("nan")}
@@ -101,7 +103,8 @@ def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path
     for i, task in enumerate(dict.fromkeys(data["task"])):
         color, name = f"C{i}", labels.get(task, task)
         ours = data[(data.task == task) & (data.source == "ours")]
-        ax.errorbar(ours.sigma, ours.success, yerr=ours["std"], marker="o", capsize=3, color=color, label=f"{name} (ours)")
+        ax.errorbar(ours.sigma, ours.success, yerr=ours["std"], marker="o", capsize=3, color=color,
+                    label=f"{name} (ours)")
         theirs = data[(data.task == task) & (data.source == "paper")]
         if len(theirs):
             ax.plot(theirs.sigma, theirs.success, ls="--", marker="s", color=color, alpha=0.7, label=f"{name} (paper)")
@@ -183,7 +186,8 @@ def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dic
                                ls="--" if method == WITHOUT_DYNAMICS else "-", label=method_labels.get(method, method))
             theirs = d[(d.method == method) & (d.source == "paper")]
             if len(theirs):  # the paper's Table II number (70 train demos) beside our full train set
-                ax.plot(theirs.n_train, theirs.success, marker="*", ms=11, ls="none", color=line[0].get_color(), alpha=0.8)
+                ax.plot(theirs.n_train, theirs.success, marker="*", ms=11, ls="none", color=line[0].get_color(),
+                        alpha=0.8)
         ax.set_title(labels.get(task, task))
         ax.set_xlabel("training demos per split")
         ax.set_ylim(-0.05, 1.05)
@@ -258,8 +262,8 @@ def fig_curves(curves: dict[str, dict], labels: dict[str, str], method_labels: d
                     ax.set_xlabel(rec["unit"], fontsize=7)
                 if j == 0:
                     ax.set_ylabel("validation success", fontsize=7)
-        fig.suptitle("Baselines' learning curves: validation success (blue, left) and training objective (grey, right); "
-                     "dotted: the profile's budget; †: budget-limited",
+        fig.suptitle("Baselines' learning curves: validation success (blue, left) and training objective (grey, "
+                     "right); dotted: the profile's budget; †: budget-limited",
                      fontsize=9)
     fig.tight_layout()
     with atomic_path(path) as tmp:

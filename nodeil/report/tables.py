@@ -164,16 +164,17 @@ def curve_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
         for m, r in c["methods"].items():
             rows.append({"Task": TASK_LABELS.get(t, t), "Method": METHOD_LABELS.get(m, m), "budget": r["unit"],
                          "success at budget (validation)": " · ".join(
-                             f"{q['budget']}{'*' if q['factor'] == 1 else ''}: {q['success_rate']:.2f}" for q in r["points"]),
+                             f"{q['budget']}{'*' if q['factor'] == 1 else ''}: {q['success_rate']:.2f}"
+                             for q in r["points"]),
                          "verdict": r["verdict"]})
     return pd.DataFrame(rows)
 
 
-CURVES_NOTE = ("Each point retrains the method on one split's train demos (`curves.split`) at that budget and rolls it out from the same "
-               "validation initial states (fresh seeds the state-feedback expert solves; no split tests on them). "
-               "`*` is this profile's budget, the one Table II uses. Verdicts: flat (no larger budget gained more "
-               "than the tolerance), rising, no success (the curve had not started), untested (no larger budget "
-               "tried); all but flat mark the Table II cell †.")
+CURVES_NOTE = ("Each point retrains the method on one split's train demos (`curves.split`) at that budget and rolls it "
+               "out from the same validation initial states (fresh seeds the state-feedback expert solves; no split "
+               "tests on them). `*` is this profile's budget, the one Table II uses. Verdicts: flat (no larger budget "
+               "gained more than the tolerance), rising, no success (the curve had not started), untested (no larger "
+               "budget tried); all but flat mark the Table II cell †.")
 
 
 def _methods(metrics: dict, tasks: list[str], stages: tuple[str, ...] = ("evaluate",)) -> list[str]:
@@ -369,10 +370,11 @@ def dynamics_claim(metrics: dict, tasks: list[str], ablated: list[str]) -> str:
             with_dyn, without = pooled(pairs)
             rel = _compare(without.interval, with_dyn.interval)
             word = {-1: "below", 0: "tied with", 1: "above"}[rel]
-            parts.append((rel, f"on {label} ({len(pairs)} task(s), stage {where}) NODE-IL without the Dynamic-NODE scores "
-                               f"{without.fraction()}, {word} NODE-IL's {with_dyn.fraction()}"))
+            parts.append((rel, f"on {label} ({len(pairs)} task(s), stage {where}) NODE-IL without the Dynamic-NODE "
+                               f"scores {without.fraction()}, {word} NODE-IL's {with_dyn.fraction()}"))
     if not parts:
-        return "The paper's Dynamic-NODE claim is not tested in this profile (no ladder and no w/o Dynamic-NODE ablation)."
+        return ("The paper's Dynamic-NODE claim is not tested in this profile (no ladder and no w/o Dynamic-NODE "
+                "ablation).")
     rels = {rel for rel, _ in parts}
     if rels == {-1}:
         verdict = "holds here"
@@ -381,7 +383,8 @@ def dynamics_claim(metrics: dict, tasks: list[str], ablated: list[str]) -> str:
     else:
         verdict = ("is not borne out here: training the Control-NODE through the learned dynamics makes no "
                    "measurable difference against training it on the demonstrated actions")
-    return (f"The paper's Dynamic-NODE claim (Table V: without it, success drops; 0.84 < 0.88 on Peg Insertion) {verdict}: "
+    return ("The paper's Dynamic-NODE claim (Table V: without it, success drops; 0.84 < 0.88 on Peg "
+            f"Insertion) {verdict}: "
             + "; ".join(text for _, text in parts) + f" (pooled over tasks; {WILSON_DEF}).")
 
 
@@ -586,7 +589,8 @@ def ranking_notes(metrics: dict, tasks: list[str]) -> list[str]:
         found: dict[str, list[str]] = {"reversed": [], "tied": [], "apart": []}
         for i, a in enumerate(order):
             for b in order[i + 1:]:
-                rel, prel = _compare(ours[a][1], ours[b][1]), _compare(_paper_interval(paper[a]), _paper_interval(paper[b]))
+                rel, prel = _compare(ours[a][1], ours[b][1]), _compare(_paper_interval(paper[a]),
+                                                                       _paper_interval(paper[b]))
                 if rel == prel:
                     continue
                 kind = "tied" if rel == 0 else "apart" if prel == 0 else "reversed"
@@ -620,7 +624,8 @@ def contradiction_section(metrics: dict, tasks: list[str], ablated: list[str]) -
     return ("## Where our results contradict the paper\n\n"
             f"{dynamics_claim(metrics, tasks, ablated)}\n\n"
             f"Every place where our result goes against the paper's; [ ]: the {WILSON_DEF}, (k/n): successes of "
-            f"episodes; the paper's cells are read as k of its {PAPER_EPISODES} episodes (5 splits x 30), with the same interval.\n\n"
+            f"episodes; the paper's cells are read as k of its {PAPER_EPISODES} episodes (5 splits x 30), "
+            "with the same interval.\n\n"
             + "\n".join(f"{title}:\n\n" + ("\n".join(f"- {n}" for n in notes) or "- nowhere") + "\n"
                         for title, notes in parts))
 
@@ -643,7 +648,8 @@ def timing_rows(timings: dict, tasks: list[str]) -> pd.DataFrame:
                 rows.append({"task": t, "stage": stage, "wall_seconds": round(m["wall_seconds"], 1)})
     df = pd.DataFrame(rows)
     if len(df):
-        df = pd.concat([df, pd.DataFrame([{"task": "all", "stage": "total", "wall_seconds": round(df.wall_seconds.sum(), 1)}])])
+        df = pd.concat([df, pd.DataFrame([{"task": "all", "stage": "total",
+                                           "wall_seconds": round(df.wall_seconds.sum(), 1)}])])
     return df
 
 
@@ -667,12 +673,16 @@ def table4_rows(metrics: dict, tasks: list[str], with_times: bool = False) -> pd
             pv = (paper.get(plabel) or {}).get(t)
             row = {
                 "Task": TASK_LABELS.get(t, t), "Dynamics": label,
-                "open-loop E_T (mm)": _fmt(1000 * t4[f"{key}.E_translation_m_mean"], 1000 * t4[f"{key}.E_translation_m_std"], 2),
+                "open-loop E_T (mm)": _fmt(1000 * t4[f"{key}.E_translation_m_mean"],
+                                           1000 * t4[f"{key}.E_translation_m_std"], 2),
                 "open-loop E_R (deg)": _fmt(t4[f"{key}.E_rotation_deg_mean"], t4[f"{key}.E_rotation_deg_std"], 2),
-                "closed-loop E_T (m)": _fmt(ev["translation_error_m_mean"], ev["translation_error_m_std"], 3) if ev else "not run",
-                "closed-loop E_R (deg)": _fmt(ev["rotation_error_deg_mean"], ev["rotation_error_deg_std"], 1) if ev else "not run",
+                "closed-loop E_T (m)": (_fmt(ev["translation_error_m_mean"], ev["translation_error_m_std"], 3) if ev
+                                        else "not run"),
+                "closed-loop E_R (deg)": (_fmt(ev["rotation_error_deg_mean"], ev["rotation_error_deg_std"], 1) if ev
+                                          else "not run"),
                 "R_S": _fmt(ev["success_rate_mean"], ev["success_rate_std"]) if ev else "not run",
-                "paper E_T / E_R / R_S": (f"{pv['E_T'][0]:.3f} / {pv['E_R'][0]:.1f} / {pv['R_S'][0]:.2f}" if pv else "—"),
+                "paper E_T / E_R / R_S": (f"{pv['E_T'][0]:.3f} / {pv['E_R'][0]:.1f} / {pv['R_S'][0]:.2f}" if pv
+                                          else "—"),
             }
             if with_times:
                 row["train (s)"] = f"{t4[f'{key}.train_seconds']:.1f}"
@@ -697,10 +707,11 @@ def failure_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
             rows.append({
                 "Task": TASK_LABELS.get(t, t), "Method": METHOD_LABELS.get(m, m), "episodes": n,
                 "outcomes": ", ".join(f"{k} {c}" for k, c in sorted(outcomes.items(), key=lambda kv: -kv[1])),
-                "grasp held": f"{v['grasp_held_mean']:.2f}" if "grasp_held_mean" in v and metrics[t].get("segment", {}).get(
-                    "grasp_steps_mean") is not None else "—",
+                "grasp held": (f"{v['grasp_held_mean']:.2f}" if "grasp_held_mean" in v
+                               and metrics[t].get("segment", {}).get("grasp_steps_mean") is not None else "—"),
                 "skills entered / completed": " · ".join(
-                    f"{k}: {v[f'entered_skill{k}_rate']:.2f}/{v.get(f'completed_skill{k}_rate', float('nan')):.2f}" for k in skills),
+                    f"{k}: {v[f'entered_skill{k}_rate']:.2f}/{v.get(f'completed_skill{k}_rate', float('nan')):.2f}"
+                    for k in skills),
             })
     return pd.DataFrame(rows)
 

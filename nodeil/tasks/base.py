@@ -53,8 +53,8 @@ class Task(ABC):
     #: workspace box (world frame) that maps TCP positions onto [-1, 1]
     workspace_low: np.ndarray
     workspace_high: np.ndarray
-    #: the control mode the privileged expert (``nodeil.experts.planners.run_planner``) acts in; its actions are relabelled
-    #: to TCP-pose targets and replayed in pd_ee_pose either way (nodeil.experts.recording)
+    #: the control mode the privileged expert (``nodeil.experts.planners.run_planner``) acts in; its actions are
+    #: relabelled to TCP-pose targets and replayed in pd_ee_pose either way (nodeil.experts.recording)
     planner_control_mode: str = "pd_joint_pos"
 
     # ---- layout --------------------------------------------------------------------------------

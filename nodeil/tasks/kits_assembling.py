@@ -1,7 +1,8 @@
 """Kits Assembling: pick up an L-shaped piece and insert it into the matching pocket of a kit board.
 
 ManiSkill3's ``AssemblingKits-v1`` downloads its meshes at run time, so this task's env
-(``NodeilKitsAssembling-v1``, nodeil.envs.kits_assembling) builds everything from boxes. The piece is an L (a 90 x 25 mm long arm plus a 25 x 35 mm short arm, 40 mm tall): it
+(``NodeilKitsAssembling-v1``, nodeil.envs.kits_assembling) builds everything from boxes. The piece
+is an L (a 90 x 25 mm long arm plus a 25 x 35 mm short arm, 40 mm tall): it
 has no rotational symmetry, so only one yaw fits. The board is a kinematic plate (10 mm) whose top
 layer (10 mm) tiles the board's footprint *minus* the L-shaped pocket, which is ``clearance``
 (default 4 mm) larger than the piece on every side. The piece frame sits at the centre of the long
@@ -158,6 +159,7 @@ class KitsAssembling(Task):
         base = env.unwrapped
         info = base.evaluate() if info is None else info
         rot = float(quat_angle_deg(env_numpy(base.piece.pose.q), env_numpy(base.slot_pose.q)))
-        return {"success": float(bool(env_numpy(info["success"]))), "translation_error_m": float(env_numpy(info["xy_error"])),
+        return {"success": float(bool(env_numpy(info["success"]))),
+                "translation_error_m": float(env_numpy(info["xy_error"])),
                 "rotation_error_deg": rot, "yaw_error_deg": float(np.degrees(env_numpy(info["yaw_error"]))),
                 "height_error_m": float(env_numpy(info["height_error"]))}

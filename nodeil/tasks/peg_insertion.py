@@ -11,8 +11,9 @@ State x (31,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_v
 Skills: reach, grasp, reach_target (carry the peg to the standoff in front of the hole), insert
 (align on the hole's axis and push; entered once the head is near the axis from the standoff on,
 peg_feedback.insert_ready).
-Goal g: the grasp pose for reach/grasp; for the carry and the insert, where the TCP must go for the head to reach the hole centre. The TCP velocity makes the state Markov:
-without it the expert's next displacement (accelerating or braking) is not a function of x.
+Goal g: the grasp pose for reach/grasp; for the carry and the insert, where the TCP must go for the
+head to reach the hole centre. The TCP velocity makes the state Markov: without it the expert's next
+displacement (accelerating or braking) is not a function of x.
 """
 
 from __future__ import annotations
@@ -110,7 +111,8 @@ class PegInsertion(Task):
         axis-angle (deg) between the peg and the goal pose."""
         base = env.unwrapped
         # ManiSkill's evaluate() is has_peg_inserted()
-        success, head_at_hole = base.has_peg_inserted() if info is None else (info["success"], info["peg_head_pos_at_hole"])
+        success, head_at_hole = base.has_peg_inserted() if info is None else (info["success"],
+                                                                              info["peg_head_pos_at_hole"])
         h = env_numpy(head_at_hole)
         shortfall = max(0.0, -0.015 - float(h[0]))
         trans = float(np.sqrt(shortfall**2 + h[1] ** 2 + h[2] ** 2))

@@ -89,7 +89,8 @@ def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], 
             model.load_state_dict(state["model"])
             opt.load_state_dict(state["opt"])
             gen.set_state(state["gen"])
-            hist, best_val, best_state, start = History(**state["hist"]), state["best_val"], state["best_state"], state["it"]
+            hist, best_val, best_state, start = (History(**state["hist"]), state["best_val"], state["best_state"],
+                                                 state["it"])
             print(f"[{name}] resuming from iteration {start} ({ckpt})")
 
     def member_mask_update(val: torch.Tensor) -> None:
