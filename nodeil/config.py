@@ -152,6 +152,8 @@ class ControlConfig:
     switch_oversample: int = _f(1, "repeat each training window whose first gripper command switches (the demo's one-step open / close) this many times (1 = paper)", lo=1)
     switch_oversample_per_task: dict[str, int] = _f({}, "switch_oversample for the named tasks instead of the common one (chosen on validation demos); {} = the common one everywhere")
     action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning state's TCP, goal relative to the TCP")
+    goal: Literal["derived", "paper"] = _f("derived", "the skill goal g: derived = the TCP target the task derives from its object and target (Task.goal); paper = the object's or target's own pose (Task.paper_goal_parts)")
+    action_weight_schedule: Literal["constant", "linear"] = _f("constant", "action_weight over training: constant, or linear from action_weight at the first iteration to 0 at the last (the Dynamic-NODE alone shapes the final plans)")
     solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
     optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
 

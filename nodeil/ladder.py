@@ -7,8 +7,9 @@ validate stage's initial states: each split's validation demos and the fresh val
 never a test seed. The default itself is the validate stage's own NODE-IL row, on the same seeds.
 
 ``without_dynamics`` is the Table V ablation on validation rollouts: the same Control-NODE trained
-on the demonstrated action sequences, no Dynamic-NODE in its loss. Departures that are code, not a
-param, are listed in ``NOT_A_PARAM`` with the reason no rung runs them.
+on the demonstrated action sequences, no Dynamic-NODE in its loss. ``action_weight_annealed`` is no
+paper value but a probe of the same claim: the action anchor decays to 0 during training. Departures
+that are code, not a param, are listed in ``NOT_A_PARAM`` with the reason no rung runs them.
 """
 
 from __future__ import annotations
@@ -26,13 +27,16 @@ class Rung:
     paper: str
     control: dict[str, Any] = field(default_factory=dict)
     evaluate: dict[str, Any] = field(default_factory=dict)
+    #: changes to dynamics.* (the Dynamic-NODE is refit with them)
+    dynamics: dict[str, Any] = field(default_factory=dict)
     #: the Control-NODE trained on the demonstrated actions, no Dynamic-NODE in its loss
     without_dynamics: bool = False
 
     @property
     def refits_dynamics(self) -> bool:
-        """The Dynamic-NODE reads control.action_frame (its action features' frame): refit it with the frame."""
-        return "action_frame" in self.control
+        """The Dynamic-NODE reads control.action_frame (its action features' frame): refit it with the
+        frame, or with the rung's own dynamics.* changes."""
+        return "action_frame" in self.control or bool(self.dynamics)
 
     @property
     def refits_control(self) -> bool:
@@ -41,7 +45,9 @@ class Rung:
 
 _PAPER_CONTROL: dict[str, Any] = {"action_weight": 0.0, "first_state_weight": 0.0, "gripper_weight": 0.0,
                                   "input_noise": 0.0, "hidden_state_parts": [], "switch_oversample": 1,
-                                  "action_frame": "absolute"}
+                                  "action_frame": "absolute", "goal": "paper"}
+#: the paper's solver (Table I): dopri5, rtol = atol = 1e-3, gradients by the adjoint method
+_PAPER_SOLVER: dict[str, Any] = {"method": "dopri5", "rtol": 1e-3, "atol": 1e-3, "adjoint": True}
 
 RUNGS: dict[str, Rung] = {r.name: r for r in (
     Rung("without_dynamics", "NODE-IL w/o Dynamic-NODE (Table V): below NODE-IL", without_dynamics=True),
@@ -57,8 +63,15 @@ RUNGS: dict[str, Rung] = {r.name: r for r in (
          {"action_frame": "absolute"}),
     Rung("switch_signal_first_action", "reach hands over to grasp on u_0's gripper command",
          evaluate={"switch_signal": "first_action"}),
-    Rung("paper_pure", "every departure above at the paper's value at once",
-         dict(_PAPER_CONTROL), {"switch_signal": "first_action"}),
+    Rung("goal_paper", "the skill goal g is the object's or target's pose (the hole, the slot, the beaker, the "
+         "bed, the rod), not the TCP target the task derives from it", {"goal": "paper"}),
+    Rung("solver_paper", "both NODEs solved with dopri5 + adjoint (Table I), not the default's midpoint",
+         {"solver": _PAPER_SOLVER}, dynamics={"solver": _PAPER_SOLVER}),
+    Rung("paper_pure", "every departure above at the paper's value at once, the solver excepted (solver_paper "
+         "alone: 7-30x slower fits)", dict(_PAPER_CONTROL), {"switch_signal": "first_action"}),
+    Rung("action_weight_annealed", "not a paper value, a probe of the Dynamic-NODE's role (issue 29): the "
+         "action anchor decays linearly to 0 over training, so the final plans are shaped by the "
+         "Dynamic-NODE's state loss alone", {"action_weight_schedule": "linear"}),
 )}
 
 #: departures of the default that no rung runs yet, and why
@@ -66,11 +79,14 @@ NOT_A_PARAM: dict[str, str] = {
     "extra state-rule skills": "Task.skills / entry_rules are code (Peg Insertion's insert, Kits Assembling's "
                                "place and release): the paper's gripper / distance segmentation alone needs a "
                                "segment param first",
-    "the paper's goal g": "each task's goal() is the TCP target derived from the object (code): the object's or "
-                          "target's own pose needs a per-task goal variant first",
-    "dopri5 + adjoint": "7-30x slower fits (benchmarks/RESULTS.md): past this machine's budget for the default; "
-                        "its held-out error is within 10 % of the default solver's",
 }
+
+
+def _replaced(cfg: Any, changes: dict[str, Any]) -> Any:
+    """``cfg`` with ``changes``; a dict change of a nested config (the solver) replaces only its named fields."""
+    out = {k: dataclasses.replace(getattr(cfg, k), **v) if isinstance(v, dict) and dataclasses.is_dataclass(getattr(cfg, k))
+           else v for k, v in changes.items()}
+    return dataclasses.replace(cfg, **out)
 
 
 def control_config(control: Any, task_name: str, rung: Rung) -> Any:
@@ -78,7 +94,7 @@ def control_config(control: Any, task_name: str, rung: Rung) -> Any:
     rung's changes; the per-task tables are emptied so that fit_control's own for_task leaves them."""
     cfg = control.for_task(task_name)
     cfg = dataclasses.replace(cfg, action_weight_per_task={}, switch_oversample_per_task={}, iterations_per_task={})
-    return dataclasses.replace(cfg, **rung.control)
+    return _replaced(cfg, rung.control)
 
 
 def fit_rung(task_name: str, demos: list, bounds: list, splits: list[dict], rung: Rung, control: Any, dynamics: Any,
@@ -95,7 +111,8 @@ def fit_rung(task_name: str, demos: list, bounds: list, splits: list[dict], rung
         dyn = None
     elif rung.refits_dynamics:
         dyn = out_dir / "dynamic_node.pt"
-        fit_dynamics(task, demos, bounds, splits, dynamics, cfg.action_frame == "relative", seed, dyn)
+        fit_dynamics(task, demos, bounds, splits, _replaced(dynamics, rung.dynamics), cfg.action_frame == "relative",
+                     seed, dyn)
     fit_control(task, demos, bounds, splits, cfg, dyn, seed, out_dir / "control_node.pt")
     return {"control": str(out_dir / "control_node.pt")}
 

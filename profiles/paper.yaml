@@ -28,6 +28,7 @@ control:
   gripper_weight: 0.0
   switch_oversample_per_task: {}
   action_frame: absolute
+  goal: paper
   solver: {method: dopri5, adjoint: true}
   optim: {lr_schedule: step, lr_decay_every: 2500, iterations: 10000, grad_clip: 0.0, val_every: 250}
 evaluate:

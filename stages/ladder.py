@@ -54,6 +54,7 @@ def main() -> None:
         record[r.name] = {**summary[r.name], "paper": r.paper,
                           "changes": {**{f"control.{k}": v for k, v in r.control.items()},
                                       **{f"evaluate.{k}": v for k, v in r.evaluate.items()},
+                                      **{f"dynamics.{k}": v for k, v in r.dynamics.items()},
                                       **({"dynamics": "none"} if r.without_dynamics else {})}}
         print(f"[ladder:{task.name}] {r.name}: {summary[r.name]['success_rate_mean']:.2f} "
               f"(default {record['default']['success_rate_mean']:.2f})")

@@ -12,9 +12,8 @@ from nodeil.report.figures import (
     fig5_data_efficiency,
     fig5_table,
     fig6_noise,
-    fig_ladder,
 )
-from nodeil.report.piece import write_curves_section
+from nodeil.report.piece import write_curves_section, write_ladder_section
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
     ABLATION_NOTE,
@@ -34,9 +33,6 @@ from nodeil.report.tables import (
     failure_rows,
     fresh_note,
     fresh_rows,
-    ladder_note,
-    ladder_rows,
-    ladder_successes,
     load_metrics,
     paper_tables,
     same_episodes_success,
@@ -88,12 +84,9 @@ def main() -> None:
                          "are in timings/README.md (`python -m nodeil.timings`): timings differ on every run, so no "
                          "tracked file holds them."))
     md.append(_write(ablation_rows(metrics, ablated), out, "table5_ablation", "Table V — ablation", ABLATION_NOTE))
-    laddered = [t for t in tasks if ladder_successes(metrics, t)]
-    if laddered:
-        md.append(_write(ladder_rows(metrics, laddered), out, "ladder", "The departure ladder (validation rollouts)",
-                         ladder_note(metrics, laddered)) + "\n![The departure ladder](fig_ladder.png)\n")
-        fig_ladder({t: {r: (s.rate, *s.interval) for r, s in ladder_successes(metrics, t).items()} for t in laddered},
-                   TASK_LABELS, out / "fig_ladder.png")
+    ladder_md = write_ladder_section(metrics, tasks, out)
+    if ladder_md:
+        md.append(ladder_md)
     episodes = {t: metrics[t]["evaluate_episodes"] for t in hp}  # Fig. 4: as the paper's
     fig3_grid({t: (Path("metrics") / t / "snapshot_initial.png", Path("metrics") / t / "snapshot_final.png") for t in tasks},
               TASK_LABELS, out / "fig3_tasks.png")

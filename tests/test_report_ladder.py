@@ -45,3 +45,15 @@ def test_a_rung_on_other_episodes_than_the_default_is_refused():
     m["peg_insertion"]["ladder_episodes"] = m["peg_insertion"]["ladder_episodes"].iloc[:-1]
     with pytest.raises(ValueError, match="rerun the ladder stage"):
         ladder_successes(m, "peg_insertion")
+
+
+def test_a_ladder_piece_writes_the_same_table_as_the_report(tmp_path):
+    from nodeil.report.piece import write_ladder_section
+
+    metrics = _metrics(18, 20)
+    md = write_ladder_section(metrics, ["peg_insertion", "hanging"], tmp_path)  # hanging: no ladder, left out
+    table = pd.read_csv(tmp_path / "ladder.csv")
+    assert list(table.columns) == ["Rung (back to the paper's value)", "Peg Insertion"]
+    assert list(table.iloc[:, 1]) == list(ladder_rows(metrics, ["peg_insertion"]).iloc[:, 1])
+    assert (tmp_path / "fig_ladder.png").stat().st_size > 0 and "fig_ladder.png" in md
+    assert write_ladder_section(metrics, ["hanging"], tmp_path / "none") == ""

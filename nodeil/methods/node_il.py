@@ -215,6 +215,7 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     """
     torch.manual_seed(seed)
     cfg = cfg.for_task(task.name)
+    task = task.with_goal(cfg.goal)
     relative = cfg.action_frame == "relative"
     members = members_of(len(splits), len(task.skills))
     mask = input_mask(task, cfg.hidden_state_parts)
@@ -238,6 +239,11 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     val_batch = val.subset(128, torch.Generator().manual_seed(seed + 1))
     skills = torch.tensor([k for _, k in members])
 
+    anchor = [cfg.action_weight]  # this iteration's action_weight (action_weight_schedule)
+
+    def schedule(it: int) -> None:
+        anchor[0] = action_weight_at(cfg, it)
+
     def goals(x0: torch.Tensor) -> torch.Tensor:
         return torch.stack([task.goal(x0[e], int(skills[e])) for e in range(x0.shape[0])])
 
@@ -259,7 +265,7 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
         if cfg.action_weight and dyn is not None:
             # anchors the plan to the demonstrated targets where the learned dynamics is
             # insensitive to the action (the TCP velocity alone predicts the next pose well)
-            loss = loss + cfg.action_weight * (cf[..., :-1] - target[..., :-1]).pow(2).mean((2, 3))
+            loss = loss + anchor[0] * (cf[..., :-1] - target[..., :-1]).pow(2).mean((2, 3))
         if cfg.gripper_weight:
             # psi is a discrete command whose effect on the state (finger opening) shows up late and
             # weakly: states alone never taught the reach skill to close the gripper (measured)
@@ -271,10 +277,20 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
         x, u, m = train.sample(cfg.optim.batch_size, g)
         return loss_on(x, u, m, g)
 
-    hist = fit("control" if dyn is not None else "control_wo_dyn", model, train_loss, lambda: loss_on(*val_batch),
+    def val_loss() -> torch.Tensor:
+        # the anchor at its final weight: checkpoints of an annealed fit are compared on the objective
+        # the schedule ends at, not on a weight that shrinks with the iteration (it would always pick the last)
+        during = anchor[0]
+        anchor[0] = action_weight_at(cfg, cfg.optim.iterations)
+        try:
+            return loss_on(*val_batch)
+        finally:
+            anchor[0] = during
+
+    hist = fit("control" if dyn is not None else "control_wo_dyn", model, train_loss, val_loss,
                cfg.optim, seed, resume_ckpt,
                fingerprint=fit_fingerprint(cfg, relative, seed, demos, bounds, splits, dynamics_path, dynamics_loader),
-               frozen=(dyn,) if isinstance(dyn, torch.nn.Module) else ())
+               frozen=(dyn,) if isinstance(dyn, torch.nn.Module) else (), on_iteration=schedule)
     metrics = {"train_seconds": time.perf_counter() - t0, "val_loss_best": float(hist.val_loss and min(hist.val_loss) or 0)}
     with torch.no_grad():  # action error of the plan's first step on held-out windows (raw units)
         x, u, _ = val_batch
@@ -289,6 +305,14 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
         "relative": relative, "task": task.name, "state_dim": task.state_dim, "with_dynamics": dyn is not None,
         "input_mask": mask.tolist()})
     return hist, metrics
+
+
+def action_weight_at(cfg: ControlConfig, it: int) -> float:
+    """The action anchor's weight at training iteration ``it`` (0-based): constant, or linear from
+    action_weight at the first iteration to 0 after the last."""
+    if cfg.action_weight_schedule == "constant":
+        return cfg.action_weight
+    return cfg.action_weight * (1.0 - it / cfg.optim.iterations)
 
 
 @torch.no_grad()
@@ -344,6 +368,7 @@ class NodeILPolicy:
         ck = load_checkpoint(control_path, "control_node")
         cfg = ck["config"]
         members = [tuple(m) for m in ck["members"]]
+        task = task.with_goal(cfg.get("goal", "derived"))  # checkpoints older than control.goal: derived
         self.task = task
         self.index = {k: members.index((split, k)) for k in range(len(task.skills))}
         solver = SolverConfig(**cfg["solver"])

@@ -10,8 +10,18 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from nodeil.report.figures import fig_curves
-from nodeil.report.tables import CURVES_NOTE, METHOD_LABELS, TASK_LABELS, _write, curve_rows, load_metrics
+from nodeil.report.figures import fig_curves, fig_ladder
+from nodeil.report.tables import (
+    CURVES_NOTE,
+    METHOD_LABELS,
+    TASK_LABELS,
+    _write,
+    curve_rows,
+    ladder_note,
+    ladder_rows,
+    ladder_successes,
+    load_metrics,
+)
 
 
 def write_curves_section(metrics: dict, tasks: list[str], out: Path) -> str:
@@ -25,8 +35,24 @@ def write_curves_section(metrics: dict, tasks: list[str], out: Path) -> str:
     return md
 
 
+def write_ladder_section(metrics: dict, tasks: list[str], out: Path) -> str:
+    """The departure ladder's table (``ladder.{md,csv}``) and figure (``fig_ladder.png``) under ``out``
+    for the tasks that have a ladder; its markdown ("" when none has). Used by the report stage and by
+    a reproduction piece alike."""
+    laddered = [t for t in tasks if ladder_successes(metrics, t)]
+    if not laddered:
+        return ""
+    md = _write(ladder_rows(metrics, laddered), out, "ladder", "The departure ladder (validation rollouts)",
+                ladder_note(metrics, laddered)) + "\n![The departure ladder](fig_ladder.png)\n"
+    fig_ladder({t: {r: (s.rate, *s.interval) for r, s in ladder_successes(metrics, t).items()} for t in laddered},
+               TASK_LABELS, out / "fig_ladder.png")
+    return md
+
+
 def write_piece(task: str, stage: str, out: Path, metrics_dir: Path = Path("metrics")) -> list[Path]:
     metrics = load_metrics(metrics_dir)
+    if stage == "ladder" and write_ladder_section(metrics, [task], out):
+        return [out / "ladder.md", out / "ladder.csv", out / "fig_ladder.png"]
     if stage != "curves" or "curves" not in metrics.get(task, {}):
         return []
     write_curves_section(metrics, [task], out)

@@ -10,6 +10,7 @@ usable without the simulator, which most stages never start.
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any
@@ -107,6 +108,27 @@ class Task(ABC):
         """The goal condition g of ``skill`` given the state(s) x (..., state_dim) -> (..., goal_dim).
 
         Must be pure slicing/arithmetic so that it works on numpy arrays and torch tensors alike."""
+
+    #: the paper's goal g per skill: the state part (a pose) of the object the skill acts on or of its
+    #: target, where ``goal`` gives the TCP target the default derives from them (the ladder's
+    #: goal_paper rung, control.goal = paper)
+    paper_goal_parts: tuple[str, ...] = ()
+
+    def with_goal(self, variant: str) -> Task:
+        """This task with its goal ``variant``: "derived" (itself: ``goal``) or "paper" (a copy whose
+        ``goal`` is the pose of ``paper_goal_parts[skill]``). Everything that reads goals, the
+        feature statistics and goal_dim included, goes through ``goal``, so the copy needs nothing else."""
+        if variant == "derived":
+            return self
+        if variant != "paper":
+            raise ValueError(f"goal variant {variant!r}: allowed: derived, paper")
+        if len(self.paper_goal_parts) != len(self.skills):
+            raise ValueError(f"task {self.name!r} names {len(self.paper_goal_parts)} paper goal parts for "
+                             f"{len(self.skills)} skills {self.skills}")
+        slices = [self.part_slice(name) for name in self.paper_goal_parts]
+        view = copy.copy(self)
+        view.goal = lambda x, skill: x[..., slices[skill]]  # type: ignore[method-assign]
+        return view
 
     @property
     def goal_dim(self) -> int:

@@ -109,6 +109,7 @@ class BeakerFilling(Task):
     name = "beaker_filling"
     env_id = "NodeilBeakerFilling-v1"
     skills = ("carry", "pour")
+    paper_goal_parts = ("beaker_pose", "beaker_pose")  # the paper's g: the object's or target's pose
     segmentation_rule = "distance"
     feedback_module = "beaker_feedback"
     high_precision = True

@@ -128,6 +128,7 @@ class Excavating(Task):
     name = "excavating"
     env_id = "NodeilExcavating-v1"
     skills = ("approach", "dig", "lift")
+    paper_goal_parts = ("pool_pose", "pool_pose", "pool_pose")  # the paper's g: the object's or target's pose
     segmentation_rule = "distance"
     feedback_module = "excavating_feedback"
     high_precision = False

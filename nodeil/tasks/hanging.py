@@ -117,6 +117,7 @@ class Hanging(Task):
     name = "hanging"
     env_id = "NodeilHanging-v1"
     skills = ("carry", "release")
+    paper_goal_parts = ("rod_pose", "rod_pose")  # the paper's g: the object's or target's pose
     segmentation_rule = "distance"
     feedback_module = "hanging_feedback"
     high_precision = False

@@ -84,6 +84,7 @@ class KitsAssembling(Task):
     name = "kits_assembling"
     env_id = "NodeilKitsAssembling-v1"
     skills = ("reach", "grasp", "reach_target", "place", "release")
+    paper_goal_parts = ("piece_pose", "piece_pose", "slot_pose", "slot_pose", "slot_pose")  # the paper's g: the object's or target's pose
     has_release_skill = True
     entry_rules = {"place": "place_ready", "release": "release_ready"}
     segmentation_rule = "gripper"

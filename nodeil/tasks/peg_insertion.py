@@ -33,6 +33,7 @@ class PegInsertion(Task):
     name = "peg_insertion"
     env_id = "NodeilPegInsertionSide-v1"
     skills = ("reach", "grasp", "reach_target", "insert")
+    paper_goal_parts = ("peg_pose", "peg_pose", "hole_pose", "hole_pose")  # the paper's g: the object's or target's pose
     entry_rules = {"insert": "insert_ready"}
     exit_rules = {"insert": "insert_lost"}
     segmentation_rule = "gripper"

@@ -65,13 +65,16 @@ def make_optimizer(params, cfg: OptimConfig) -> torch.optim.Optimizer:
 
 def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], torch.Tensor],
         val_fn: Callable[[], torch.Tensor], cfg: OptimConfig, seed: int, ckpt: Path | None = None,
-        fingerprint: str = "", frozen: tuple[torch.nn.Module, ...] = ()) -> History:
+        fingerprint: str = "", frozen: tuple[torch.nn.Module, ...] = (),
+        on_iteration: Callable[[int], None] | None = None) -> History:
     """Train ``model`` in place; on return it holds the best-validation weights.
 
     loss_fn(gen) -> per-member losses (E,) on a fresh batch drawn with ``gen``; their sum is
     minimised (members are independent, so each gets its own gradient). val_fn() -> (E,)
     validation losses; each member keeps its own best weights. ``frozen``: fixed models the loss
     backpropagates through (a Control-NODE's Dynamic-NODE), for WeightGradTape's cheaper backward.
+    ``on_iteration(it)``: called before each iteration's loss, resumed runs included (a loss term's
+    schedule: the control fit's annealed action anchor).
     """
     params = [p for p in model.parameters() if p.requires_grad]
     opt = make_optimizer(params, cfg)
@@ -108,6 +111,8 @@ def fit(name: str, model: torch.nn.Module, loss_fn: Callable[[torch.Generator], 
         lr = lr_at(cfg, it)
         for gp in opt.param_groups:
             gp["lr"] = lr
+        if on_iteration is not None:
+            on_iteration(it)
         with WeightGradTape(model, *frozen) as tape:
             losses = loss_fn(gen)
             loss = losses.sum()
