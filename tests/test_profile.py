@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from nodeil.config import ParamsError, option, parse_yaml, read_yaml
+from nodeil.ladder import RUNGS
 from nodeil.overlay import UnknownKey, apply, leaves
 from nodeil.profile import _section_paths, load_profile, merged, names, profile_data
 from nodeil.registries import schema
@@ -43,7 +44,10 @@ def test_merged_profiles_hold_their_own_values_and_the_defaults():
             p["paper"].base.n_splits) == (3, 2, 5, 5)
     assert ((p["smoke"].base.tasks, p["smoke"].demos.n_demos, p["smoke"].control.optim.iterations)
             == (["peg_insertion"], 4, 6))
-    assert p["reproduction"].base.torch_threads == 2 and len(p["reproduction"].ladder.rungs) == 10
+    # every rung but the paper's solver (hours per task on 2 cores)
+    assert p["reproduction"].base.torch_threads == 2
+    assert sorted(p["reproduction"].ladder.rungs) == sorted(set(RUNGS) - {"solver_paper"})
+    assert p["paper"].control.goal == "paper" and p["default"].control.goal == "derived"
     assert p["reproduction"].budgets.factor_per_task == {"excavating": {"bco": 4.0, "gail": 8.0}}
     # what an overlay does not set is the default's
     assert p["reproduction"].control == p["default"].control and p["reproduction"].bc == p["default"].bc

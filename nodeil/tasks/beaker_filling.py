@@ -109,6 +109,8 @@ class BeakerFilling(Task):
     name = "beaker_filling"
     env_id = "NodeilBeakerFilling-v1"
     skills = ("carry", "pour")
+    #: the paper's g: the object's or target's pose
+    paper_goal_parts = ("beaker_pose", "beaker_pose")
     segmentation_rule = "distance"
     feedback_module = "beaker_feedback"
     high_precision = True

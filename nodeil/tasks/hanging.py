@@ -117,6 +117,8 @@ class Hanging(Task):
     name = "hanging"
     env_id = "NodeilHanging-v1"
     skills = ("carry", "release")
+    #: the paper's g: the object's or target's pose
+    paper_goal_parts = ("rod_pose", "rod_pose")
     segmentation_rule = "distance"
     feedback_module = "hanging_feedback"
     high_precision = False
