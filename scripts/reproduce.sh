@@ -7,6 +7,9 @@
 #   bash scripts/reproduce.sh --only curves [task ...]
 #       one stage per task and what it needs (here: the baselines' learning curves at the
 #       reproduction protocol), copied to reproduction/<task>/<stage>/
+#   bash scripts/reproduce.sh --only ladder --set 'ladder.rungs=[goal_paper]' --tag goal peg_insertion
+#       a param of the generated params.yaml overridden (repeatable; the key must exist), the piece
+#       copied to reproduction/<task>/<stage>-<tag>/ (here: rungs added after the task's ladder ran)
 #
 # Each task runs `dvc repro` in its own copy of this checkout, .reproduction/<task>/ (ignored by
 # git; the default run's artifacts, metrics and reports here are not touched), with base.tasks set
@@ -17,9 +20,19 @@ bash scripts/setup.sh
 export PATH="$PWD/.venv/bin:$PATH" MLFLOW_DISABLE_TELEMETRY=true
 root=$PWD
 only=""
-if [ "${1:-}" = "--only" ]; then
-  only=${2:?--only needs a stage name, e.g. --only curves}
-  shift 2
+tag=""
+sets=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --only) only=${2:?--only needs a stage name, e.g. --only curves}; shift 2 ;;
+    --set) sets+=("${2:?--set needs KEY=VALUE, e.g. ladder.rungs=[goal_paper]}"); shift 2 ;;
+    --tag) tag=${2:?--tag needs a name}; shift 2 ;;
+    *) break ;;
+  esac
+done
+if [ -n "$tag" ] && [ -z "$only" ]; then
+  echo "error: --tag names a piece of --only STAGE; give --only too" >&2
+  exit 2
 fi
 tasks=("$@")
 if [ ${#tasks[@]} -eq 0 ]; then
@@ -43,7 +56,7 @@ assert t in task_names(), f'unknown task {t!r}; allowed: {\", \".join(task_names
     # one DVC cache with this checkout (DVC's shared cache): a stage whose command, deps and params
     # are the default run's (expert, demos: same seeds, same code) is restored from its run cache
     dvc cache dir --local "$root/.dvc/cache"
-    python - "$task" <<'EOF'
+    python - "$task" "${sets[@]}" <<'EOF'
 import sys
 
 import yaml
@@ -58,6 +71,16 @@ for name, section in params.items():
         section["tasks"] = [t for t in section["tasks"] if t == sys.argv[1]]
 with open("params.yaml", "w") as f:
     f.write("# written by scripts/reproduce.sh: profiles/default.yaml with profiles/reproduction.yaml over it\n")
+    for item in sys.argv[2:]:  # --set KEY=VALUE: an existing key, a YAML value
+        key, _, value = item.partition("=")
+        *path, leaf = key.split(".")
+        section = params
+        for name in path:
+            section = section.get(name) if isinstance(section, dict) else None
+        if not isinstance(section, dict) or leaf not in section:
+            raise SystemExit(f"--set {item}: no key {key!r} in the reproduction profile")
+        section[leaf] = yaml.safe_load(value)
+        f.write(f"# --set {item}\n")
     yaml.safe_dump(params, f, sort_keys=False)
 EOF
     python -c "from nodeil.registries import load_checked; load_checked('params.yaml')"
@@ -70,13 +93,13 @@ EOF
     end=$(date +%s)
     if [ -n "$only" ]; then
       # the stage's own piece: its metrics and its upstream stages', a table and a figure
-      out="$root/reproduction/$task/$only"
+      out="$root/reproduction/$task/$only${tag:+-$tag}"
       rm -rf "$out.tmp" && mkdir -p "$out.tmp/metrics"
       cp metrics/"$task"/*.json metrics/"$task"/*.csv "$out.tmp/metrics/"
       python -m nodeil.report.piece "$task" "$only" "$out.tmp"
-      printf 'task %s, profile reproduction: dvc repro %s@%s %d s wall (%s -> %s, %s cores, code of commit %s%s)\n' \
-        "$task" "$only" "$task" $((end - start)) "$(date -u -d @"$start" +%H:%M)" "$(date -u -d @"$end" +%H:%M)" \
-        "$(nproc)" "$commit" "$dirty" | tee "$out.tmp/wall_time.txt"
+      printf 'task %s, profile reproduction%s: dvc repro %s@%s %d s wall (%s -> %s, %s cores, code of commit %s%s)\n' \
+        "$task" "${sets[*]:+ --set ${sets[*]}}" "$only" "$task" $((end - start)) "$(date -u -d @"$start" +%H:%M)" \
+        "$(date -u -d @"$end" +%H:%M)" "$(nproc)" "$commit" "$dirty" | tee "$out.tmp/wall_time.txt"
       rm -rf "$out" && mv "$out.tmp" "$out"
       exit 0
     fi

@@ -59,3 +59,38 @@ def test_a_ladder_piece_writes_the_same_table_as_the_report(tmp_path):
     assert list(table.iloc[:, 1]) == list(ladder_rows(metrics, ["peg_insertion"]).iloc[:, 1])
     assert (tmp_path / "fig_ladder.png").stat().st_size > 0 and "fig_ladder.png" in md
     assert write_ladder_section(metrics, ["hanging"], tmp_path / "none") == ""
+
+
+def _piece(root, name: str, rungs: dict[str, int], default_k: int = 18, n: int = 20):
+    """A reproduce.sh piece on disk: reproduction/peg_insertion/<name>/metrics/ with ``rungs``: {rung: successes}."""
+    import json
+
+    m = _metrics(default_k, 0, n)["peg_insertion"]
+    eps = pd.concat([m["ladder_episodes"].assign(rung=r, success=[float(i < k) for i in range(n)])
+                     for r, k in rungs.items()])
+    d = root / "peg_insertion" / name / "metrics"
+    d.mkdir(parents=True)
+    ladder = {"seeds": m["ladder"]["seeds"], "not_run": {}, **{r: {"changes": {"control.x": r}} for r in rungs}}
+    (d / "ladder.json").write_text(json.dumps(ladder))
+    eps.to_csv(d / "ladder_episodes.csv", index=False)
+    m["validate_episodes"].to_csv(d / "validate_episodes.csv", index=False)
+
+
+def test_a_tasks_ladder_pieces_merge_and_a_later_run_of_a_rung_counts(tmp_path):
+    from nodeil.report.reproduction import merged_ladder, write
+
+    _piece(tmp_path, "ladder", {"without_dynamics": 20, "paper_pure": 0})
+    _piece(tmp_path, "ladder-goal", {"goal_paper": 10, "paper_pure": 5})
+    s = ladder_successes({"peg_insertion": merged_ladder(tmp_path / "peg_insertion")}, "peg_insertion")
+    assert {r: (c.k, c.n) for r, c in s.items()} == {"default": (18, 20), "without_dynamics": (20, 20),
+                                                     "paper_pure": (5, 20), "goal_paper": (10, 20)}
+    assert "Peg Insertion" in write(tmp_path) and (tmp_path / "fig_ladder.png").is_file()
+
+
+def test_a_piece_whose_default_moved_is_refused_by_name(tmp_path):
+    from nodeil.report.reproduction import merged_ladder
+
+    _piece(tmp_path, "ladder", {"without_dynamics": 20})
+    _piece(tmp_path, "ladder-goal", {"goal_paper": 10}, default_k=17)
+    with pytest.raises(ValueError, match="ladder-goal.*outcomes differ"):
+        merged_ladder(tmp_path / "peg_insertion")
