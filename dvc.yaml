@@ -391,6 +391,7 @@ stages:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/videos.py
       - nodeil/videos.py
+      - nodeil/closeup.py  # the close-up camera
       - nodeil/evaluate
       - nodeil/pool.py  # the stage's worker processes
       - nodeil/methods

@@ -12,8 +12,13 @@ into the next, so the same seed on a fresh env can end differently. Each video i
 named and labelled by what it shows (``filmed_success``), beside what the evaluate stage recorded
 (``evaluate_success``), and the metrics count where the two differ.
 
-SAPIEN's CPU renderer takes about 0.1 s a frame at any resolution, far more than an env step, so
-the rollout is filmed every ``stride`` steps (``nodeil.evaluate.video.RenderEvery``), plus its last state.
+Every frame holds two views side by side: the task's overview camera and a close-up of the target
+(``nodeil.closeup``), where the peg is large enough to tell an insertion from a near miss; the
+contact sheet shows each video as two rows, the overview above its close-up.
+
+SAPIEN's CPU renderer takes about 0.1 s a frame at any resolution (per camera), far more than an
+env step, so the rollout is filmed every ``stride`` steps (``nodeil.evaluate.video.RenderEvery``),
+plus its last state.
 """
 
 from __future__ import annotations
@@ -46,10 +51,16 @@ def stride_for(max_steps: int, max_frames: int) -> int:
     return max(1, -(-int(max_steps) // max(1, int(max_frames) - 1)))
 
 
+#: the views of a filmed frame, left to right (the contact sheet's rows per video, top to bottom)
+VIEWS = ("overview", "close-up")
+
+
 def film_job(task_name: str, method: str, artifacts: dict[str, str], pick: dict[str, Any], opts, stride: int,
              sheet_frames: int, out_dir: str) -> dict[str, Any]:
-    """One video as a JobPool job: re-run ``pick``'s episode on a fresh render env, write the MP4
-    (named by what it shows), and return its record with ``sheet_frames`` frames for the sheet."""
+    """One video as a JobPool job: re-run ``pick``'s episode on a fresh render env with the close-up
+    camera, write the MP4 (named by what it shows; both views side by side), and return its record
+    with ``sheet_frames`` frames for the sheet (``sheet``: per view, its frames)."""
+    from nodeil.closeup import CloseupTask, views
     from nodeil.evaluate.video import film_rollout
     from nodeil.methods import load_policy
     from nodeil.tasks import get_task
@@ -60,15 +71,18 @@ def film_job(task_name: str, method: str, artifacts: dict[str, str], pick: dict[
     def named(rec) -> Path:  # by what it shows: the seed on a fresh env need not end as evaluate's episode did
         return Path(out_dir) / f"{method}_{'success' if rec.success else 'failure'}_split{pick['split']}_seed{pick['seed']}.mp4"
 
-    rec, frames, path = film_rollout(task, policy, pick["seed"], opts, named, stride, last_state=True)
+    rec, frames, path = film_rollout(CloseupTask(task), policy, pick["seed"], opts, named, stride, last_state=True)
     idx = np.unique(np.linspace(0, len(frames) - 1, sheet_frames).round().astype(int))
+    shots = [views(frames[i], len(VIEWS)) for i in idx]
     return {**pick, "video": path.name, "filmed_success": float(rec.success), "filmed_length": int(rec.length),
-            "filmed_failure": rec.failure, "frames": len(frames), "sheet": [frames[i][::4, ::4] for i in idx]}
+            "filmed_failure": rec.failure, "frames": len(frames),
+            "sheet": [[shot[v][::4, ::4] for shot in shots] for v in range(len(VIEWS))]}
 
 
 def contact_sheet(records: list[dict[str, Any]], title: str, path: Path, method_labels: dict[str, str]) -> None:
-    """One row per video (its label on the left: method, what it shows, split, seed, steps), its
-    sheet frames left to right, first to last."""
+    """One row per video and view (``sheet``: per view, its frames; the overview above the
+    close-up), its label on the left (method, what it shows, split, seed, steps; then the view's
+    name), the sheet frames left to right, first to last."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,20 +90,24 @@ def contact_sheet(records: list[dict[str, Any]], title: str, path: Path, method_
 
     from nodeil.io import atomic_path
 
-    cols = max((len(r["sheet"]) for r in records), default=1)
-    rows = max(1, len(records))
+    cols = max((len(row) for r in records for row in r["sheet"]), default=1)
+    rows = max(1, sum(len(r["sheet"]) for r in records))
     # column 0 holds each row's label; the frames follow
     fig, axes = plt.subplots(rows, cols + 1, figsize=(1.6 * cols + 2.0, 1.6 * rows), squeeze=False,
                              gridspec_kw={"width_ratios": [1.25] + [1.0] * cols})
     for ax in axes.flat:
         ax.axis("off")
-    for i, r in enumerate(records):
-        for j, frame in enumerate(r["sheet"]):
-            axes[i][j + 1].imshow(frame)
+    i = 0
+    for r in records:
         shown = "success" if r["filmed_success"] else f"failure:\n{r['filmed_failure']}"
-        axes[i][0].text(1.0, 0.5, f"{method_labels.get(r['method'], r['method'])}\n{shown}\nsplit {r['split']}, "
-                        f"seed {r['seed']}\n{r['filmed_length']} steps", transform=axes[i][0].transAxes,
-                        ha="right", va="center", fontsize=7)
+        label = (f"{method_labels.get(r['method'], r['method'])}\n{shown}\nsplit {r['split']}, seed {r['seed']}\n"
+                 f"{r['filmed_length']} steps")
+        for v, row in enumerate(r["sheet"]):
+            for j, frame in enumerate(row):
+                axes[i][j + 1].imshow(frame)
+            axes[i][0].text(1.0, 0.5, label if v == 0 else VIEWS[v],
+                            transform=axes[i][0].transAxes, ha="right", va="center", fontsize=7)
+            i += 1
     if not records:
         axes[0][0].text(0.5, 0.5, "no test episode to film", ha="center", va="center")
     fig.suptitle(title, fontsize=9)

@@ -32,7 +32,8 @@ def main() -> None:
     records.sort(key=lambda r: order[(r["method"], r["outcome"])])
     sheet = ctx.metrics_path("videos").with_suffix(".png")
     contact_sheet(records, f"{task.name}: every method's test rollouts, a success and a failure each where evaluate had "
-                           f"both (filmed every {'step' if stride == 1 else f'{stride} steps'}, first to last state)", sheet, method_labels())
+                           f"both (filmed every {'step' if stride == 1 else f'{stride} steps'}, first to last state; "
+                           "under each, a close-up of the target)", sheet, method_labels())
     metrics = {"stride": stride, **summary(records)}
     write_json(ctx.metrics_path("videos"), metrics)
     for r in records:

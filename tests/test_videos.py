@@ -53,11 +53,20 @@ def test_render_every_renders_one_call_in_stride_and_keep_drops_the_rest():
 
 
 def test_contact_sheet_and_summary(tmp_path):
+    import matplotlib.image
+
     rec = {"method": "bc", "outcome": "failure", "split": 0, "seed": 7, "video": "bc_failure_split0_seed7.mp4",
            "evaluate_success": 0.0, "evaluate_length": 90, "filmed_success": 1.0, "filmed_length": 30,
-           "filmed_failure": "success", "frames": 9, "sheet": [np.zeros((8, 8, 3), np.uint8)] * 3}
-    contact_sheet([rec], "t", tmp_path / "sheet.png", {"bc": "BC"})
-    assert (tmp_path / "sheet.png").stat().st_size > 1000
+           "filmed_failure": "success", "frames": 9,
+           "sheet": [[np.zeros((8, 8, 3), np.uint8)] * 3, [np.full((8, 8, 3), 128, np.uint8)] * 3]}
+    contact_sheet([rec, {**rec, "method": "gail"}], "t", tmp_path / "sheet.png", {"bc": "BC"})
+    # a row per video and view (2 x 2) of 1.6 in, a 2 in label column and 3 frames of 1.6 in, at 90 dpi
+    img = matplotlib.image.imread(tmp_path / "sheet.png")
+    assert img.shape[:2] == (round(4 * 1.6 * 90), round((2.0 + 3 * 1.6) * 90))
+    # each video's overview row (black frames) lies above its close-up row (grey): the first frame's
+    # centre in each of the four rows
+    band, first = img.shape[0] / 4, round((2.0 + 0.8) * 90)
+    assert [round(float(img[int((i + 0.5) * band), first, 0]), 2) for i in range(4)] == [0.0, 0.5, 0.0, 0.5]
     s = summary([rec])
     assert s["videos"] == 1 and s["differs_from_evaluate"] == 1  # filmed a success where evaluate saw a failure
     assert s["bc"]["failure"]["filmed_success"] == 1.0 and "sheet" not in s["bc"]["failure"]
