@@ -34,7 +34,7 @@ def main() -> None:
     sheet = ctx.metrics_path("videos").with_suffix(".png")
     contact_sheet(records, f"{task.name}: every method's test rollouts, a success and a failure each where evaluate "
                            f"had both (filmed every {'step' if stride == 1 else f'{stride} steps'}, first to last "
-                           "state)", sheet, method_labels())
+                           "state; under each, a close-up of the target)", sheet, method_labels())
     metrics = {"stride": stride, **summary(records)}
     write_json(ctx.metrics_path("videos"), metrics)
     for r in records:
