@@ -57,6 +57,7 @@ assert t in task_names(), f'unknown task {t!r}; allowed: {\", \".join(task_names
     # are the default run's (expert, demos: same seeds, same code) is restored from its run cache
     dvc cache dir --local "$root/.dvc/cache"
     python - "$task" "${sets[@]}" <<'EOF'
+import os
 import sys
 
 import yaml
@@ -69,19 +70,22 @@ params["base"]["tasks"] = [sys.argv[1]]
 for name, section in params.items():
     if name != "base" and isinstance(section, dict) and "tasks" in section:
         section["tasks"] = [t for t in section["tasks"] if t == sys.argv[1]]
-with open("params.yaml", "w") as f:
-    f.write("# written by scripts/reproduce.sh: profiles/default.yaml with profiles/reproduction.yaml over it\n")
-    for item in sys.argv[2:]:  # --set KEY=VALUE: an existing key, a YAML value
-        key, _, value = item.partition("=")
-        *path, leaf = key.split(".")
-        section = params
-        for name in path:
-            section = section.get(name) if isinstance(section, dict) else None
-        if not isinstance(section, dict) or leaf not in section:
-            raise SystemExit(f"--set {item}: no key {key!r} in the reproduction profile")
-        section[leaf] = yaml.safe_load(value)
-        f.write(f"# --set {item}\n")
+header = ["# written by scripts/reproduce.sh: profiles/default.yaml with profiles/reproduction.yaml over it"]
+for item in sys.argv[2:]:  # --set KEY=VALUE: an existing key, a YAML value
+    key, _, value = item.partition("=")
+    *path, leaf = key.split(".")
+    section = params
+    for name in path:
+        section = section.get(name) if isinstance(section, dict) else None
+    if not isinstance(section, dict) or leaf not in section:
+        raise SystemExit(f"--set {item}: no key {key!r} in the reproduction profile")
+    section[leaf] = yaml.safe_load(value)
+    header.append(f"# --set {item}")
+# written whole, then renamed: a refused --set leaves the copy's last params.yaml as it was
+with open("params.yaml.tmp", "w") as f:
+    f.write("\n".join(header) + "\n")
     yaml.safe_dump(params, f, sort_keys=False)
+os.replace("params.yaml.tmp", "params.yaml")
 EOF
     python -c "from nodeil.registries import load_checked; load_checked('params.yaml')"
     start=$(date +%s)

@@ -1,0 +1,70 @@
+"""Per-step trace of one Peg Insertion episode of NODE-IL: where the peg's head is in the hole's
+frame, its tilt, and what the policy commands against what the expert would command there.
+
+    python scripts/trace_peg_insert.py CHECKOUT SPLIT SEED [EVERY]
+
+CHECKOUT is a checkout whose artifacts/ and params.yaml hold a Peg Insertion run (this repository
+after `dvc repro`, or a reproduction copy, e.g. .reproduction/peg_insertion); its own code is used.
+Prints a row every EVERY steps (default 10) and the last steps: skill, head (x along the hole's
+axis, y, z; mm), tilt (deg), the policy's TCP offset (mm) and the expert's (mm, world frame).
+Written to read the stalled insert failures of the reproduction ladder (issue 29).
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+root = Path(sys.argv[1]).resolve()
+sys.path.insert(0, str(root))
+
+from nodeil.data.demos import load_demos  # noqa: E402
+from nodeil.evaluate.rollout import RolloutOptions, rollout  # noqa: E402
+from nodeil.experts.peg_feedback import peg_geometry  # noqa: E402
+from nodeil.methods import load_policy  # noqa: E402
+from nodeil.registries import load_checked  # noqa: E402
+from nodeil.tasks import get_task  # noqa: E402
+
+
+class Traced:
+    """The policy, recording each step's geometry and commands before it acts."""
+
+    def __init__(self, policy, task):
+        self.policy, self.task, self.rows = policy, task, []
+
+    def act(self, x, skill):
+        u = self.policy.act(x, skill)
+        g = peg_geometry(self.task, x)
+        tilt = float(np.degrees(np.arccos(np.clip(np.asarray(g["axis_in_hole"])[0], -1.0, 1.0))))
+        tcp = x[self.task.part_slice("tcp_pose")][:3]
+        cmd = (self.task.denormalize_pos(u[:3]) - tcp) * 1000
+        expert = (self.task.denormalize_pos(self.task.expert_action(x)[:3]) - tcp) * 1000
+        self.rows.append((skill, np.asarray(g["head_in_hole"]) * 1000, tilt, cmd, expert))
+        return u
+
+    def plan(self, x, skill, steps=None):
+        return self.policy.plan(x, skill, steps)
+
+    def state_std(self, skill):
+        return self.policy.state_std(skill)
+
+
+def main(split: int, seed: int, every: int) -> None:
+    p = load_checked(str(root / "params.yaml"))
+    task = get_task("peg_insertion")
+    opts = RolloutOptions.from_params(p, load_demos(root / "artifacts/peg_insertion/demos", task))
+    policy = Traced(load_policy("node_il", {"control": root / "artifacts/peg_insertion/control/control_node.pt"},
+                                task, split), task)
+    rec = rollout(task, task.make_env("pd_ee_pose", opts.max_steps + 10), policy, seed, opts)
+    print(f"split {split} seed {seed}: success {rec.success:.0f}, {rec.failure}, {rec.length} steps")
+    print("step skill | head x y z (mm) | tilt (deg) | policy dTCP (mm) | expert dTCP (mm)")
+    for i, (k, h, tilt, cmd, expert) in enumerate(policy.rows):
+        if i % every == 0 or i >= len(policy.rows) - 3:
+            print(f"{i:4d} {k} | {h[0]:7.1f} {h[1]:6.1f} {h[2]:6.1f} | {tilt:4.1f} | "
+                  f"{cmd[0]:6.1f} {cmd[1]:6.1f} {cmd[2]:6.1f} | {expert[0]:6.1f} {expert[1]:6.1f} {expert[2]:6.1f}")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) not in (4, 5):
+        raise SystemExit(__doc__.splitlines()[2].strip())
+    main(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]) if len(sys.argv) == 5 else 10)
