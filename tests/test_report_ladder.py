@@ -94,3 +94,16 @@ def test_a_piece_whose_default_moved_is_refused_by_name(tmp_path):
     _piece(tmp_path, "ladder-goal", {"goal_paper": 10}, default_k=17)
     with pytest.raises(ValueError, match="ladder-goal.*outcomes differ"):
         merged_ladder(tmp_path / "peg_insertion")
+
+
+def test_the_note_labels_a_rung_that_changed_other_things_on_another_task():
+    from nodeil.report.tables import ladder_note
+
+    peg = _metrics(18, 20)["peg_insertion"]
+    kits = {**peg, "ladder": {**peg["ladder"], "without_dynamics": {"changes": {"dynamics": "none", "control.x": 1}},
+                              "not_run": {}}}
+    note = ladder_note({"peg_insertion": peg, "kits_assembling": kits}, ["peg_insertion", "kits_assembling"])
+    assert "without_dynamics: Peg Insertion: dynamics=none / Kits Assembling: dynamics=none, control.x=1" in note
+    assert "dopri5 + adjoint (Peg Insertion: too slow)" in note  # not run on one task only: labelled
+    same = ladder_note({"peg_insertion": peg, "kits_assembling": peg}, ["peg_insertion", "kits_assembling"])
+    assert "Rungs: without_dynamics: dynamics=none." in same and "dopri5 + adjoint (too slow)" in same

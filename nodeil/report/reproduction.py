@@ -21,7 +21,7 @@ from typing import Any
 import pandas as pd
 
 from nodeil.report.piece import write_ladder_section
-from nodeil.report.tables import load_metrics
+from nodeil.report.tables import TASK_LABELS, load_metrics
 from nodeil.tasks import task_names
 
 
@@ -65,7 +65,8 @@ def merged_ladder(task_dir: Path) -> dict[str, Any]:
 
 
 def write(root: Path = Path("reproduction")) -> str:
-    metrics = {t: m for t in task_names() if (m := merged_ladder(root / t))}
+    order = list(TASK_LABELS) + [t for t in task_names() if t not in TASK_LABELS]  # the paper's task order
+    metrics = {t: m for t in order if (m := merged_ladder(root / t))}
     return write_ladder_section(metrics, list(metrics), root)
 
 

@@ -337,14 +337,25 @@ def ladder_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _per_task(values: dict[str, dict[str, str]], tasks: list[str]) -> dict[str, str]:
+    """{key: {task: text}} -> {key: text}: the text where every task has the same, else each task's
+    text labelled with its task (tasks' ladders run on different code can differ)."""
+    return {k: next(iter(by.values())) if len(set(by.values())) == 1 and len(by) == len(tasks)
+            else " / ".join(f"{TASK_LABELS.get(t, t)}: {v}" for t, v in by.items()) for k, by in values.items()}
+
+
 def ladder_note(metrics: dict, tasks: list[str]) -> str:
-    changes: dict[str, dict] = {}
-    not_run: dict[str, str] = {}
+    changes_by: dict[str, dict[str, str]] = {}
+    not_run_by: dict[str, dict[str, str]] = {}
     for t in tasks:
         lad = metrics.get(t, {}).get("ladder") or {}
-        changes.update({r: v["changes"] for r, v in lad.items() if isinstance(v, dict) and "changes" in v})
-        not_run.update(lad.get("not_run", {}))
-    what = "; ".join(f"{r}: " + ", ".join(f"{k}={v}" for k, v in c.items()) for r, c in changes.items())
+        for r, v in lad.items():
+            if isinstance(v, dict) and "changes" in v:
+                changes_by.setdefault(r, {})[t] = ", ".join(f"{k}={x}" for k, x in v["changes"].items())
+        for k, why in lad.get("not_run", {}).items():
+            not_run_by.setdefault(k, {})[t] = why
+    changes, not_run = _per_task(changes_by, tasks), _per_task(not_run_by, tasks)
+    what = "; ".join(f"{r}: {c}" for r, c in changes.items())
     return (f"Stage ladder: each rung refits NODE-IL with one departure set back to the paper's value and rolls it "
             f"out on the validate stage's seeds (each split's validation demos and fresh validation seeds; never a "
             f"test seed); `default` is the validate stage's NODE-IL on the same splits and seeds. {WILSON}; ↓ / ↑: "
