@@ -20,8 +20,9 @@ from typing import Any
 
 import pandas as pd
 
+from nodeil.io import atomic_path
 from nodeil.report.piece import write_ladder_section
-from nodeil.report.tables import TASK_LABELS, load_metrics
+from nodeil.report.tables import TASK_LABELS, dynamics_claim, load_metrics
 from nodeil.tasks import task_names
 
 
@@ -67,7 +68,13 @@ def merged_ladder(task_dir: Path) -> dict[str, Any]:
 def write(root: Path = Path("reproduction")) -> str:
     order = list(TASK_LABELS) + [t for t in task_names() if t not in TASK_LABELS]  # the paper's task order
     metrics = {t: m for t in order if (m := merged_ladder(root / t))}
-    return write_ladder_section(metrics, list(metrics), root)
+    md = write_ladder_section(metrics, list(metrics), root)
+    if md:  # the method's claim, in one sentence with its intervals, under the table
+        claim = dynamics_claim(metrics, list(metrics), [])
+        with atomic_path(root / "ladder.md") as tmp:
+            tmp.write_text((root / "ladder.md").read_text() + "\n" + claim + "\n")
+        md += "\n" + claim + "\n"
+    return md
 
 
 if __name__ == "__main__":
