@@ -244,7 +244,7 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     val_batch = val.subset(128, torch.Generator().manual_seed(seed + 1))
     skills = torch.tensor([k for _, k in members])
 
-    anchor = [cfg.action_weight]  # this iteration's action_weight (action_weight_schedule)
+    anchor = [cfg.action_weight]  # the training batch's action_weight this iteration (action_weight_schedule)
 
     def schedule(it: int) -> None:
         anchor[0] = action_weight_at(cfg, it)
@@ -252,7 +252,7 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     def goals(x0: torch.Tensor) -> torch.Tensor:
         return torch.stack([task.goal(x0[e], int(skills[e])) for e in range(x0.shape[0])])
 
-    def loss_on(x, u, m, gen=None):
+    def loss_on(x, u, m, gen=None, anchor_weight: float = cfg.action_weight):
         x0 = x[:, :, 0]
         xf0 = feat.state(x0)
         if gen is not None and cfg.input_noise > 0:
@@ -270,7 +270,7 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
         if cfg.action_weight and dyn is not None:
             # anchors the plan to the demonstrated targets where the learned dynamics is
             # insensitive to the action (the TCP velocity alone predicts the next pose well)
-            loss = loss + anchor[0] * (cf[..., :-1] - target[..., :-1]).pow(2).mean((2, 3))
+            loss = loss + anchor_weight * (cf[..., :-1] - target[..., :-1]).pow(2).mean((2, 3))
         if cfg.gripper_weight:
             # psi is a discrete command whose effect on the state (finger opening) shows up late and
             # weakly: states alone never taught the reach skill to close the gripper (measured)
@@ -280,17 +280,13 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     t0 = time.perf_counter()
     def train_loss(g: torch.Generator) -> torch.Tensor:
         x, u, m = train.sample(cfg.optim.batch_size, g)
-        return loss_on(x, u, m, g)
+        return loss_on(x, u, m, g, anchor[0])
 
     def val_loss() -> torch.Tensor:
         # the anchor at its final weight: checkpoints of an annealed fit are compared on the objective
         # the schedule ends at, not on a weight that shrinks with the iteration (it would always pick the last)
-        during = anchor[0]
-        anchor[0] = action_weight_at(cfg, cfg.optim.iterations)
-        try:
-            return loss_on(*val_batch)
-        finally:
-            anchor[0] = during
+        x, u, m = val_batch
+        return loss_on(x, u, m, None, action_weight_at(cfg, cfg.optim.iterations))
 
     hist = fit("control" if dyn is not None else "control_wo_dyn", model, train_loss, val_loss,
                cfg.optim, seed, resume_ckpt,
