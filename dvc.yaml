@@ -3,7 +3,8 @@
 # curves, sweep, videos, register, maniskill). Each stage declares the params keys it reads
 # (nodeil.stage.begin reads this list and logs / hashes the same keys to MLflow), so editing control.*
 # reruns every stage that reads control or its checkpoint (tests/test_pipeline.py lists them); per-task
-# stages declare base.seed (never base.tasks / torch_threads / profile). Written by hand.
+# stages declare base.seed (never base.tasks / torch_threads / profile). Written by hand; the keys of
+# the stages that fit methods follow the method records (tests/test_structure.py compares them).
 # Run cache: DVC saves a run in its run cache, and restores it without running when the same deps
 # and params come back (a reverted edit, a repeated `dvc exp run`), only if every output it does not
 # cache is a metric or a plot (dvc/stage/__init__.py, no_cache_outs). So the git-tracked files of a
@@ -123,16 +124,22 @@ stages:
       metrics:
       - metrics/${item}/segment.json:
           cache: false
+  # The fit steps of the method records that list steps of their own (Method.steps in
+  # nodeil/methods/<method>.py), one per-task stage each, named as the step: NODE-IL's dynamics then
+  # control (the paper's pipeline: the Dynamic-NODE, then the Control-NODE through it), GP-IL's gp_il.
+  # Each declares base.seed and the keys its step reads (FitStep.reads, plus budgets for a method
+  # with a learning-curve budget); tests/test_structure.py compares these lists with the records.
   dynamics:
     foreach: ${base.tasks}
     do:
-      cmd: python -m stages.dynamics --task ${item}
+      cmd: python -m stages.fit --task ${item} --step dynamics
       deps:
       - artifacts/params_check.txt  # params.yaml checked first
-      - stages/dynamics.py
+      - stages/fit.py
       - nodeil/tasks
       - nodeil/models
       - nodeil/train
+      - nodeil/methods/__init__.py  # the method registry (the step, its params view)
       - nodeil/methods/node_il.py
       - nodeil/methods/base.py
       - nodeil/data
@@ -150,13 +157,14 @@ stages:
   control:
     foreach: ${base.tasks}
     do:
-      cmd: python -m stages.control --task ${item}
+      cmd: python -m stages.fit --task ${item} --step control
       deps:
       - artifacts/params_check.txt  # params.yaml checked first
-      - stages/control.py
+      - stages/fit.py
       - nodeil/tasks
       - nodeil/models
       - nodeil/train
+      - nodeil/methods/__init__.py  # the method registry (the step, its params view)
       - nodeil/methods/node_il.py
       - nodeil/methods/base.py
       - nodeil/data
@@ -165,6 +173,7 @@ stages:
       - artifacts/${item}/dynamics
       params:
       - base.seed
+      - inputs
       - control
       outs:
       - artifacts/${item}/control
@@ -173,15 +182,17 @@ stages:
           cache: false
   # Baselines: one instance per (task, method of baseline.methods), baseline@<task>-<method>; each
   # fits one model per split on the segment stage's train splits through the method registry
-  # (nodeil/methods/<method>.py; bco and gail interact with the simulator: nodeil/tasks, nodeil/envs)
+  # (nodeil/methods/<method>.py; bco and gail interact with the simulator: nodeil/tasks, nodeil/envs).
+  # Its params: the method's own section (${item.method}) and the other keys any matrix method's
+  # record reads (bco and gail: the segment stage's two skill-tracking rules), checked against the records
   baseline:
     matrix:
       task: ${base.tasks}
       method: ${baseline.methods}
-    cmd: python -m stages.baseline --task ${item.task} --method ${item.method}
+    cmd: python -m stages.fit --task ${item.task} --step ${item.method}
     deps:
     - artifacts/params_check.txt  # params.yaml checked first
-    - stages/baseline.py
+    - stages/fit.py
     - nodeil/methods/__init__.py  # the method registry (fit_method, budgets.factor_per_task)
     - nodeil/methods/base.py
     - nodeil/methods/${item.method}.py
@@ -198,7 +209,9 @@ stages:
     - artifacts/${item.task}/segment
     params:
     - base.seed
-    - segment
+    - inputs
+    - segment.gripper_settle_tol
+    - segment.distance_threshold
     - ${item.method}
     - budgets
     outs:
@@ -209,10 +222,10 @@ stages:
   gp_il:
     foreach: ${base.tasks}
     do:
-      cmd: python -m stages.gp_il --task ${item}
+      cmd: python -m stages.fit --task ${item} --step gp_il
       deps:
       - artifacts/params_check.txt  # params.yaml checked first
-      - stages/gp_il.py
+      - stages/fit.py
       - nodeil/methods/__init__.py  # budgets.factor_per_task
       - nodeil/methods/base.py
       - nodeil/tasks
@@ -226,8 +239,9 @@ stages:
       - artifacts/${item}/dynamics
       params:
       - base.seed
-      - control
+      - inputs
       - gp_il
+      - control
       - budgets
       outs:
       - artifacts/${item}/methods/gp_il
@@ -366,6 +380,7 @@ stages:
       params:
       - base.seed
       - segment
+      - inputs
       - dynamics
       - control
       - evaluate
@@ -433,6 +448,7 @@ stages:
       params:
       - base.seed
       - segment
+      - inputs
       - control
       - evaluate
       - ablate
@@ -508,6 +524,7 @@ stages:
       - segment
       - evaluate
       - curves
+      - inputs
       - control
       - bc
       - bco
@@ -551,6 +568,7 @@ stages:
       - segment
       - evaluate
       - sweep
+      - inputs
       - dynamics
       - control
       - bc

@@ -27,8 +27,12 @@ class ParamsError(ValueError):
 
 
 def option(default: Any, help: str, *, lo: float | None = None, hi: float | None = None,
-           lo_open: bool = False, hi_open: bool = False) -> Any:
-    meta = {"help": help, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
+           lo_open: bool = False, hi_open: bool = False, follows: str | None = None) -> Any:
+    """A params key: its default, its help (the schema docs) and its range (a mapping's values are
+    checked one by one). ``follows``: not a key of its own but a copy of the named key ("inputs.goal"),
+    filled in when the params are loaded, for a config object a fit stores whole (NODE-IL's
+    checkpoints keep ``control.goal`` in their config); params.yaml may not set it."""
+    meta = {"help": help, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "follows": follows}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: default.copy(), metadata=meta)
     return field(default=default, metadata=meta)
@@ -132,65 +136,14 @@ class SegmentConfig:
 
 
 @dataclass(frozen=True)
-class DynamicsConfig:
-    hidden: int = _f(320, "hidden width of f_dyn (Table I: 320)", lo=1)
-    layers: int = _f(3, "hidden layers (Table I: 3)", lo=1)
-    augment_dim: int = _f(8, "ANODE zero augmentation", lo=0)
-    rollout_horizon: int = _f(1, "steps of the multi-step rollout loss (1 = the paper's one-step MSE)", lo=1)
-    solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
-    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
+class InputsConfig:
+    """What every method's policy is conditioned on, declared once for all of them (issue 28: the same
+    inputs for every method). Every method's record reads this section: its fit takes the task with
+    this goal (``nodeil.methods.method_inputs``) and its model records the goal it was fit on."""
 
-
-@dataclass(frozen=True)
-class ControlConfig:
-    hidden: int = _f(640, "hidden width of f_ctrl (Table I: 640)", lo=1)
-    layers: int = _f(3, "hidden layers (Table I: 3)", lo=1)
-    augment_dim: int = _f(8, "ANODE zero augmentation", lo=0)
-    horizon: int = _f(10, "N, actions predicted per plan", lo=1)
-    alpha: float = _f(500.0, "weight of the state-sequence MSE (paper: 500)", lo=0)
-    beta: float = _f(100.0, "weight of the terminal-state MSE (paper: 100)", lo=0)
-    first_state_weight: float = _f(0.0, "extra weight on x_1 (the state the MPC's applied action reaches); "
-                                   "0 = paper", lo=0)
-    hidden_state_parts: list[str] = _f([], "state parts the Control-NODE does not see (fed as their training mean); "
-                                       "the Dynamic-NODE still rolls out the full state. [] = paper")
-    input_noise: float = _f(0.0, "std of Gaussian noise added to the planning state x_0 during training (standardised "
-                            "units; targets unchanged); 0 = paper", lo=0)
-    action_weight: float = _f(0.0, "weight of an MSE between the plan's pose targets and the demonstrated ones "
-                              "(standardised); 0 = paper", lo=0)
-    action_weight_per_task: dict[str, float] = _f({}, "action_weight for the named tasks instead of the common one "
-                                                  "(chosen on validation demos); {} = the common one everywhere")
-    iterations_per_task: dict[str, int] = _f({}, "optim.iterations for the named tasks instead of the common one "
-                                             "(chosen on validation demos); {} = the common one everywhere")
-    gripper_weight: float = _f(0.0, "weight of an MSE on the predicted gripper command psi against the demos' "
-                               "(0 = paper: states only)", lo=0)
-    switch_oversample: int = _f(1, "repeat each training window whose first gripper command switches (the demo's "
-                                "one-step open / close) this many times (1 = paper)", lo=1)
-    switch_oversample_per_task: dict[str, int] = _f({}, "switch_oversample for the named tasks instead of the common "
-                                                    "one (chosen on validation demos); {} = the common one everywhere")
-    action_frame: Literal["relative", "absolute"] = _f("relative", "relative: TCP targets as offsets from the planning "
-                                                       "state's TCP, goal relative to the TCP")
-    goal: Literal["derived", "paper"] = _f("derived", "the skill goal g: derived = the TCP target the task derives "
-                                           "from its object and target (Task.goal); paper = the object's or "
-                                           "target's own pose (Task.paper_goal_parts)")
-    action_weight_schedule: Literal["constant", "linear"] = _f("constant", "action_weight over training: constant, or "
-                                                               "linear from action_weight at the first iteration to 0 "
-                                                               "at the last (the Dynamic-NODE alone shapes the final "
-                                                               "plans)")
-    solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
-    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
-
-    def for_task(self, task_name: str) -> ControlConfig:
-        """This config with the task's own entries (action_weight_per_task, switch_oversample_per_task,
-        iterations_per_task) applied."""
-        cfg = self
-        if task_name in self.action_weight_per_task:
-            cfg = dataclasses.replace(cfg, action_weight=self.action_weight_per_task[task_name])
-        if task_name in self.switch_oversample_per_task:
-            cfg = dataclasses.replace(cfg, switch_oversample=self.switch_oversample_per_task[task_name])
-        if task_name in self.iterations_per_task:
-            cfg = dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim,
-                                                                     iterations=self.iterations_per_task[task_name]))
-        return cfg
+    goal: Literal["derived", "paper"] = _f("derived", "the skill goal g every policy sees: derived = the TCP target "
+                                           "the task derives from its object and target (Task.goal); paper = the "
+                                           "object's or target's own pose (Task.paper_goal_parts)")
 
 
 @dataclass(frozen=True)
@@ -317,16 +270,16 @@ class BudgetsConfig:
 class BaselineConfig:
     """The baseline stage: a dvc matrix of task x method (``baseline@<task>-<method>``), each fitting
     one method's model for every split. A method listed here is fitted by that stage (methods whose
-    record names a stage of their own, NODE-IL and GP-IL, are fitted there)."""
+    record lists fit steps of their own stages are fitted there: ``Method.steps``)."""
 
-    methods: list[str] = _f(["bc", "bco", "gail"], "methods the baseline stage fits (registry names; their record's "
-                            "stage is 'baseline')")
+    methods: list[str] = _f(["bc", "bco", "gail"], "methods the baseline stage fits (registry names of methods with "
+                            "no fit steps of their own)")
 
 
 @dataclass(frozen=True)
 class Params:
-    """The pipeline's sections. Each registered method with a params section of its own (its
-    record's ``config``: bc, bco, gail, gp_il, ...) adds one more, under its name: ``params_type``
+    """The pipeline's sections. Each registered method adds the params sections its record declares
+    (``Method.sections``: bc, bco, gail, gp_il, NODE-IL's dynamics and control, ...): ``params_type``
     builds that class from the method registry's sections (``nodeil.registries`` passes them), so
     this module needs no method by name."""
 
@@ -335,8 +288,7 @@ class Params:
     demos: DemosConfig = field(default_factory=DemosConfig)
     maniskill: ManiSkillConfig = field(default_factory=ManiSkillConfig)
     segment: SegmentConfig = field(default_factory=SegmentConfig)
-    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
-    control: ControlConfig = field(default_factory=ControlConfig)
+    inputs: InputsConfig = field(default_factory=InputsConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     validate: ValidateConfig = field(default_factory=ValidateConfig)
     fresh: FreshConfig = field(default_factory=FreshConfig)
@@ -385,7 +337,8 @@ def _rebuild(extra: dict[str, tuple[str, str]], data: dict) -> Params:
     import importlib
 
     sections = {name: getattr(importlib.import_module(mod), qual) for name, (mod, qual) in extra.items()}
-    return _build(params_type(sections), data, "")
+    cls = params_type(sections)
+    return _follow(_build(cls, _without_follows(cls, data), ""), None)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -447,6 +400,10 @@ def _coerce(value: Any, tp: Any, path: str) -> Any:
 
 
 def _check_range(value: Any, meta: dict, path: str) -> None:
+    if isinstance(value, dict):  # a per-task table: each value in the range
+        for k, v in value.items():
+            _check_range(v, meta, f"{path}.{k}")
+        return
     lo, hi = meta.get("lo"), meta.get("hi")
     values = value if isinstance(value, list) else [value]
     for v in values:
@@ -465,13 +422,20 @@ def _build(cls: type, data: dict, path: str) -> Any:
     hints = get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
+    copied = [n for n in data if n in fields and fields[n].metadata.get("follows")]
+    if copied:
+        where = f"{path}." if path else ""
+        source = fields[copied[0]].metadata["follows"]
+        raise ParamsError(f"{where}{copied[0]} is not a key of its own: it follows {source} (set that one; every "
+                          "method reads it)")
     if unknown:
         where = f"{path}." if path else ""
         raise ParamsError(f"unknown key {where}{unknown[0]!r}; allowed keys{' in ' + path if path else ''}: "
                           f"{', '.join(fields)}")
     # every key must be given: a key deleted from params.yaml used to take the schema's default
     # silently (often the paper's value, not the profile's), so the run was not what the file said
-    missing = [n for n, f in fields.items() if n not in data and not f.metadata.get("optional")]
+    missing = [n for n, f in fields.items()
+               if n not in data and not f.metadata.get("optional") and not f.metadata.get("follows")]
     if missing:
         where = f"{path}." if path else ""
         f = fields[missing[0]]
@@ -527,12 +491,6 @@ def _validate_semantics(p: Params) -> None:
         raise ParamsError(f"base.val_fraction={p.base.val_fraction} holds out {n_val} of the {n_train} train demos "
                           f"(demos.n_demos={p.demos.n_demos} x base.train_fraction={p.base.train_fraction}), leaving "
                           "none to fit on; lower base.val_fraction or raise demos.n_demos")
-    for key, per_task, low in (("action_weight_per_task", p.control.action_weight_per_task, 0),
-                               ("iterations_per_task", p.control.iterations_per_task, 1),
-                               ("switch_oversample_per_task", p.control.switch_oversample_per_task, 1)):
-        for t, v in per_task.items():
-            if v < low:
-                raise ParamsError(f"control.{key}.{t}: {v!r} is out of range; allowed: [{low}, inf)")
     for t, per_method in p.budgets.factor_per_task.items():
         for m, f in per_method.items():
             if f <= 0:
@@ -558,9 +516,35 @@ def params_from_dict(data: dict, method_sections: dict[str, type] | None = None)
     """Params from a mapping of sections, checked (``method_sections``: as ``params_type``)."""
     if not isinstance(data, dict):
         raise ParamsError(f"params must be a mapping of sections, got {type(data).__name__}")
-    p = _build(params_type(method_sections), data, "")
+    p = _follow(_build(params_type(method_sections), data, ""), None)
     _validate_semantics(p)
     return p
+
+
+def _follow(obj: Any, root: Any) -> Any:
+    """``obj`` with every ``follows`` field set to the key it follows (``root``: the whole params)."""
+    root = obj if root is None else root
+    changes = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if f.metadata.get("follows"):
+            changes[f.name] = _lookup(root, f.metadata["follows"])
+        elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+            changes[f.name] = _follow(value, root)
+    return dataclasses.replace(obj, **changes) if changes else obj
+
+
+def _without_follows(cls: type, data: dict) -> dict:
+    """``data`` (``to_dict`` of a ``cls``) without its ``follows`` keys, which ``_build`` refuses."""
+    hints = get_type_hints(cls)
+    out = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in data or f.metadata.get("follows"):
+            continue
+        tp, value = hints[f.name], data[f.name]
+        nested = isinstance(tp, type) and dataclasses.is_dataclass(tp) and isinstance(value, dict)
+        out[f.name] = _without_follows(tp, value) if nested else value
+    return out
 
 
 def load_params(path: str | Path = "params.yaml", method_sections: dict[str, type] | None = None) -> Params:
@@ -623,6 +607,8 @@ def describe(cls: type = Params, prefix: str = "") -> list[str]:
     hints = get_type_hints(cls)
     for f in dataclasses.fields(cls):
         key = f"{prefix}.{f.name}" if prefix else f.name
+        if f.metadata.get("follows"):  # a copy, not a key of its own
+            continue
         if dataclasses.is_dataclass(hints[f.name]):
             lines += describe(hints[f.name], key)
         else:

@@ -97,6 +97,13 @@ def control_config(control: Any, task_name: str, rung: Rung) -> Any:
     return _replaced(cfg, rung.control)
 
 
+def dynamics_path(task_dir: Path) -> Path:
+    """The default's Dynamic-NODE (the dynamics step's file), which a rung that refits no dynamics trains through."""
+    from nodeil.methods.node_il import DYNAMICS_FILE
+
+    return Path(task_dir) / "dynamics" / DYNAMICS_FILE
+
+
 def fit_rung(task_name: str, demos: list, bounds: list, splits: list[dict], rung: Rung, control: Any, dynamics: Any,
              dynamics_path: str, seed: int, out: str) -> dict[str, str]:
     """One job: the rung's models on ``splits``; {"control": path} for nodeil.methods' node_il loader."""

@@ -15,29 +15,27 @@ from typing import Any
 from nodeil import config
 from nodeil.config import Params, ParamsError, describe, params_type
 from nodeil.ladder import check_rungs
-from nodeil.methods import budget_methods, get_method, method_names, method_sections
+from nodeil.methods import budget_methods, matrix_methods, method_names, method_sections
 from nodeil.tasks import get_task, task_names
 
 
-def baseline_stage_methods() -> list[str]:
-    """The methods the baseline stage fits: every record whose ``stage`` is ``baseline`` (NODE-IL and
-    GP-IL have stages of their own). Read by the baseline stage's ``--method`` choices, the checks of
-    ``baseline.methods`` and ``evaluate.methods`` below and ``nodeil.timings.stage_name``."""
-    return [m for m in method_names() if get_method(m).stage == "baseline"]
-
-
-def _hidden_state_parts(section: Any, prefix: str = "") -> list[tuple[str, list[str]]]:
-    """Every ``hidden_state_parts`` key of the params (control's, bc's, bco.policy's, ...), with its path."""
+def _keys_named(section: Any, test: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    """Every key of the params whose name passes ``test`` (any section's, nested ones included), with its path."""
     import dataclasses
 
     out = []
     for f in dataclasses.fields(section):
         value, key = getattr(section, f.name), f"{prefix}{f.name}"
-        if f.name == "hidden_state_parts":
+        if test(f.name):
             out.append((key, value))
         elif dataclasses.is_dataclass(value):
-            out += _hidden_state_parts(value, key + ".")
+            out += _keys_named(value, test, key + ".")
     return out
+
+
+def _hidden_state_parts(section: Any) -> list[tuple[str, list[str]]]:
+    """Every ``hidden_state_parts`` key of the params (control's, bc's, bco.policy's, ...), with its path."""
+    return _keys_named(section, lambda name: name == "hidden_state_parts")
 
 
 def check_names(p: Params) -> Params:
@@ -63,11 +61,11 @@ def check_names(p: Params) -> Params:
         for i, m in enumerate(methods):
             if m not in method_names():
                 raise ParamsError(f"{key}[{i}]: unknown method {m!r}; allowed: {', '.join(method_names())}")
-    fitted_here = baseline_stage_methods()
+    fitted_here = matrix_methods()
     for i, m in enumerate(p.baseline.methods):
         if m not in fitted_here:
             raise ParamsError(f"baseline.methods[{i}]: {m!r} is not a method the baseline stage fits; allowed: "
-                              f"{', '.join(fitted_here)} (NODE-IL and GP-IL have stages of their own)")
+                              f"{', '.join(fitted_here)} (the others' records list fit steps of their own stages)")
     for i, m in enumerate(p.evaluate.methods):  # its model must come from a stage that runs
         if m in fitted_here and m not in p.baseline.methods:
             raise ParamsError(f"evaluate.methods[{i}]: {m!r} is not fitted: add it to baseline.methods (now "
@@ -85,10 +83,10 @@ def check_names(p: Params) -> Params:
                 if name not in names:
                     raise ParamsError(f"{key}[{i}]: {name!r} is not a state part of task {t!r}; allowed: "
                                       f"{', '.join(names)}")
-    for key in ("action_weight_per_task", "iterations_per_task", "switch_oversample_per_task"):
-        for t in getattr(p.control, key):
+    for key, table in _keys_named(p, lambda name: name.endswith("_per_task")):  # any section's per-task table
+        for t in table:
             if t not in task_names():
-                raise ParamsError(f"control.{key}: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
+                raise ParamsError(f"{key}: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
     for t, per_method in p.budgets.factor_per_task.items():
         if t not in task_names():
             raise ParamsError(f"budgets.factor_per_task: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")

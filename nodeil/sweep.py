@@ -4,8 +4,9 @@ Each point retrains a method on a nested subset of every swept split's train dem
 of a seeded permutation of that split's train list, so the 10-demo set is inside the 20-demo set —
 and evaluates it on the split's *unchanged* test episodes. Validation demos stay as they are.
 
-Beside the registered methods the sweep can run ``WITHOUT_DYNAMICS``: NODE-IL's Control-NODE fit on
-the demonstrated actions alone (the ablate stage's "w/o Dynamic-NODE", Table V), at the same points,
+Beside the registered methods the sweep can run ``WITHOUT_DYNAMICS``: the studied method's (NODE-IL's,
+``nodeil.methods.studied``) Control-NODE fit on the demonstrated actions alone (its record's
+``without_dynamics``: the ablate stage's "w/o Dynamic-NODE", Table V), at the same points,
 on the same subsets and test episodes, so the Dynamic-NODE's contribution is measured where the paper
 claims it matters most: few demos.
 """
@@ -14,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-#: the sweep's name for NODE-IL w/o Dynamic-NODE (a variant of node_il, not a registered method)
+#: the sweep's name for NODE-IL w/o Dynamic-NODE (a variant of the studied method, not a registered
+#: method; the key of its points in metrics/<task>/sweep.json)
 WITHOUT_DYNAMICS = "node_il_wo_dynamics"
 
 
@@ -47,13 +49,16 @@ def train_and_evaluate(method: str, task_name: str, demos: list, bounds: list, s
 
 def train_and_evaluate_without_dynamics(task_name: str, demos: list, bounds: list, splits: list[dict], p, seed: int,
                                         out, test_seeds: dict[int, list[int]], opts, eval_seed: int) -> dict[int, list]:
-    """``train_and_evaluate`` for NODE-IL w/o Dynamic-NODE: the Control-NODE alone (no dynamics fit),
-    the same control section and seed as node_il's point, rolled out as NODE-IL."""
+    """``train_and_evaluate`` for the studied method w/o its dynamics model (NODE-IL w/o Dynamic-NODE:
+    the Control-NODE alone, no dynamics fit), the same sections and seed as its own point, rolled out as it."""
     from nodeil.evaluate.run import evaluate_splits
-    from nodeil.methods.node_il import fit_control
+    from nodeil.methods import method_inputs, studied
     from nodeil.tasks import get_task
 
+    method = studied()
+    if method.without_dynamics is None:
+        raise ValueError(f"sweep.without_dynamics: the studied method {method.name!r} has no such variant")
     out.mkdir(parents=True, exist_ok=True)
-    ckpt = out / "control_wo_dynamics.pt"
-    fit_control(get_task(task_name), demos, bounds, splits, p.control, None, seed, ckpt)
-    return evaluate_splits(task_name, "node_il", {"control": ckpt}, test_seeds, opts, workers=1, seed=eval_seed)
+    task, view = method_inputs(p, get_task(task_name), method.without_dynamics_reads)
+    artifacts = method.without_dynamics(task, demos, bounds, splits, view, seed, out / "control_wo_dynamics.pt")
+    return evaluate_splits(task_name, method.name, artifacts, test_seeds, opts, workers=1, seed=eval_seed)

@@ -154,9 +154,9 @@ def split_stage_name(name: str) -> tuple[str, str, str | None]:
 def stage_name(file_stem: str, task: str) -> str:
     """The dvc stage whose timings file is timings/<task>/<file_stem>.json: a matrix instance's file is
     named after its method (as its metrics file is), every other stage's after the stage."""
-    from nodeil.registries import baseline_stage_methods
+    from nodeil.methods import matrix_methods
 
-    if file_stem in baseline_stage_methods():
+    if file_stem in matrix_methods():
         return f"baseline@{task}-{file_stem}"
     return f"{file_stem}@{task}"
 

@@ -28,6 +28,8 @@ segment:
   gripper_settle_tol: 0.0002
   distance_threshold: 0.02
   min_segment_steps: 2
+inputs:                  # what every method's policy is conditioned on (each method's fit reads it)
+  goal: derived          # paper: the object's / target's pose (Task.paper_goal_parts)
 dynamics:
   hidden: 320            # Table I
   layers: 3              # Table I
@@ -53,7 +55,6 @@ control:
   switch_oversample: 1        # paper: 1
   switch_oversample_per_task: {hanging: 20}  # paper: 1; Hanging on validation demos (5 splits x 10): 0.60 -> 1.00 (ours)
   action_frame: relative      # paper: absolute
-  goal: derived               # paper: the object's / target's pose (Task.paper_goal_parts)
   action_weight_schedule: constant
   solver: {method: midpoint, steps_per_interval: 1, rtol: 0.001, atol: 0.001, adjoint: false, max_num_steps: 2000, dtype: float32}
   optim: {optimizer: rmsprop, lr: 0.001, lr_schedule: cosine, lr_decay_every: 1000, lr_decay_factor: 0.1,

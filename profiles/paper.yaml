@@ -12,6 +12,8 @@ demos:
   workers: 1
 maniskill:
   max_demos: 0           # every demo
+inputs:
+  goal: paper            # every method's goal g: the object's / target's pose
 dynamics:
   rollout_horizon: 1
   solver: {method: dopri5, adjoint: true}
@@ -28,7 +30,6 @@ control:
   gripper_weight: 0.0
   switch_oversample_per_task: {}
   action_frame: absolute
-  goal: paper
   solver: {method: dopri5, adjoint: true}
   optim: {lr_schedule: step, lr_decay_every: 2500, iterations: 10000, grad_clip: 0.0, val_every: 250}
 evaluate:

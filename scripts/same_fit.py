@@ -22,14 +22,15 @@ def fit_here(out: Path) -> None:
     import torch
     from synthetic_demos import random_walk_demos
 
-    from nodeil.config import ControlConfig, DynamicsConfig, OptimConfig
-    from nodeil.methods.node_il import NodeILPolicy, fit_control, fit_dynamics
+    from nodeil.config import OptimConfig
+    from nodeil.methods.node_il import ControlConfig, DynamicsConfig, NodeILPolicy, fit_control, fit_dynamics
     from nodeil.tasks import get_task
 
     result = {}
     for name, cuts in TASKS.items():
         task = get_task(name)
         demos, bounds, splits = random_walk_demos(task, 6, 12, cuts)
+        # NODE-IL's params dataclasses: from its module (older checkouts' node_il.py imports them from nodeil.config)
         opt = OptimConfig(iterations=8, val_every=4, batch_size=4, lr_schedule="cosine", grad_clip=1.0)
         dyn = DynamicsConfig(hidden=16, augment_dim=2, rollout_horizon=3, optim=opt)
         ctrl = ControlConfig(hidden=16, augment_dim=2, horizon=3, optim=opt, action_weight=1000.0, input_noise=0.3,

@@ -1,7 +1,10 @@
-"""ablate: NODE-IL under Gaussian observation noise, and NODE-IL without Dynamic-NODE (Table V, Fig. 6).
+"""ablate: the studied method (NODE-IL) under Gaussian observation noise, and without its dynamics
+model (Table V, Fig. 6).
 
-"w/o Dynamic-NODE" trains the same Control-NODE with the same data and budget, but its loss
-compares the predicted action sequence with the demonstrated one (no dynamics model in the loop).
+The method is the record with ``studied=True`` (``nodeil.methods.studied``): the paper's ablations
+are of its method alone. "w/o Dynamic-NODE" (its record's ``without_dynamics``) trains the same
+Control-NODE with the same data and budget, but its loss compares the predicted action sequence with
+the demonstrated one (no dynamics model in the loop).
 """
 
 import pandas as pd
@@ -9,8 +12,7 @@ import pandas as pd
 from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.evaluate.run import submit_evaluation, summarize
 from nodeil.io import atomic_path, write_json
-from nodeil.methods import artifact_map
-from nodeil.methods.node_il import fit_control
+from nodeil.methods import artifact_map, method_inputs, studied
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
@@ -25,21 +27,25 @@ def main() -> None:
     cap = p.ablate.episodes_per_split or p.evaluate.episodes_per_split or None
     test_seeds = {s["split"]: [demos[i].seed for i in s["test"]][:cap] for s in splits[: p.ablate.splits]}
     opts = RolloutOptions.from_params(p, demos)
-    full = artifact_map(ctx.task_artifacts, ["node_il"])
+    method = studied()
+    full = artifact_map(ctx.task_artifacts, [method.name])
     variants = [(f"noise_sigma={s:g}", full, s) for s in p.ablate.noise_sigmas]
     summary, rows = {}, []
     with JobPool(p.evaluate.workers) as pool:
         # w/o Dynamic-NODE trains on one worker while the noise variants evaluate on the other
         wo = out / "control_wo_dynamics.pt"
         # only the ablated splits: members are (split, skill) in order, so the first splits keep their indices
-        training = pool.submit(fit_control, task, demos, bounds, splits[: p.ablate.splits], p.control, None,
-                               p.base.seed, wo) if p.ablate.without_dynamics else None
-        pending = {name: submit_evaluation(pool, task.name, "node_il", arts, test_seeds, opts, sigma=sigma,
+        training = None
+        if p.ablate.without_dynamics and method.without_dynamics is not None:
+            wo_task, view = method_inputs(p, task, method.without_dynamics_reads)
+            training = pool.submit(method.without_dynamics, wo_task, demos, bounds, splits[: p.ablate.splits], view,
+                                   p.base.seed, wo)
+        pending = {name: submit_evaluation(pool, task.name, method.name, arts, test_seeds, opts, sigma=sigma,
                                            seed=p.base.seed + 1) for name, arts, sigma in variants}
         if training is not None:
-            training.result()
-            variants.insert(0, ("w/o Dynamic-NODE", {"control": wo}, 0.0))
-            pending["w/o Dynamic-NODE"] = submit_evaluation(pool, task.name, "node_il", {"control": wo}, test_seeds,
+            wo_arts = training.result()
+            variants.insert(0, ("w/o Dynamic-NODE", wo_arts, 0.0))
+            pending["w/o Dynamic-NODE"] = submit_evaluation(pool, task.name, method.name, wo_arts, test_seeds,
                                                             opts, seed=p.base.seed + 1)
         results = {name: pending[name].result() for name, _, _ in variants}
     for name, _, sigma in variants:

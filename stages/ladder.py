@@ -1,5 +1,6 @@
 """ladder: the departure ladder (nodeil.ladder) — each of the default's departures set back to the
-paper's value, one at a time, NODE-IL refit and rolled out on the validate stage's seeds.
+paper's value, one at a time, the studied method (NODE-IL, ``nodeil.methods.studied``: the ladder's
+rungs are its dynamics.* and control.* keys) refit and rolled out on the validate stage's seeds.
 
 Writes ``metrics/<task>/ladder.json`` (per rung: the evaluate-style summary over ``ladder.splits``
 splits, what it changed, and ``default``: the validate stage's NODE-IL on the same splits and
@@ -13,7 +14,8 @@ import pandas as pd
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions
 from nodeil.evaluate.run import record_rollouts, submit_evaluation, summarize
 from nodeil.io import read_json, write_json
-from nodeil.ladder import NOT_A_PARAM, RUNGS, fit_rung
+from nodeil.ladder import NOT_A_PARAM, RUNGS, dynamics_path, fit_rung
+from nodeil.methods import artifact_map, studied
 from nodeil.pool import JobPool
 from nodeil.stage import begin, training_data
 from nodeil.tasks import get_task
@@ -28,27 +30,28 @@ def main() -> None:
     out = ctx.art("ladder")
     validated = read_json(ctx.metrics_path("validate"), "validate stage metrics")
     seeds = {int(k): v for k, v in validated["seeds"].items() if int(k) in {s["split"] for s in splits}}
-    default_control = ctx.art("control") / "control_node.pt"
+    method = studied()
+    default = {k: str(v) for k, v in artifact_map(ctx.task_artifacts, [method.name]).items()}
     opts = RolloutOptions.from_params(p, demos)
     rungs = [RUNGS[name] for name in p.ladder.rungs]
     with JobPool(p.evaluate.workers) as pool:
         fits = {r.name: pool.submit(fit_rung, task.name, demos, bounds, splits, r, p.control, p.dynamics,
-                                    str(ctx.art("dynamics") / "dynamic_node.pt"), p.base.seed, str(out / r.name))
+                                    str(dynamics_path(ctx.task_artifacts)), p.base.seed, str(out / r.name))
                 for r in rungs if r.refits_control}
         pending = {}
         for r in sorted(rungs, key=lambda r: r.refits_control):  # the rungs without a refit start at once
-            arts = fits[r.name].result() if r.refits_control else {"control": str(default_control)}
+            arts = fits[r.name].result() if r.refits_control else default
             ropts = dataclasses.replace(opts, **r.evaluate)
-            pending[r.name] = submit_evaluation(pool, task.name, "node_il", arts, seeds, ropts, seed=p.base.seed)
+            pending[r.name] = submit_evaluation(pool, task.name, method.name, arts, seeds, ropts, seed=p.base.seed)
         results = {r.name: pending[r.name].result() for r in rungs}
     episodes_csv, summary = record_rollouts(ctx, results, label="rung")
-    # the default: the validate stage's NODE-IL episodes of the same splits and seeds (same code path)
+    # the default: the validate stage's episodes of the method, on the same splits and seeds (same code path)
     val = pd.read_csv(ctx.metrics_path("validate").with_name("validate_episodes.csv"))
-    val = val[(val.method == "node_il") & val.split.isin(list(seeds))].drop(columns=["method", "source"])
+    val = val[(val.method == method.name) & val.split.isin(list(seeds))].drop(columns=["method", "source"])
     val["plan_ms"] = float("nan")  # a timing: in timings/, not in the tracked CSV
-    default = {int(k): [EpisodeRecord.from_dict(r) for r in g.drop(columns="split").to_dict("records")]
-               for k, g in val.groupby("split")}
-    record = {"default": summarize(default), "seeds": {str(k): v for k, v in seeds.items()},
+    validated_runs = {int(k): [EpisodeRecord.from_dict(r) for r in g.drop(columns="split").to_dict("records")]
+                      for k, g in val.groupby("split")}
+    record = {"default": summarize(validated_runs), "seeds": {str(k): v for k, v in seeds.items()},
               "not_run": NOT_A_PARAM}
     for r in rungs:
         record[r.name] = {**summary[r.name], "paper": r.paper,

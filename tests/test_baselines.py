@@ -361,3 +361,33 @@ def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_
     frame["skill"] = [0, last]
     got = mlflow.pyfunc.load_model(str(tmp_path / "model")).predict(frame)
     assert np.array_equal(got, np.stack([u, policy.act(demos[0].states[-1], last)]))
+
+
+@pytest.mark.parametrize("method", __import__("nodeil.methods", fromlist=["method_names"]).method_names())
+def test_every_registered_method_sees_the_goal_variant_of_inputs_goal(method, peg, peg_data, tmp_path):
+    """Issue 28: one goal variant for every method. inputs.goal is a key every record reads; a fit
+    with inputs.goal = paper gets the task with the paper goal, and the loaded policy (given the task
+    as registered, as the evaluating stages and the MLflow model give it) plans with that goal: its
+    policy input changes with the variant. The default's checkpoints record no goal (their bytes)."""
+    from nodeil.methods import fit_method, get_method
+    from nodeil.profile import load_profile
+    from nodeil.registries import params_from_dict
+
+    demos, bounds, splits = peg_data
+    record = get_method(method)
+    assert "inputs" in record.keys() and any("inputs" in s.reads for s in record.fit_steps()), record.keys()
+    smoke = load_profile("smoke")
+    p = params_from_dict({**dataclasses.asdict(smoke), "inputs": {"goal": "paper"}} | {
+        s: {k: v for k, v in dataclasses.asdict(getattr(smoke, s)).items() if k != "goal"} for s in ("control",)})
+    assert p.inputs.goal == "paper" == p.control.goal  # NODE-IL's Control-NODE config follows inputs.goal
+    fit = fit_method(method, peg, demos, bounds, splits, p, 0, tmp_path / method)
+    policy = record.load(fit.artifacts, peg, 0)
+    paper, derived = peg.with_goal("paper"), peg.with_goal("derived")
+    assert policy.task.goal_variant == "paper", method
+    x = np.stack([d.states[0] for d in demos])
+    for k in range(len(peg.skills)):
+        np.testing.assert_array_equal(policy.task.goal(x, k), paper.goal(x, k))
+    skills = np.zeros(len(x), dtype=int)
+    seen = policy.task.policy_observation(x, skills, [], True)
+    assert seen.shape != derived.policy_observation(x, skills, [], True).shape or \
+        not np.array_equal(seen, derived.policy_observation(x, skills, [], True)), method

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from nodeil.config import ParamsError
+from nodeil.config import ParamsError, describe
 from nodeil.profile import load_profile, merged, profile_data
 from nodeil.registries import check_names, load_params, params_from_dict
 
@@ -171,8 +171,8 @@ def test_stage_exits_before_any_work_on_bad_params(tmp_path, base):
 
     bad = tmp_path / "params.yaml"
     bad.write_text(yaml.safe_dump(_mutate(base, "control.optim.iterations", -1)))
-    r = subprocess.run([sys.executable, "-m", "stages.control", "--task", "peg_insertion", "--params", str(bad)],
-                       capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "stages.fit", "--task", "peg_insertion", "--step", "control", "--params",
+                        str(bad)], capture_output=True, text=True)
     assert r.returncode == 2
     assert "control.optim.iterations: -1 is out of range" in r.stderr
 
@@ -213,7 +213,10 @@ def test_method_sections_come_from_the_method_registry(base):
 
     core = {f.name for f in dataclasses.fields(Params)}
     assert not core & set(method_names())  # config.py names no method
-    assert set(method_sections()) == {m for m in method_names() if get_method(m).config is not None} >= {"bc", "gail"}
+    assert not core & {"dynamics", "control"}  # NODE-IL's sections are its record's (nodeil/methods/node_il.py)
+    sections = {s: n for n in method_names() for s in get_method(n).params_sections()}
+    assert set(method_sections()) == set(sections) >= {"bc", "gail", "dynamics", "control"}
+    assert sections["dynamics"] == sections["control"] == "node_il"
     p = load_params("params.yaml")
     for name, cls in method_sections().items():
         assert isinstance(getattr(p, name), cls)
@@ -293,3 +296,18 @@ def test_attempts_below_the_demos_wanted_and_a_misspelt_state_part_are_refused(t
                                           r"'peg_insertion'; allowed: tcp_pose, tcp_velocity"):
         load_checked(_variant(tmp_path, "  hidden_state_parts: [tcp_velocity]  # paper: []",
                               "  hidden_state_parts: [tcp_velocty]  # paper: []"))
+
+
+def test_the_goal_variant_is_one_key_every_method_reads(base):
+    """Issue 28: inputs.goal is the goal variant of every method; NODE-IL's Control-NODE config keeps a
+    copy (its checkpoints store the config whole), which params.yaml may not set on its own."""
+    from nodeil.registries import schema
+
+    assert params_from_dict(base).control.goal == "derived"
+    p = params_from_dict(_mutate(base, "inputs.goal", "paper"))
+    assert p.inputs.goal == p.control.goal == "paper"
+    with pytest.raises(ParamsError, match=r"control.goal is not a key of its own: it follows inputs.goal"):
+        params_from_dict(_mutate(base, "control.goal", "paper"))
+    docs = describe(schema())
+    assert any(line.startswith("inputs.goal: one of 'derived', 'paper'") for line in docs)
+    assert not any(line.startswith("control.goal") for line in docs)

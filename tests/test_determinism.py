@@ -6,8 +6,8 @@ import numpy as np
 import torch
 from synthetic_demos import random_walk_demos
 
-from nodeil.config import ControlConfig, DynamicsConfig, OptimConfig
-from nodeil.methods.node_il import NodeILPolicy, fit_control, fit_dynamics
+from nodeil.config import OptimConfig
+from nodeil.methods.node_il import ControlConfig, DynamicsConfig, NodeILPolicy, fit_control, fit_dynamics
 
 
 def _demos(peg, n=6, T=12):

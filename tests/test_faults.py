@@ -4,10 +4,17 @@ import numpy as np
 import pytest
 import torch
 
-from nodeil.config import ControlConfig, DynamicsConfig, OptimConfig
+from nodeil.config import OptimConfig
 from nodeil.data.demos import Demo
 from nodeil.data.segment import make_splits
-from nodeil.methods.node_il import CheckpointError, NodeILPolicy, fit_dynamics, load_dynamics
+from nodeil.methods.node_il import (
+    CheckpointError,
+    ControlConfig,
+    DynamicsConfig,
+    NodeILPolicy,
+    fit_dynamics,
+    load_dynamics,
+)
 
 
 def _tiny(peg, tmp_path):

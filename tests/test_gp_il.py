@@ -11,7 +11,7 @@ import pytest
 import torch
 from synthetic_demos import random_walk_demos
 
-from nodeil.config import ControlConfig, DynamicsConfig, OptimConfig
+from nodeil.config import OptimConfig
 from nodeil.data.demos import Demo
 from nodeil.methods import load_policy
 from nodeil.methods.gp_il import (
@@ -23,7 +23,7 @@ from nodeil.methods.gp_il import (
     open_loop_errors,
     table4,
 )
-from nodeil.methods.node_il import CheckpointError, fit_dynamics
+from nodeil.methods.node_il import CheckpointError, ControlConfig, DynamicsConfig, fit_dynamics
 from nodeil.models.gp import GPDynamics, GPFitOptions, _Hyper, fit_gp_dynamics, neg_mll
 
 

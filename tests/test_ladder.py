@@ -8,9 +8,16 @@ import pytest
 import torch
 from synthetic_demos import random_walk_demos
 
-from nodeil.config import ControlConfig, DynamicsConfig, OptimConfig
+from nodeil.config import OptimConfig
 from nodeil.ladder import RUNGS, check_rungs, control_config
-from nodeil.methods.node_il import NodeILPolicy, action_weight_at, fit_control, fit_dynamics
+from nodeil.methods.node_il import (
+    ControlConfig,
+    DynamicsConfig,
+    NodeILPolicy,
+    action_weight_at,
+    fit_control,
+    fit_dynamics,
+)
 from nodeil.tasks import get_task, task_names
 from nodeil.train.loop import fit
 

@@ -7,6 +7,7 @@ nodeil.tasks.geometry or in a state-feedback expert would bring that cost back s
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -151,7 +152,7 @@ def test_no_import_circles():
     """No nodeil module imports (at any depth, lazily or not) a module that imports it back."""
     graph = _nodeil_imports()
     assert {"nodeil.config", "nodeil.methods", "nodeil.tasks", "nodeil.tasks.base"} <= set(graph)
-    assert "nodeil.registries" in graph["nodeil.timings"]  # the walk sees function-level imports
+    assert "nodeil.methods" in graph["nodeil.timings"]  # the walk sees function-level imports
     # the registry imports its method modules with importlib (invisible to this walk), so none of
     # them may import the registry: that would be a circle the walk cannot see
     back = sorted(m for m in graph if m.startswith("nodeil.methods.") and "nodeil.methods" in graph[m])
@@ -182,3 +183,80 @@ def test_no_import_circles():
 def test_config_imports_no_other_nodeil_module():
     """The schema is the bottom layer: every module may import it, so it imports none of them."""
     assert _nodeil_imports()["nodeil.config"] == set()
+
+
+def _declared(body: dict) -> list[str]:
+    return [k if isinstance(k, str) else next(iter(k)) for k in body.get("params", [])]
+
+
+def _covered(key: str, declared: set[str]) -> bool:
+    """``key`` is tracked by ``declared``: itself or a section above it."""
+    parts = key.split(".")
+    return any(".".join(parts[:i]) in declared for i in range(1, len(parts) + 1))
+
+
+def _minimal(keys: set[str]) -> set[str]:
+    """``keys`` without those a section in it already covers."""
+    return {k for k in keys if not _covered(k, keys - {k})}
+
+
+def _method_keys(m, step=None) -> set[str]:
+    """What a fit of record ``m`` reads (one step's, or its whole fit's), budgets.factor_per_task included."""
+    keys = set(step.reads if step is not None else m.keys())
+    return keys | ({"budgets"} if m.budget is not None else set())
+
+
+def test_dvc_params_of_the_stages_that_fit_methods_follow_the_records():
+    """A method's section edit reruns exactly the stages that fit it (DVC cannot read a params list
+    from params.yaml, so dvc.yaml lists them and this test compares them with the records): each
+    record's own fit steps (Method.steps: NODE-IL's dynamics and control, GP-IL's gp_il) declare
+    base.seed and their step's reads, exactly; the task x method matrix (baseline) declares its
+    method's section as ${item.method} and every other key a matrix method reads; the curves (every
+    method with a budget), the sweep (every method, and the studied one w/o dynamics), ablate and
+    ladder (the studied method) cover their methods' keys and declare no method section they do not fit."""
+    import yaml
+
+    from nodeil.methods import get_method, matrix_methods, method_names, method_sections, studied
+
+    stages = yaml.safe_load(open("dvc.yaml"))["stages"]
+    records = [get_method(n) for n in method_names()]
+    problems = []
+    for m in records:
+        for step in m.fit_steps():
+            if step.matrix:
+                continue
+            want = {"base.seed"} | _method_keys(m, step)
+            got = set(_declared(stages.get(step.name, {}).get("do", {})))
+            if got != want:
+                problems.append(f"stage {step.name} (fit step of {m.name}) must declare params {sorted(want)}, "
+                                f"declares {sorted(got)}")
+    matrix = [get_method(n) for n in matrix_methods()]
+    want = {"base.seed", "${item.method}"} | _minimal(set().union(*(_method_keys(m) - {m.name} for m in matrix)))
+    got = set(_declared(stages["baseline"]))
+    if got != want:
+        problems.append(f"stage baseline must declare params {sorted(want)}, declares {sorted(got)}")
+    method_like = set(method_sections()) | {"inputs", "budgets"}
+    s = studied()
+    fitted = {"curves": [(m, None) for m in records if m.budget is not None],
+              "sweep": [(m, None) for m in records],
+              "ablate": [], "ladder": [(s, None)]}
+    extra = {"sweep": set(s.without_dynamics_reads), "ablate": set(s.without_dynamics_reads), "curves": set(),
+             "ladder": set()}
+    for name, methods in fitted.items():
+        need = set().union(extra[name], *(_method_keys(m) for m, _ in methods))
+        got = set(_declared(stages[name]["do"]))
+        missing = sorted(k for k in need if not _covered(k, got))
+        stale = sorted(k for k in got if k.split(".")[0] in method_like and not any(_covered(n, {k}) or _covered(k, {n})
+                                                                                   for n in need))
+        if missing or stale:
+            problems.append(f"stage {name}: add params {missing} (read by the methods it fits), remove {stale} "
+                            f"(no method it fits reads them)")
+    for m in records:  # factor 1 of each curve is the fit stage's own model and metrics
+        if m.budget is None:
+            continue
+        deps = set(stages["curves"]["do"]["deps"])
+        for path in [*map(str, m.artifact_paths(Path("artifacts/${item}")).values()),
+                     f"metrics/${{item}}/{m.fit_steps()[-1].name}.json"]:
+            if path not in deps:
+                problems.append(f"stage curves: add dep {path} ({m.name}'s model, its curve's factor 1)")
+    assert not problems, "dvc.yaml and the method records disagree:\n" + "\n".join(problems)

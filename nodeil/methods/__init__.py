@@ -1,13 +1,19 @@
 """Method registry: every imitation method the pipeline can fit and evaluate, one record each.
 
 A method is one module of this package that defines ``METHOD`` (a ``nodeil.methods.base.Method``):
-its params section (``config``, a dataclass), how to fit it (``fit(task, demos, bounds, splits,
-params, seed, out) -> FitResult``: one model per split, its files under ``out``), how to load one
-split's trained model as a ``Policy``, its learning-curve ``Budget`` and its label in the tables.
-The registry finds the modules by that attribute, so a new method is its module plus its params
-section: the schema takes the section from the record (``method_sections``), the baseline stage
-(the task x method matrix over ``baseline.methods``), evaluate, the sweep, the learning curves and
+its params sections (``config``, a dataclass, or ``sections``), the keys its fit reads (``reads``),
+how to fit it (``fit(task, demos, bounds, splits, params, seed, out) -> FitResult``: one model per
+split, its files under ``out``), the fit steps the pipeline runs as dvc stages (``steps``; none: one
+step in the task x method matrix stage), how to load one split's trained model as a ``Policy``, its
+learning-curve ``Budget`` and its label in the tables. The registry finds the modules by that
+attribute, so a new method is its module plus its params section: the schema takes the section
+from the record (``method_sections``), the fit stage (``stages/fit.py``: the matrix over
+``baseline.methods`` and every record's own steps), evaluate, the sweep, the learning curves and
 the report all go through this table, and contract tests are parametrized over ``method_names()``.
+
+A fit gets the keys it declares and nothing else (``method_inputs``: a ``ParamsView``), and the task
+with the goal variant every method reads (``inputs.goal``): so dvc.yaml's params of the stages that
+fit a method follow from its record (tests/test_structure.py compares them).
 
 Helper modules without ``METHOD`` (``base``, ``regress``, ``policy_env``) are imported and skipped.
 This module imports no method module by name (it finds them with ``pkgutil``), and no method
@@ -23,10 +29,11 @@ import pkgutil
 from pathlib import Path
 from typing import Any
 
-from nodeil.methods.base import Budget, FitResult, Method, Policy
+from nodeil.methods.base import Budget, FitResult, FitStep, Method, ParamsView, Policy
 
-__all__ = ["Budget", "FitResult", "Method", "Policy", "artifact_map", "budget", "budget_methods", "fit_method",
-           "get_method", "labels", "load_policy", "method_names", "method_sections", "scaled_params", "task_budgets"]
+__all__ = ["Budget", "FitResult", "FitStep", "Method", "ParamsView", "Policy", "artifact_map", "budget",
+           "budget_methods", "fit_method", "fit_step", "get_method", "labels", "load_policy", "matrix_methods",
+           "method_inputs", "method_names", "method_sections", "scaled_params", "studied", "task_budgets"]
 
 
 @functools.cache
@@ -44,6 +51,10 @@ def _registry() -> dict[str, Method]:
         if record.name in found:
             raise ValueError(f"method {record.name!r} is registered twice ({module.__name__} and another module)")
         found[record.name] = record
+    steps = [s.name for m in found.values() for s in m.fit_steps()]
+    twice = sorted({s for s in steps if steps.count(s) > 1})
+    if twice:
+        raise ValueError(f"fit step {twice[0]!r} is named by two method records; a step is a dvc stage: rename one")
     return found
 
 
@@ -59,8 +70,47 @@ def get_method(name: str) -> Method:
 
 
 def method_sections() -> dict[str, type]:
-    """{section name: dataclass} of every method that has its own params section (the schema's method part)."""
-    return {name: m.config for name, m in sorted(_registry().items()) if m.config is not None}
+    """{section name: dataclass} of every method's params sections (the schema's method part)."""
+    out: dict[str, type] = {}
+    for name, m in sorted(_registry().items()):
+        for section, cls in m.params_sections().items():
+            if section in out:
+                raise ValueError(f"params section {section!r} is declared by two method records ({name} and another)")
+            out[section] = cls
+    return out
+
+
+def matrix_methods() -> list[str]:
+    """The methods the task x method matrix stage (``baseline.methods``) can fit: those without fit
+    steps of their own. Read by the fit stage's choices, the checks of ``baseline.methods`` and
+    ``evaluate.methods`` (nodeil.registries) and ``nodeil.timings.stage_name``."""
+    return [n for n in method_names() if all(s.matrix for s in get_method(n).fit_steps())]
+
+
+def fit_step(name: str) -> tuple[Method, FitStep]:
+    """The record and the fit step named ``name`` (a dvc stage of its own, or a matrix method's name)."""
+    for m in _registry().values():
+        for s in m.fit_steps():
+            if s.name == name:
+                return m, s
+    allowed = [s.name for n in method_names() for s in get_method(n).fit_steps()]
+    raise KeyError(f"unknown fit step {name!r}; allowed: {', '.join(allowed)}")
+
+
+def studied() -> Method:
+    """The method the paper studies (its record's ``studied``): the ablate, ladder and skill_eval stages'."""
+    found = [m for m in _registry().values() if m.studied]
+    if len(found) != 1:
+        raise ValueError(f"exactly one method record sets studied=True; found {[m.name for m in found]}")
+    return found[0]
+
+
+def method_inputs(p: Any, task: Any, keys: tuple[str, ...]) -> tuple[Any, ParamsView]:
+    """What a fit that declares ``keys`` gets: the task (with the goal variant ``inputs.goal`` where the
+    keys hold ``inputs``: every method's policy sees the same goal) and a ``ParamsView`` of the keys."""
+    if "inputs" in keys:
+        task = task.with_goal(p.inputs.goal)
+    return task, ParamsView.of(p, keys)
 
 
 def labels() -> dict[str, str]:
@@ -87,9 +137,9 @@ def fit_method(method: str, task: Any, demos: list, bounds: list, splits: list[d
     """Fit ``method`` on ``splits``' train demos with the budgets in params ``p`` (scaled by the
     task's ``budgets.factor_per_task``); its files go under ``out``."""
     m = get_method(method)
-    p = task_budgets(p, task.name)
+    task, view = method_inputs(task_budgets(p, task.name), task, m.keys())
     out.mkdir(parents=True, exist_ok=True)
-    return m.fit(task, demos, bounds, splits, p, seed, out)
+    return m.fit(task, demos, bounds, splits, view, seed, out)
 
 
 # ---- budgets: what the learning curves and budgets.factor_per_task scale -------------------------

@@ -32,8 +32,10 @@ from nodeil.methods.regress import (
     EnsembleRegressor,
     MemberData,
     fit_regressor,
+    goal_entry,
     load_checkpoint,
     rebuild_regressor,
+    recorded_goal,
     regressor_meta,
     save_checkpoint,
 )
@@ -132,7 +134,7 @@ def policy_payload(task: Task, model: EnsembleRegressor, cfg: BCConfig, demos: l
             "model": regressor_meta(model, cfg.hidden, cfg.layers),
             "config": dataclasses.asdict(cfg), "task": task.name, "state_dim": task.state_dim,
             "n_skills": len(task.skills), "splits": [s["split"] for s in splits],
-            "n_train": [len(s["train"]) for s in splits]}
+            "n_train": [len(s["train"]) for s in splits], **goal_entry(task)}
 
 
 def fit_bc(task: Task, demos: list[Demo], bounds, splits, cfg: BCConfig, seed: int, out: Path
@@ -150,6 +152,7 @@ class MLPPolicy:
 
     def __init__(self, task: Task, path: Path, split: int, kind: str = "bc_policy"):
         ck = load_checkpoint(path, kind, task.name, task.state_dim)
+        task = recorded_goal(task, ck)  # the goal it was fit on (inputs.goal)
         if split not in ck["splits"]:
             raise ValueError(f"{path} holds splits {ck['splits']}, not split {split}; rerun its stage with "
                              "base.n_splits")

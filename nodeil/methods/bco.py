@@ -276,5 +276,7 @@ def _load(artifacts: dict[str, Path], task: Task, split: int) -> MLPPolicy:
     return load_bco_policy(task, method_dir(artifacts, "bco") / CHECKPOINT, split)
 
 
+#: the skill tracker of its exploration rollouts reads the segment stage's rules
 METHOD = Method("bco", "BCO", _fit, _load, config=BCOConfig, column=30,
+                reads=("inputs", "bco", "segment.gripper_settle_tol", "segment.distance_threshold"),
                 budget=Budget(("explore_steps", "alpha_steps"), "exploration environment steps", "val_loss_best"))

@@ -40,7 +40,7 @@ from nodeil.methods.policy_env import (
     observation_width,
     standardised_observation,
 )
-from nodeil.methods.regress import CheckpointError, load_checkpoint, save_checkpoint
+from nodeil.methods.regress import CheckpointError, goal_entry, load_checkpoint, recorded_goal, save_checkpoint
 from nodeil.tasks.base import Task
 from nodeil.train.loop import History, notify
 
@@ -174,12 +174,12 @@ def fit_gail_split(task: Task, demos: list[Demo], bounds, split: dict, cfg: GAIL
     return entry, hist
 
 
-def _fit_split_job(task_name: str, demos: list[Demo], bounds, split: dict, cfg: GAILConfig, seed: int,
+def _fit_split_job(task_name: str, goal: str, demos: list[Demo], bounds, split: dict, cfg: GAILConfig, seed: int,
                    settle_tol: float, threshold: float) -> tuple[dict[str, Any], History]:
-    """``fit_gail_split`` as a JobPool job (the task by name)."""
+    """``fit_gail_split`` as a JobPool job (the task by name, with its goal variant)."""
     from nodeil.tasks import get_task
 
-    return fit_gail_split(get_task(task_name), demos, bounds, split, cfg, seed, settle_tol, threshold)
+    return fit_gail_split(get_task(task_name).with_goal(goal), demos, bounds, split, cfg, seed, settle_tol, threshold)
 
 
 def _training(net: torch.nn.Module) -> Any:
@@ -199,8 +199,8 @@ def fit_gail(task: Task, demos: list[Demo], bounds, splits, cfg: GAILConfig, see
 
     t0 = time.perf_counter()
     with JobPool(min(cfg.workers, len(splits))) as pool:
-        jobs = [pool.submit(_fit_split_job, task.name, demos, bounds, s, cfg, seed + s["split"], settle_tol, threshold)
-                for s in splits]
+        jobs = [pool.submit(_fit_split_job, task.name, task.goal_variant, demos, bounds, s, cfg, seed + s["split"],
+                            settle_tol, threshold) for s in splits]
         entries, hists = map(list, zip(*(job.result() for job in jobs)))
     hist = History(iteration=hists[0].iteration, lr=hists[0].lr,
                    train_loss=np.mean([h.train_loss for h in hists], 0).tolist(),
@@ -215,7 +215,8 @@ def fit_gail(task: Task, demos: list[Demo], bounds, splits, cfg: GAILConfig, see
     config = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "workers"}
     save_checkpoint(out, "gail_policy", {"config": config, "task": task.name,
                                          "state_dim": task.state_dim, "n_skills": len(task.skills),
-                                         "splits": [e["split"] for e in entries], "members": entries})
+                                         "splits": [e["split"] for e in entries], "members": entries,
+                                         **goal_entry(task)})
     return hist, metrics
 
 
@@ -234,6 +235,7 @@ class GAILPolicy:
         import gymnasium as gym
 
         ck = load_checkpoint(path, "gail_policy", task.name, task.state_dim)
+        task = recorded_goal(task, ck)  # the goal it was fit on (inputs.goal)
         if split not in ck["splits"]:
             raise ValueError(f"{path} holds splits {ck['splits']}, not split {split}; rerun its stage with "
                              "base.n_splits")
@@ -286,6 +288,8 @@ def _whole_rounds(key: str, value: float, section: GAILConfig) -> int:
     return max(1, int(round(value / rounds))) * rounds
 
 
+#: the skill tracker of its training rollouts reads the segment stage's rules
 METHOD = Method("gail", "GAIL", _fit, _load, config=GAILConfig, column=20,
+                reads=("inputs", "gail", "segment.gripper_settle_tol", "segment.distance_threshold"),
                 history_title="train: discriminator loss, val: action MSE",
                 budget=Budget(("total_timesteps",), "generator environment steps", "final_disc_loss", _whole_rounds))

@@ -22,13 +22,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from nodeil.config import DynamicsConfig, OptimConfig, SolverConfig, option
+from nodeil.config import OptimConfig, SolverConfig, option
 from nodeil.data.demos import Demo
 from nodeil.data.features import EnsembleFeatures, MemberStats
 from nodeil.data.windows import member_windows, stack_members
-from nodeil.methods.base import Budget, FitResult, Method, method_dir
+from nodeil.methods.base import Budget, FitResult, FitStep, Method, StepInputs, method_dir
 from nodeil.methods.node_il import (
+    DYNAMICS_FILE,
     CheckpointError,
+    DynamicsConfig,
     NodeILPolicy,
     _member_stats,
     fit_control,
@@ -273,10 +275,25 @@ def table4(task: Task, demos: list[Demo], bounds, splits, dynamics_path: Path, g
 
 
 # ---- the registry record (nodeil.methods): artifacts are the directory artifacts/<task>/methods/gp_il/;
-# fitted by its own stage (stages/gp_il.py), which reads control.* and writes Table IV beside it
+# its section is gp_il.*, and it reads control.* (its Control-NODE is NODE-IL's). Its one fit step, a dvc
+# stage of its own, also writes Table IV, which rolls out NODE-IL's Dynamic-NODE (the dynamics step's) beside the GP
 def _fit(task: Task, demos: list[Demo], bounds, splits, p: Any, seed: int, out: Path) -> FitResult:
     _, hist, metrics = fit_gp_il(task, demos, bounds, splits, p.gp_il, p.control, seed, out)
     return FitResult({"gp_il": out}, metrics, hist)
+
+
+def _step(s: StepInputs) -> FitResult:
+    """GP-IL into artifacts/<task>/methods/gp_il/, and Table IV (metrics/<task>/table4.json)."""
+    p = s.params
+    gp_hist, chist, metrics = fit_gp_il(s.task, s.demos, s.bounds, s.splits, p.gp_il, p.control, s.seed, s.out,
+                                        resume_ckpt=s.resume)
+    its = [h[0] for h in gp_hist]
+    t4 = table4(s.task, s.demos, s.bounds, s.splits, s.task_dir / "dynamics" / DYNAMICS_FILE, s.out / GP_FILE, p.gp_il,
+                s.seed, s.task_dir, metrics["gp_train_seconds"])
+    return FitResult({"gp_il": s.out}, metrics, chist,
+                     curves={"gp_neg_mll": (its, [h[1] for h in gp_hist]),
+                             "gp_val_one_step_mse": (its, [h[2] for h in gp_hist])},
+                     tables={"table4": t4})
 
 
 def _load(artifacts: dict[str, Path], task: Task, split: int) -> Any:
@@ -295,6 +312,8 @@ def _resolve(p: Any, key: str, task_name: str) -> int:
     return value
 
 
-METHOD = Method("gp_il", "GP-IL", _fit, _load, config=GPILConfig, stage="gp_il", column=40,
+READS = ("inputs", "gp_il", "control")
+METHOD = Method("gp_il", "GP-IL", _fit, _load, config=GPILConfig, reads=READS, column=40,
+                steps=(FitStep("gp_il", _step, READS, "methods/gp_il", "GP-IL Control-NODE", curve="gp_il_control"),),
                 budget=Budget(("control_iterations", "n_points"), "Control-NODE iterations (GP points scaled alike)",
                               "control_val_loss_best", _rounded, _resolve))

@@ -2,7 +2,9 @@
 
 One ensemble member per (split, skill); the ensemble is trained as one model (see
 nodeil.models.ode). Artifacts are single ``.pt`` files holding weights, feature statistics,
-the config and the member list, validated on load.
+the config and the member list, validated on load. Its params are two sections, ``dynamics``
+(``DynamicsConfig``) and ``control`` (``ControlConfig``), and its record (``METHOD``, at the end)
+lists its two fit steps, each a dvc stage of its own: Dynamic-NODE, then Control-NODE through it.
 """
 
 from __future__ import annotations
@@ -10,21 +12,92 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import torch
 
-from nodeil.config import ControlConfig, DynamicsConfig, SolverConfig
+from nodeil.config import OptimConfig, SolverConfig, option
 from nodeil.data.demos import Demo
 from nodeil.data.features import EnsembleFeatures, MemberStats
 from nodeil.data.windows import Windows, member_windows, stack_members
 from nodeil.io import atomic_path, load_torch
-from nodeil.methods.base import FitResult, Method
+from nodeil.methods.base import FitResult, FitStep, Method, StepInputs
 from nodeil.models.nodes import ControlNODE, DynamicNODE
 from nodeil.tasks.base import ACTION_DIM, Task
 from nodeil.train.loop import History, fit
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    """NODE-IL's Dynamic-NODE (params section ``dynamics``)."""
+
+    hidden: int = option(320, "hidden width of f_dyn (Table I: 320)", lo=1)
+    layers: int = option(3, "hidden layers (Table I: 3)", lo=1)
+    augment_dim: int = option(8, "ANODE zero augmentation", lo=0)
+    rollout_horizon: int = option(1, "steps of the multi-step rollout loss (1 = the paper's one-step MSE)", lo=1)
+    solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
+    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """NODE-IL's Control-NODE (params section ``control``; GP-IL trains the same one through its GP)."""
+
+    hidden: int = option(640, "hidden width of f_ctrl (Table I: 640)", lo=1)
+    layers: int = option(3, "hidden layers (Table I: 3)", lo=1)
+    augment_dim: int = option(8, "ANODE zero augmentation", lo=0)
+    horizon: int = option(10, "N, actions predicted per plan", lo=1)
+    alpha: float = option(500.0, "weight of the state-sequence MSE (paper: 500)", lo=0)
+    beta: float = option(100.0, "weight of the terminal-state MSE (paper: 100)", lo=0)
+    first_state_weight: float = option(0.0, "extra weight on x_1 (the state the MPC's applied action reaches); "
+                                       "0 = paper", lo=0)
+    hidden_state_parts: list[str] = option([], "state parts the Control-NODE does not see (fed as their training "
+                                           "mean); the Dynamic-NODE still rolls out the full state. [] = paper")
+    input_noise: float = option(0.0, "std of Gaussian noise added to the planning state x_0 during training "
+                                "(standardised units; targets unchanged); 0 = paper", lo=0)
+    action_weight: float = option(0.0, "weight of an MSE between the plan's pose targets and the demonstrated ones "
+                                  "(standardised); 0 = paper", lo=0)
+    action_weight_per_task: dict[str, float] = option({}, "action_weight for the named tasks instead of the common "
+                                                      "one (chosen on validation demos); {} = the common one "
+                                                      "everywhere", lo=0, hi_open=True)
+    iterations_per_task: dict[str, int] = option({}, "optim.iterations for the named tasks instead of the common one "
+                                                 "(chosen on validation demos); {} = the common one everywhere",
+                                                 lo=1, hi_open=True)
+    gripper_weight: float = option(0.0, "weight of an MSE on the predicted gripper command psi against the demos' "
+                                   "(0 = paper: states only)", lo=0)
+    switch_oversample: int = option(1, "repeat each training window whose first gripper command switches (the "
+                                    "demo's one-step open / close) this many times (1 = paper)", lo=1)
+    switch_oversample_per_task: dict[str, int] = option({}, "switch_oversample for the named tasks instead of the "
+                                                        "common one (chosen on validation demos); {} = the common "
+                                                        "one everywhere", lo=1, hi_open=True)
+    action_frame: Literal["relative", "absolute"] = option("relative", "relative: TCP targets as offsets from the "
+                                                           "planning state's TCP, goal relative to the TCP")
+    #: a copy of inputs.goal (every method's goal variant), kept in this config because the
+    #: Control-NODE's checkpoint stores its config whole and its loader plans with that goal
+    goal: Literal["derived", "paper"] = option("derived", "the skill goal g the Control-NODE is conditioned on",
+                                               follows="inputs.goal")
+    action_weight_schedule: Literal["constant", "linear"] = option("constant", "action_weight over training: "
+                                                                   "constant, or linear from action_weight at the "
+                                                                   "first iteration to 0 at the last (the "
+                                                                   "Dynamic-NODE alone shapes the final plans)")
+    solver: SolverConfig = field(default_factory=SolverConfig, metadata={"help": "ODE solver"})
+    optim: OptimConfig = field(default_factory=OptimConfig, metadata={"help": "training"})
+
+    def for_task(self, task_name: str) -> ControlConfig:
+        """This config with the task's own entries (action_weight_per_task, switch_oversample_per_task,
+        iterations_per_task) applied."""
+        cfg = self
+        if task_name in self.action_weight_per_task:
+            cfg = dataclasses.replace(cfg, action_weight=self.action_weight_per_task[task_name])
+        if task_name in self.switch_oversample_per_task:
+            cfg = dataclasses.replace(cfg, switch_oversample=self.switch_oversample_per_task[task_name])
+        if task_name in self.iterations_per_task:
+            cfg = dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim,
+                                                                     iterations=self.iterations_per_task[task_name]))
+        return cfg
 
 
 class CheckpointError(ValueError):
@@ -417,20 +490,58 @@ class NodeILPolicy:
         return self.feat.std_x[self.index[skill], 0].double().numpy()
 
 
-# ---- the registry record (nodeil.methods): NODE-IL reads the pipeline's dynamics.* and control.*
-# sections, is fitted by the dynamics and control stages, and its policy is the Control-NODE file
+# ---- the registry record (nodeil.methods): NODE-IL's sections are dynamics.* and control.*; the
+# pipeline fits it in two steps, two dvc stages (the paper's pipeline: the Dynamic-NODE, then the
+# Control-NODE through it, frozen), and its policy is the Control-NODE file
+DYNAMICS_FILE, CONTROL_FILE = "dynamic_node.pt", "control_node.pt"
+
+
+def _relative(p: Any) -> bool:
+    return p.control.action_frame == "relative"
+
+
+def _dynamics_step(s: StepInputs) -> FitResult:
+    """The Dynamic-NODE ensemble into artifacts/<task>/dynamics/ (it conditions on no goal: the step
+    does not read ``inputs``)."""
+    path = s.out / DYNAMICS_FILE
+    hist, metrics = fit_dynamics(s.task, s.demos, s.bounds, s.splits, s.params.dynamics, _relative(s.params), s.seed,
+                                 path, resume_ckpt=s.resume)
+    return FitResult({"dynamics": path}, metrics, hist)
+
+
+def _control_step(s: StepInputs) -> FitResult:
+    """The Control-NODE ensemble through the frozen Dynamic-NODE of the dynamics step."""
+    path = s.out / CONTROL_FILE
+    hist, metrics = fit_control(s.task, s.demos, s.bounds, s.splits, s.params.control,
+                                s.task_dir / "dynamics" / DYNAMICS_FILE, s.seed, path, resume_ckpt=s.resume)
+    return FitResult({"control": path}, metrics, hist)
+
+
 def _fit(task: Task, demos: list[Demo], bounds, splits, p: Any, seed: int, out: Path) -> FitResult:
-    dyn, ctrl = out / "dynamic_node.pt", out / "control_node.pt"
-    _, dmetrics = fit_dynamics(task, demos, bounds, splits, p.dynamics, p.control.action_frame == "relative", seed, dyn)
+    """Both steps into ``out`` (the sweep's and the contract tests' whole fit)."""
+    dyn, ctrl = out / DYNAMICS_FILE, out / CONTROL_FILE
+    _, dmetrics = fit_dynamics(task, demos, bounds, splits, p.dynamics, _relative(p), seed, dyn)
     hist, cmetrics = fit_control(task, demos, bounds, splits, p.control, dyn, seed, ctrl)
     return FitResult({"control": ctrl, "dynamics": dyn},
                      {**{f"dynamics_{k}": v for k, v in dmetrics.items()}, **cmetrics},
                      hist)
 
 
+def _without_dynamics(task: Task, demos: list[Demo], bounds, splits, p: Any, seed: int, out: Path) -> dict[str, Path]:
+    """Table V's "w/o Dynamic-NODE": the same Control-NODE fit on the demonstrated actions (no
+    dynamics model in its loss) into the file ``out``; what ``_load`` takes."""
+    fit_control(task, demos, bounds, splits, p.control, None, seed, out)
+    return {"control": out}
+
+
 def _load(artifacts: dict[str, Path], task: Task, split: int) -> NodeILPolicy:
     return NodeILPolicy(task, artifacts["control"], split)
 
 
-METHOD = Method("node_il", "NODE-IL", _fit, _load, stage="control", column=90,
-                artifacts=lambda task_dir: {"control": task_dir / "control" / "control_node.pt"})
+METHOD = Method("node_il", "NODE-IL", _fit, _load, sections={"dynamics": DynamicsConfig, "control": ControlConfig},
+                reads=("inputs", "dynamics", "control"), column=90, studied=True,
+                steps=(FitStep("dynamics", _dynamics_step, ("dynamics", "control.action_frame"), "dynamics",
+                               "Dynamic-NODE"),
+                       FitStep("control", _control_step, ("inputs", "control"), "control", "Control-NODE")),
+                artifacts=lambda task_dir: {"control": task_dir / "control" / CONTROL_FILE},
+                without_dynamics=_without_dynamics, without_dynamics_reads=("inputs", "control"))

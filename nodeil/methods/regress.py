@@ -182,6 +182,18 @@ def canonical(obj: Any) -> Any:
     return obj
 
 
+def goal_entry(task: Any) -> dict[str, str]:
+    """What a checkpoint records of the task's goal variant (``inputs.goal``): {"goal": variant}, or
+    nothing for the derived goal, so that the default's checkpoints keep their bytes (a checkpoint
+    without the entry, every one older than inputs.goal included, was fit on the derived goal)."""
+    return {} if task.goal_variant == "derived" else {"goal": task.goal_variant}
+
+
+def recorded_goal(task: Any, ck: dict[str, Any]) -> Any:
+    """The task with the goal variant checkpoint ``ck`` was fit on (``goal_entry``)."""
+    return task.with_goal(ck.get("goal", "derived"))
+
+
 def save_checkpoint(path: Path, kind: str, payload: dict[str, Any]) -> None:
     with atomic_path(path) as tmp:
         torch.save(canonical({"kind": kind, **payload}), tmp)

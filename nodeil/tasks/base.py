@@ -11,6 +11,7 @@ usable without the simulator, which most stages never start.
 from __future__ import annotations
 
 import copy
+import functools
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any
@@ -31,6 +32,11 @@ def env_numpy(t: Any) -> np.ndarray:
 #: workspace box), TCP target orientation as a wxyz quaternion (4, sign-aligned), gripper flag psi
 #: (+1 open, -1 closed). The controller receives Euler "XYZ" angles, converted only at env.step.
 ACTION_DIM = 8
+
+
+def _pose_goal(slices: list[slice], x: Any, skill: int) -> Any:
+    """The paper's goal of ``skill`` at x: the pose of its named state part (``Task.with_goal``)."""
+    return x[..., slices[skill]]
 
 
 @dataclass(frozen=True)
@@ -114,12 +120,18 @@ class Task(ABC):
     #: goal_paper rung, control.goal = paper)
     paper_goal_parts: tuple[str, ...] = ()
 
+    #: which goal ``goal`` gives (``with_goal``): every method's fit takes the task with ``inputs.goal``
+    goal_variant: str = "derived"
+
     def with_goal(self, variant: str) -> Task:
-        """This task with its goal ``variant``: "derived" (itself: ``goal``) or "paper" (a copy whose
+        """This task with its goal ``variant``: "derived" (the task itself: ``goal``) or "paper" (a copy whose
         ``goal`` is the pose of ``paper_goal_parts[skill]``). Everything that reads goals, the
-        feature statistics and goal_dim included, goes through ``goal``, so the copy needs nothing else."""
-        if variant == "derived":
+        feature statistics, goal_dim and ``policy_observation`` included, goes through ``goal``, so the
+        copy needs nothing else."""
+        if variant == self.goal_variant:
             return self
+        if variant == "derived":
+            return self._derived  # type: ignore[attr-defined]
         if variant != "paper":
             raise ValueError(f"goal variant {variant!r}: allowed: derived, paper")
         if len(self.paper_goal_parts) != len(self.skills):
@@ -127,7 +139,8 @@ class Task(ABC):
                              f"{len(self.skills)} skills {self.skills}")
         slices = [self.part_slice(name) for name in self.paper_goal_parts]
         view = copy.copy(self)
-        view.goal = lambda x, skill: x[..., slices[skill]]  # type: ignore[method-assign]
+        view.goal = functools.partial(_pose_goal, slices)  # type: ignore[method-assign]  # picklable: pool jobs
+        view.goal_variant, view._derived = variant, self  # type: ignore[attr-defined]
         return view
 
     @property
