@@ -189,8 +189,10 @@ def _check_reachable(uri: str, timeout_s: float = 3.0) -> None:
 
 @contextlib.contextmanager
 def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, method: str | None = None,
-              split: int | None = None, extra_tags: dict[str, str] | None = None) -> Iterator[Run]:
-    """Open a run named ``{task}__{stage}[__{method}__split{k}]`` with the standard tags."""
+              split: int | None = None, extra_tags: dict[str, str] | None = None,
+              script: str | None = None) -> Iterator[Run]:
+    """Open a run named ``{task}__{stage}[__{method}__split{k}]`` with the standard tags (``script``: the
+    stage module that runs it, ``stages/<script>.py``, where it is not the stage's name: the fit steps')."""
     import mlflow
     from mlflow.tracking import MlflowClient
 
@@ -219,7 +221,7 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
         tags["method"] = method
     if split is not None:
         tags["split"] = str(split)
-    tags.update(_source_tags(stage, sha))
+    tags.update(_source_tags(script or stage, sha))
     tags.update(extra_tags or {})
     for attempt in range(8):  # SQLite under concurrent queue workers: retry on "database is locked"
         try:

@@ -37,7 +37,8 @@ def main() -> None:
     step_task, view = method_inputs(task_budgets(ctx.params, task.name), task, step.reads)
     out = ctx.task_artifacts / step.out
     out.mkdir(parents=True, exist_ok=True)
-    with start_run(ctx.task_name, step.name, ctx.flat, ctx.hash, extra_tags={"method": method.name}) as run:
+    with start_run(ctx.task_name, step.name, ctx.flat, ctx.hash, extra_tags={"method": method.name},
+                   script="fit") as run:
         fit = step.run(StepInputs(step_task, demos, bounds, splits, view, ctx.params.base.seed, ctx.task_artifacts,
                                   out, ctx.task_artifacts / f".{step.name}.resume.pt"))
         for name, (xs, ys) in fit.curves.items():
