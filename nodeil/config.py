@@ -337,8 +337,7 @@ def _rebuild(extra: dict[str, tuple[str, str]], data: dict) -> Params:
     import importlib
 
     sections = {name: getattr(importlib.import_module(mod), qual) for name, (mod, qual) in extra.items()}
-    cls = params_type(sections)
-    return _follow(_build(cls, _without_follows(cls, data), ""), None)
+    return _follow(_build(params_type(sections), data, ""), None)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -583,7 +582,11 @@ def parse_yaml(text: str, source: str) -> Any:
 
 
 def to_dict(obj: Any) -> Any:
-    return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) and not isinstance(obj, type) else obj
+    """A params section (or the whole params) as params.yaml holds it: ``follows`` copies left out, so
+    ``params_from_dict(to_dict(p)) == p``."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return _without_follows(type(obj), dataclasses.asdict(obj))
+    return obj
 
 
 def flatten(d: dict, prefix: str = "") -> dict[str, Any]:

@@ -369,6 +369,7 @@ def test_every_registered_method_sees_the_goal_variant_of_inputs_goal(method, pe
     with inputs.goal = paper gets the task with the paper goal, and the loaded policy (given the task
     as registered, as the evaluating stages and the MLflow model give it) plans with that goal: its
     policy input changes with the variant. The default's checkpoints record no goal (their bytes)."""
+    from nodeil.config import to_dict
     from nodeil.methods import fit_method, get_method
     from nodeil.profile import load_profile
     from nodeil.registries import params_from_dict
@@ -377,8 +378,7 @@ def test_every_registered_method_sees_the_goal_variant_of_inputs_goal(method, pe
     record = get_method(method)
     assert "inputs" in record.keys() and any("inputs" in s.reads for s in record.fit_steps()), record.keys()
     smoke = load_profile("smoke")
-    p = params_from_dict({**dataclasses.asdict(smoke), "inputs": {"goal": "paper"}} | {
-        s: {k: v for k, v in dataclasses.asdict(getattr(smoke, s)).items() if k != "goal"} for s in ("control",)})
+    p = params_from_dict({**to_dict(smoke), "inputs": {"goal": "paper"}})
     assert p.inputs.goal == "paper" == p.control.goal  # NODE-IL's Control-NODE config follows inputs.goal
     fit = fit_method(method, peg, demos, bounds, splits, p, 0, tmp_path / method)
     policy = record.load(fit.artifacts, peg, 0)
