@@ -33,7 +33,7 @@ from nodeil.config import SolverConfig  # noqa: E402
 from nodeil.data.demos import load_demos  # noqa: E402
 from nodeil.data.features import EnsembleFeatures  # noqa: E402
 from nodeil.io import read_json  # noqa: E402
-from nodeil.methods.node_il import _member_stats, _windows, members_of  # noqa: E402
+from nodeil.methods.node_il import _windows, members_of  # noqa: E402
 from nodeil.models.nodes import ControlNODE, DynamicNODE  # noqa: E402
 from nodeil.models.ode import WeightGradTape  # noqa: E402
 from nodeil.tasks import get_task  # noqa: E402
@@ -95,7 +95,7 @@ def load_data(task):
 
 def dyn_setup(task, demos, bounds, splits, horizon):
     members = members_of(1, len(task.skills))  # split 0, every skill
-    feat = EnsembleFeatures(task, _member_stats(task, demos, bounds, splits, members, True), True)
+    feat = EnsembleFeatures.from_demos(task, demos, bounds, splits, members, True)
     train = _windows(demos, bounds, splits, members, horizon, "mask", "train")
     test_splits = [dict(s, val=s["test"]) for s in splits]  # held-out = split 0's *test* demos (benchmark only)
     held = _windows(demos, bounds, test_splits, members, horizon, "mask",

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from nodeil.data.demos import DemoFileError, load_demos, save_demos
-from nodeil.data.features import EnsembleFeatures, MemberStats
+from nodeil.data.features import EnsembleFeatures, MemberStats, action_offset
 from nodeil.experts.recording import Episode
 from nodeil.io import atomic_path
 
@@ -98,6 +98,75 @@ def test_feature_maps_invert(peg):
     cf = feat.action_to_control(at_tcp, xt)
     expect = -feat.mean_d[..., :3].unsqueeze(2) / feat.std_d[..., :3].unsqueeze(2)
     assert torch.allclose(cf[..., :3], expect.expand_as(cf[..., :3]), atol=1e-5)
+
+
+def _buffers(feat):
+    return dict(feat.state_dict())
+
+
+def _walk(peg):
+    from synthetic_demos import random_walk_demos
+
+    return random_walk_demos(peg, 6, 12, (4, 6, 9))
+
+
+@pytest.mark.parametrize("horizon", [1, 3])
+def test_from_demos_member_equals_the_features_of_that_members_demos_alone(peg, horizon):
+    demos, bounds, splits = _walk(peg)
+    members = [(s, k) for s in range(2) for k in range(len(peg.skills))]
+    feat = EnsembleFeatures.from_demos(peg, demos, bounds, splits, members, True, horizon)
+    assert feat.mean_x.shape == (len(members), 1, peg.state_dim)
+    for e, (split, skill) in enumerate(members):
+        # the oracle: that member's train demos only, handed over as a fresh list
+        ids = splits[split]["train"]
+        alone = EnsembleFeatures.from_demos(peg, [demos[i] for i in ids], [bounds[i] for i in ids],
+                                            [{"train": list(range(len(ids)))}], [(0, skill)], True, horizon)
+        one = feat.member(e)
+        for k, v in _buffers(alone).items():
+            assert torch.equal(_buffers(one)[k], v), k
+            if k in alone.stats[0].__dict__:  # a member's row (the workspace buffers are shared)
+                assert torch.equal(getattr(feat, k)[e:e + 1], v), k
+        for k, v in alone.stats[0].__dict__.items():
+            np.testing.assert_array_equal(one.stats[0].__dict__[k], v)
+
+
+def test_member_stats_from_demos_against_their_definition(peg):
+    demos, bounds, splits = _walk(peg)
+    ids, skill, H = splits[1]["train"], 2, 3
+    x = np.concatenate([demos[i].states[slice(*bounds[i][skill])] for i in ids])
+    u = np.concatenate([demos[i].actions[slice(*bounds[i][skill])] for i in ids])
+    # horizon 1: the plan targets are the actions in the planning state's frame, MemberStats.fit's default
+    one = MemberStats.from_demos(peg, demos, bounds, ids, skill, True, 1)
+    for k, v in MemberStats.fit(peg, skill, x, u, True).__dict__.items():
+        np.testing.assert_array_equal(one.__dict__[k], v, err_msg=k)
+    # horizon H: every u_{t+k} - off(x_t), k < H, the index clamped at the demo's last action
+    targets = []
+    for i in ids:
+        a, b = bounds[i][skill]
+        for t in range(a, b):
+            off = action_offset(peg, demos[i].states[t], True)
+            targets += [demos[i].actions[min(t + k, len(demos[i].actions) - 1)] - off for k in range(H)]
+    targets = np.array(targets)
+    plan = MemberStats.from_demos(peg, demos, bounds, ids, skill, True, H)
+    np.testing.assert_allclose(plan.mean_d[:-1], targets.mean(0)[:-1], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(plan.std_d[:-1], np.maximum(targets.std(0), 1e-2)[:-1], rtol=1e-10, atol=1e-12)
+    assert (plan.mean_d[-1], plan.std_d[-1]) == (0.0, 1.0)  # psi unscaled
+    np.testing.assert_array_equal(plan.mean_x, one.mean_x)  # the horizon moves the control targets only
+
+
+def test_to_stats_round_trip(peg):
+    demos, bounds, splits = _walk(peg)
+    feat = EnsembleFeatures.from_demos(peg, demos, bounds, splits, [(0, 1), (1, 3)], False, 3)
+    back = feat.to_stats()
+    assert len(back) == 2 and all(v.dtype == np.float64 for v in back[0].__dict__.values())
+    for s, exact in zip(back, feat.stats):  # the buffers' float32 rounding of the fitted float64 statistics
+        for k, v in s.__dict__.items():
+            np.testing.assert_array_equal(v, exact.__dict__[k].astype(np.float32).astype(np.float64), err_msg=k)
+    again = EnsembleFeatures(peg, back, False)
+    for k, v in _buffers(feat).items():
+        assert torch.equal(_buffers(again)[k], v), k
+    for s, t in zip(again.to_stats(), back):  # and stable from then on (a checkpoint loaded and saved again)
+        assert s.to_dict() == t.to_dict() == MemberStats.from_dict(t.to_dict()).to_dict()
 
 
 def test_switch_oversample_repeats_exactly_the_switch_windows():

@@ -105,6 +105,47 @@ def test_ensemble_members_are_independent_models():
     assert mlp.hidden[0].weight.grad[[0, 2, 3]].abs().sum() == 0  # only member 1 got a gradient
 
 
+def _sub_models(solver=None):
+    torch.manual_seed(5)
+    return (DynamicNODE(4, 6, 8, hidden=16, layers=2, augment=3, solver=solver),
+            ControlNODE(4, 6, 5, 8, horizon=3, hidden=16, layers=2, augment=3, solver=solver))
+
+
+@pytest.mark.parametrize("adjoint", [False, True])
+def test_member_and_select_equal_the_ensembles_slices(adjoint):
+    dyn, ctl = _sub_models(SolverConfig(adjoint=adjoint))
+    x, u, g = torch.randn(4, 7, 6), torch.randn(4, 7, 2, 8), torch.randn(4, 7, 5)
+    with torch.no_grad():
+        roll, plan = dyn.rollout(x, u), ctl(x, g)
+        for e in range(4):
+            torch.testing.assert_close(dyn.member(e).rollout(x[e:e + 1], u[e:e + 1]), roll[e:e + 1], rtol=1e-6,
+                                       atol=1e-7)
+            torch.testing.assert_close(ctl.member(e)(x[e:e + 1], g[e:e + 1]), plan[e:e + 1], rtol=1e-6, atol=1e-7)
+        idx = [3, 1]  # a sub-ensemble, in the order asked for
+        torch.testing.assert_close(dyn.select(idx).rollout(x[idx], u[idx]), roll[idx], rtol=1e-6, atol=1e-7)
+        torch.testing.assert_close(ctl.select(idx)(x[idx], g[idx]), plan[idx], rtol=1e-6, atol=1e-7)
+    for model in (dyn, ctl):
+        one = model.member(2)
+        assert one.solver == model.solver and one.training == model.training
+        for k, v in one.state_dict().items():  # a copy: editing the member leaves the ensemble alone
+            assert v.shape[0] == 1 or k == "_t01", k
+        with torch.no_grad():
+            next(one.parameters()).add_(1.0)
+        assert not torch.equal(next(one.parameters()), next(model.parameters())[2:3])
+
+
+def test_member_draws_the_rng_as_building_a_one_member_model_does():
+    """The policy builds its one-member views after seeding nothing: what it draws must stay what
+    constructing a ControlNODE(1, ...) draws, or later draws (and byte-identical runs) would move."""
+    _, ctl = _sub_models()
+    torch.manual_seed(9)
+    ctl.member(1)
+    after_member = torch.rand(3)
+    torch.manual_seed(9)
+    ControlNODE(1, 6, 5, 8, horizon=3, hidden=16, layers=2, augment=3)
+    assert torch.equal(after_member, torch.rand(3))
+
+
 def test_step_budget_exhaustion_is_a_clear_error():
     class Stiff(nn.Module):
         def forward(self, t, z):

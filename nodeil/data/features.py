@@ -12,16 +12,24 @@ g (G,) skill goal from ``task.goal``. Learned models only ever see standardised 
 
 Statistics come from the member's *train* demos only; the gripper flag psi is left unscaled. Std is
 floored (STD_FLOOR) so that near-constant dimensions (e.g. a fixed hole height) do not amplify noise.
+
+``EnsembleFeatures.from_demos`` fits every member's statistics from the demos; ``.member(e)`` is one
+member's features, ``.to_stats()`` the statistics its buffers hold (what a Control-NODE checkpoint stores).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from nodeil.tasks.base import Task
+
+if TYPE_CHECKING:
+    from nodeil.data.demos import Demo
 
 STD_FLOOR = 1e-2
 
@@ -67,6 +75,22 @@ class MemberStats:
         mu[-1], su[-1], md[-1], sd[-1] = 0.0, 1.0, 0.0, 1.0
         return MemberStats(mx, sx, mu, su, md, sd, mg, sg)
 
+    @staticmethod
+    def from_demos(task: Task, demos: list[Demo], bounds, demo_ids: Sequence[int], skill: int, relative: bool,
+                   horizon: int = 1) -> MemberStats:
+        """The statistics of skill ``skill`` in demos ``demo_ids`` (one member's train demos); the control
+        targets span a plan of ``horizon`` steps: u_{t+k} - off(x_t), k < horizon, clamped at the demo's end."""
+        xs, us, ds = [], [], []
+        for i in demo_ids:
+            a, b = bounds[i][skill]
+            d = demos[i]
+            xs.append(d.states[a:b])
+            us.append(d.actions[a:b])
+            off, last = action_offset(task, d.states[a:b], relative), len(d.actions) - 1
+            for k in range(horizon):  # plan targets u_{t+k} relative to the planning state x_t
+                ds.append(d.actions[np.minimum(np.arange(a, b) + k, last)] - off)
+        return MemberStats.fit(task, skill, np.concatenate(xs), np.concatenate(us), relative, np.concatenate(ds))
+
     def to_dict(self) -> dict[str, list[float]]:
         return {k: v.tolist() for k, v in self.__dict__.items()}
 
@@ -76,7 +100,11 @@ class MemberStats:
 
 
 class EnsembleFeatures(torch.nn.Module):
-    """Torch-side feature maps for E members; every buffer is (E, 1, dim) to broadcast over batch."""
+    """Torch-side feature maps for E members; every buffer is (E, 1, dim) to broadcast over batch.
+
+    ``stats``: the statistics it was built from, as given (float64; a Dynamic-NODE checkpoint stores
+    these); the buffers hold them rounded to float32 (``to_stats``).
+    """
 
     ws_c: torch.Tensor
     ws_h: torch.Tensor
@@ -93,6 +121,7 @@ class EnsembleFeatures(torch.nn.Module):
         super().__init__()
         self.relative = relative
         self.task = task
+        self.stats = list(stats)
         self.tcp = task.part_slice("tcp_pose")
         c = (task.workspace_high + task.workspace_low) / 2
         h = (task.workspace_high - task.workspace_low) / 2
@@ -101,6 +130,25 @@ class EnsembleFeatures(torch.nn.Module):
         for name in stats[0].__dict__:
             arr = np.stack([getattr(s, name) for s in stats])[:, None, :]
             self.register_buffer(name, torch.tensor(arr, dtype=torch.float32))
+
+    @classmethod
+    def from_demos(cls, task: Task, demos: list[Demo], bounds, splits, members: Sequence[tuple[int, int]],
+                   relative: bool, horizon: int = 1) -> EnsembleFeatures:
+        """One member per (split, skill) in ``members``, its statistics from that split's train demos
+        (``MemberStats.from_demos``); ``horizon``: the control targets' planning horizon (1 for dynamics)."""
+        return cls(task, [MemberStats.from_demos(task, demos, bounds, splits[split]["train"], skill, relative, horizon)
+                          for split, skill in members], relative)
+
+    def member(self, e: int) -> EnsembleFeatures:
+        """Member ``e``'s features alone (E = 1): the same buffers as row e of these."""
+        return EnsembleFeatures(self.task, [self.stats[e]], self.relative)
+
+    def to_stats(self) -> list[MemberStats]:
+        """Per member, the statistics these buffers hold (float32 values in float64 arrays):
+        ``EnsembleFeatures(task, f.to_stats(), relative)`` has f's buffers exactly."""
+        names = [f.name for f in fields(MemberStats)]
+        return [MemberStats(**{n: getattr(self, n)[e, 0].double().numpy() for n in names})
+                for e in range(self.mean_x.shape[0])]
 
     def _bcast(self, buf: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
         return buf.reshape(buf.shape[0], *([1] * (ref.dim() - 2)), buf.shape[-1])

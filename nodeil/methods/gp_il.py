@@ -30,7 +30,6 @@ from nodeil.methods.base import Budget, FitResult, Method, method_dir
 from nodeil.methods.node_il import (
     CheckpointError,
     NodeILPolicy,
-    _member_stats,
     fit_control,
     fit_dynamics,
     load_checkpoint,
@@ -101,8 +100,7 @@ def fit_gp(task: Task, demos: list[Demo], bounds, splits, cfg: GPILConfig, relat
     the Control-NODE stage's consistency check applies unchanged.
     """
     members = members_of(len(splits), len(task.skills))
-    stats = _member_stats(task, demos, bounds, splits, members, relative)
-    feat = EnsembleFeatures(task, stats, relative)
+    feat = EnsembleFeatures.from_demos(task, demos, bounds, splits, members, relative)
     gen = torch.Generator().manual_seed(seed)
     (x, u, xn), counts = _stack_subsample([_transitions(demos, bounds, splits[s]["train"], k) for s, k in members],
                                           cfg.n_points, gen)
@@ -116,7 +114,7 @@ def fit_gp(task: Task, demos: list[Demo], bounds, splits, cfg: GPILConfig, relat
                                   val=(feat.state(vx), feat.action(vu), feat.state(vn)), counts=counts)
     train_s = time.perf_counter() - t0
     save_checkpoint(out, "gp_dynamics", model, {
-        "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in stats],
+        "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in feat.stats],
         "relative": relative, "task": task.name, "state_dim": task.state_dim, "n_points": int(x.shape[1]),
         "counts": counts.tolist()})
     metrics = {"gp_train_seconds": train_s, "gp_n_points_max": float(counts.max()),

@@ -8,6 +8,7 @@ the config and the member list, validated on load.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -35,29 +36,16 @@ def members_of(n_splits: int, n_skills: int) -> list[tuple[int, int]]:
     return [(s, k) for s in range(n_splits) for k in range(n_skills)]
 
 
-def _member_stats(task: Task, demos: list[Demo], bounds, splits, members, relative: bool,
-                  horizon: int = 1) -> list[MemberStats]:
-    from nodeil.data.features import action_offset
-
-    out = []
-    for split, skill in members:
-        xs, us, ds = [], [], []
-        for i in splits[split]["train"]:
-            a, b = bounds[i][skill]
-            d = demos[i]
-            xs.append(d.states[a:b])
-            us.append(d.actions[a:b])
-            T = len(d.actions)
-            for k in range(horizon):  # plan targets u_{t+k} relative to the planning state x_t
-                ds.append(d.actions[np.minimum(np.arange(a, b) + k, T - 1)]
-                          - action_offset(task, d.states[a:b], relative))
-        out.append(MemberStats.fit(task, skill, np.concatenate(xs), np.concatenate(us), relative, np.concatenate(ds)))
-    return out
-
-
 def _windows(demos, bounds, splits, members, horizon, pad, part, switch_oversample: int = 1):
     return stack_members([member_windows(demos, bounds, splits[s][part] or splits[s]["train"], k, horizon, pad,
                                          switch_oversample) for s, k in members])
+
+
+def _checkpoint_meta(cfg: Any, members: list[tuple[int, int]], stats: list[MemberStats], relative: bool, task: Task,
+                     **extra: Any) -> dict[str, Any]:
+    """What a checkpoint stores beside its weights (in this key order)."""
+    return {"config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in stats],
+            "relative": relative, "task": task.name, "state_dim": task.state_dim, **extra}
 
 
 def save_checkpoint(path: Path, kind: str, model: torch.nn.Module, meta: dict[str, Any]) -> None:
@@ -123,30 +111,29 @@ def fit_dynamics(task: Task, demos: list[Demo], bounds, splits, cfg: DynamicsCon
                  out: Path, resume_ckpt: Path | None = None) -> tuple[History, dict[str, float]]:
     torch.manual_seed(seed)
     members = members_of(len(splits), len(task.skills))
-    stats = _member_stats(task, demos, bounds, splits, members, relative)
-    feat = EnsembleFeatures(task, stats, relative)
+    feat = EnsembleFeatures.from_demos(task, demos, bounds, splits, members, relative)
     model = build_dynamics(task, len(members), cfg)
     train = _windows(demos, bounds, splits, members, cfg.rollout_horizon, "mask", "train")
     val = _windows(demos, bounds, splits, members, cfg.rollout_horizon, "mask", "val")
     val_batch = val.subset(256, torch.Generator().manual_seed(seed + 1))
-
-    def loss_on(x, u, m):
-        xf, uf = feat.state(x), feat.action(u)
-        pred = model.rollout(xf[:, :, 0], uf)
-        err = (pred - xf[:, :, 1:]).pow(2).mean(-1) * m
-        return err.sum((1, 2)) / m.sum((1, 2)).clamp_min(1)
-
+    loss = functools.partial(dynamics_loss, model, feat)
     t0 = time.perf_counter()
-    hist = fit("dynamics", model, lambda g: loss_on(*train.sample(cfg.optim.batch_size, g)),
-               lambda: loss_on(*val_batch), cfg.optim, seed, resume_ckpt,
-               fingerprint=fit_fingerprint(cfg, relative, seed, demos, bounds, splits))
+    hist = fit("dynamics", model, lambda g: loss(*train.sample(cfg.optim.batch_size, g)), lambda: loss(*val_batch),
+               cfg.optim, seed, resume_ckpt, fingerprint=fit_fingerprint(cfg, relative, seed, demos, bounds, splits))
     train_s = time.perf_counter() - t0
-    metrics = dynamics_errors(model, feat, val_batch, task)
-    metrics["train_seconds"] = train_s
-    save_checkpoint(out, "dynamic_node", model, {
-        "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in stats],
-        "relative": relative, "task": task.name, "state_dim": task.state_dim})
+    metrics = {**dynamics_errors(model, feat, val_batch, task), "train_seconds": train_s}
+    save_checkpoint(out, "dynamic_node", model, _checkpoint_meta(cfg, members, feat.stats, relative, task))
     return hist, metrics
+
+
+def dynamics_loss(model: DynamicNODE, feat: EnsembleFeatures, x: torch.Tensor, u: torch.Tensor, m: torch.Tensor
+                  ) -> torch.Tensor:
+    """Windows x (E, B, H+1, D), u (E, B, H, 8), mask m (E, B, H) in raw units -> (E,): each member's
+    masked mean squared error of the H-step open-loop rollout, in state features."""
+    xf, uf = feat.state(x), feat.action(u)
+    pred = model.rollout(xf[:, :, 0], uf)
+    err = (pred - xf[:, :, 1:]).pow(2).mean(-1) * m
+    return err.sum((1, 2)) / m.sum((1, 2)).clamp_min(1)
 
 
 @torch.no_grad()
@@ -187,10 +174,7 @@ def load_dynamics(path: Path, task: Task, members: list[tuple[int, int]] | None 
         if missing:
             raise CheckpointError(f"{path} has no Dynamic-NODE for (split, skill) {missing}; rerun the dynamics stage")
         idx = [stored.index(m) for m in members]
-        sub = DynamicNODE(len(idx), task.state_dim, ACTION_DIM, cfg["hidden"], cfg["layers"], cfg["augment_dim"],
-                          solver)
-        sub.load_state_dict({k: (v[idx] if k.startswith("field.") else v) for k, v in model.state_dict().items()})
-        model, stats = sub, [stats[i] for i in idx]
+        model, stats = model.select(idx), [stats[i] for i in idx]
         ck = {**ck, "members": list(members)}
     return model, EnsembleFeatures(task, stats, ck["relative"]), ck
 
@@ -223,91 +207,42 @@ def fit_control(task: Task, demos: list[Demo], bounds, splits, cfg: ControlConfi
     task = task.with_goal(cfg.goal)
     relative = cfg.action_frame == "relative"
     members = members_of(len(splits), len(task.skills))
-    mask = input_mask(task, cfg.hidden_state_parts)
     # control-output statistics span the planning horizon; the rest equals what the dynamics saw
-    feat = EnsembleFeatures(task, _member_stats(task, demos, bounds, splits, members, relative, cfg.horizon), relative)
-    dyn: DynamicsModel | None = None
-    if dynamics_path is not None:
-        dyn, dfeat, dck = (dynamics_loader or load_dynamics)(dynamics_path, task, members)
-        if dck["relative"] != relative or not (torch.allclose(dfeat.mean_x, feat.mean_x)
-                                               and torch.allclose(dfeat.std_u, feat.std_u)):
-            raise CheckpointError(f"{dynamics_path} was trained on other demos, splits or action frame than this "
-                                  f"control stage; rerun the dynamics stage")
-        if isinstance(dyn, torch.nn.Module):
-            for p in dyn.parameters():
-                p.requires_grad_(False)
+    feat = EnsembleFeatures.from_demos(task, demos, bounds, splits, members, relative, cfg.horizon)
+    dyn = None if dynamics_path is None else _frozen_dynamics(dynamics_path, task, members, feat, dynamics_loader)
     model = build_control(task, len(members), cfg)
-    N = cfg.horizon
     # oversampled in training only: validation and the first-action errors weigh every window once
-    train = _windows(demos, bounds, splits, members, N, "hold", "train", cfg.switch_oversample)
-    val = _windows(demos, bounds, splits, members, N, "hold", "val")
+    train = _windows(demos, bounds, splits, members, cfg.horizon, "hold", "train", cfg.switch_oversample)
+    val = _windows(demos, bounds, splits, members, cfg.horizon, "hold", "val")
     val_batch = val.subset(128, torch.Generator().manual_seed(seed + 1))
-    skills = torch.tensor([k for _, k in members])
-
-    anchor = [cfg.action_weight]  # the training batch's action_weight this iteration (action_weight_schedule)
-
-    def schedule(it: int) -> None:
-        anchor[0] = action_weight_at(cfg, it)
-
-    def goals(x0: torch.Tensor) -> torch.Tensor:
-        return torch.stack([task.goal(x0[e], int(skills[e])) for e in range(x0.shape[0])])
-
-    def loss_on(x, u, m, gen=None, anchor_weight: float = cfg.action_weight):
-        x0 = x[:, :, 0]
-        xf0 = feat.state(x0)
-        if gen is not None and cfg.input_noise > 0:
-            # perturbed planning states, unperturbed targets: the plan must lead back onto the
-            # demonstration, which is what closed loop needs once the rollout drifts off it
-            xf0 = xf0 + cfg.input_noise * torch.randn(xf0.shape, generator=gen)
-        cf = model(xf0 * mask, feat.goal(goals(x0), x0))
-        target = feat.action_to_control(u, x0)
-        if dyn is None:  # w/o Dynamic-NODE: match the demonstrated actions directly
-            err = (cf - target).pow(2).mean(-1)
-        else:
-            pred = dyn.rollout(xf0, feat.action(feat.control_to_action(cf, x0)))
-            err = (pred - feat.state(x[:, :, 1:])).pow(2).mean(-1)
-        loss = cfg.alpha * err.mean(2) + cfg.beta * err[:, :, -1] + cfg.first_state_weight * err[:, :, 0]
-        if cfg.action_weight and dyn is not None:
-            # anchors the plan to the demonstrated targets where the learned dynamics is
-            # insensitive to the action (the TCP velocity alone predicts the next pose well)
-            loss = loss + anchor_weight * (cf[..., :-1] - target[..., :-1]).pow(2).mean((2, 3))
-        if cfg.gripper_weight:
-            # psi is a discrete command whose effect on the state (finger opening) shows up late and
-            # weakly: states alone never taught the reach skill to close the gripper (measured)
-            loss = loss + cfg.gripper_weight * (cf[..., -1] - target[..., -1]).pow(2).mean(2)
-        return loss.mean(1)
-
+    loss = ControlLoss(task, cfg, members, feat, model, dyn)
     t0 = time.perf_counter()
-    def train_loss(g: torch.Generator) -> torch.Tensor:
-        x, u, m = train.sample(cfg.optim.batch_size, g)
-        return loss_on(x, u, m, g, anchor[0])
-
-    def val_loss() -> torch.Tensor:
-        # the anchor at its final weight: checkpoints of an annealed fit are compared on the objective
-        # the schedule ends at, not on a weight that shrinks with the iteration (it would always pick the last)
-        x, u, m = val_batch
-        return loss_on(x, u, m, None, action_weight_at(cfg, cfg.optim.iterations))
-
-    hist = fit("control" if dyn is not None else "control_wo_dyn", model, train_loss, val_loss,
-               cfg.optim, seed, resume_ckpt,
+    hist = fit("control" if dyn is not None else "control_wo_dyn", model,
+               lambda g: loss.on_train(train, g), lambda: loss.on_val(val_batch), cfg.optim, seed, resume_ckpt,
                fingerprint=fit_fingerprint(cfg, relative, seed, demos, bounds, splits, dynamics_path, dynamics_loader),
-               frozen=(dyn,) if isinstance(dyn, torch.nn.Module) else (), on_iteration=schedule)
+               frozen=(dyn,) if isinstance(dyn, torch.nn.Module) else (), on_iteration=loss.schedule)
     metrics = {"train_seconds": time.perf_counter() - t0,
-               "val_loss_best": float(hist.val_loss and min(hist.val_loss) or 0)}
-    with torch.no_grad():  # action error of the plan's first step on held-out windows (raw units)
-        x, u, _ = val_batch
-        x0 = x[:, :, 0]
-        uhat = feat.control_to_action(model(feat.state(x0) * mask, feat.goal(goals(x0), x0), steps=1), x0)[:, :, 0]
-        pos = task.workspace_high - task.workspace_low
-        metrics["val_first_action_pos_mm"] = float(((uhat[..., :3] - u[:, :, 0, :3])
-                                                    * torch.tensor(pos / 2)).norm(dim=-1).mean() * 1000)
-        metrics.update(first_action_errors(task, model, feat, mask, goals, members, {
-            "train": train, "val": _windows(demos, bounds, splits, members, N, "hold", "val")}, seed))
-    save_checkpoint(out, "control_node", model, {
-        "config": dataclasses.asdict(cfg), "members": members, "stats": [s.to_dict() for s in _stats_of(feat)],
-        "relative": relative, "task": task.name, "state_dim": task.state_dim, "with_dynamics": dyn is not None,
-        "input_mask": mask.tolist()})
+               "val_loss_best": float(hist.val_loss and min(hist.val_loss) or 0),
+               **first_action_errors(loss, val_batch, {"train": train, "val": val}, seed)}
+    # the stats as the features' float32 buffers hold them: what control checkpoints have always stored
+    save_checkpoint(out, "control_node", model, _checkpoint_meta(
+        cfg, members, feat.to_stats(), relative, task, with_dynamics=dyn is not None, input_mask=loss.mask.tolist()))
     return hist, metrics
+
+
+def _frozen_dynamics(path: Path, task: Task, members: list[tuple[int, int]], feat: EnsembleFeatures,
+                     loader: DynamicsLoader | None) -> DynamicsModel:
+    """The dynamics model at ``path`` (members ``members``), its weights frozen; refused unless it was
+    trained on the states, actions and action frame that ``feat`` was fitted on."""
+    dyn, dfeat, dck = (loader or load_dynamics)(path, task, members)
+    if dck["relative"] != feat.relative or not (torch.allclose(dfeat.mean_x, feat.mean_x)
+                                                and torch.allclose(dfeat.std_u, feat.std_u)):
+        raise CheckpointError(f"{path} was trained on other demos, splits or action frame than this "
+                              f"control stage; rerun the dynamics stage")
+    if isinstance(dyn, torch.nn.Module):
+        for p in dyn.parameters():
+            p.requires_grad_(False)
+    return dyn
 
 
 def action_weight_at(cfg: ControlConfig, it: int) -> float:
@@ -318,20 +253,91 @@ def action_weight_at(cfg: ControlConfig, it: int) -> float:
     return cfg.action_weight * (1.0 - it / cfg.optim.iterations)
 
 
+class ControlLoss:
+    """The Control-NODE's per-member loss (E,) on windows x (E, B, N+1, D), u (E, B, N, 8) in raw units:
+    through the dynamics model ``dyn`` (state error of the planned rollout, plus the action anchor),
+    or without one (action error against the demonstrated plan); the gripper term in both.
+    Also the plan's first action, which the fit's metrics measure."""
+
+    def __init__(self, task: Task, cfg: ControlConfig, members: list[tuple[int, int]], feat: EnsembleFeatures,
+                 model: ControlNODE, dyn: DynamicsModel | None):
+        self.task, self.cfg, self.members, self.feat, self.model, self.dyn = task, cfg, members, feat, model, dyn
+        self.mask = input_mask(task, cfg.hidden_state_parts)
+        self.skills = [k for _, k in members]
+        self.anchor_weight = cfg.action_weight  # the training batch's (action_weight_schedule)
+
+    def schedule(self, it: int) -> None:
+        self.anchor_weight = action_weight_at(self.cfg, it)
+
+    def on_train(self, windows: Windows, gen: torch.Generator) -> torch.Tensor:
+        x, u, _ = windows.sample(self.cfg.optim.batch_size, gen)
+        return self(x, u, gen, self.anchor_weight)
+
+    def on_val(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        # the anchor at its final weight: checkpoints of an annealed fit are compared on the objective
+        # the schedule ends at, not on a weight that shrinks with the iteration (it would always pick the last)
+        x, u, _ = batch
+        return self(x, u, None, action_weight_at(self.cfg, self.cfg.optim.iterations))
+
+    def goals(self, x0: torch.Tensor) -> torch.Tensor:
+        """Planning states x0 (E, B, D) -> each member's skill goals (E, B, G)."""
+        return torch.stack([self.task.goal(x0[e], self.skills[e]) for e in range(x0.shape[0])])
+
+    def first_action(self, x0: torch.Tensor) -> torch.Tensor:
+        """Planning states x0 (E, B, D) -> the plan's first raw action (E, B, 8)."""
+        feat = self.feat
+        return feat.control_to_action(self.model(feat.state(x0) * self.mask, feat.goal(self.goals(x0), x0), steps=1),
+                                      x0)[:, :, 0]
+
+    def __call__(self, x: torch.Tensor, u: torch.Tensor, gen: torch.Generator | None, anchor_weight: float
+                 ) -> torch.Tensor:
+        cfg, feat = self.cfg, self.feat
+        x0 = x[:, :, 0]
+        xf0 = feat.state(x0)
+        if gen is not None and cfg.input_noise > 0:
+            # perturbed planning states, unperturbed targets: the plan must lead back onto the
+            # demonstration, which is what closed loop needs once the rollout drifts off it
+            xf0 = xf0 + cfg.input_noise * torch.randn(xf0.shape, generator=gen)
+        cf = self.model(xf0 * self.mask, feat.goal(self.goals(x0), x0))
+        target = feat.action_to_control(u, x0)
+        if self.dyn is None:  # w/o Dynamic-NODE: match the demonstrated actions directly
+            err = (cf - target).pow(2).mean(-1)
+        else:
+            pred = self.dyn.rollout(xf0, feat.action(feat.control_to_action(cf, x0)))
+            err = (pred - feat.state(x[:, :, 1:])).pow(2).mean(-1)
+        loss = cfg.alpha * err.mean(2) + cfg.beta * err[:, :, -1] + cfg.first_state_weight * err[:, :, 0]
+        if cfg.action_weight and self.dyn is not None:
+            # anchors the plan to the demonstrated targets where the learned dynamics is
+            # insensitive to the action (the TCP velocity alone predicts the next pose well)
+            loss = loss + anchor_weight * (cf[..., :-1] - target[..., :-1]).pow(2).mean((2, 3))
+        if cfg.gripper_weight:
+            # psi is a discrete command whose effect on the state (finger opening) shows up late and
+            # weakly: states alone never taught the reach skill to close the gripper (measured)
+            loss = loss + cfg.gripper_weight * (cf[..., -1] - target[..., -1]).pow(2).mean(2)
+        return loss.mean(1)
+
+
 @torch.no_grad()
-def first_action_errors(task: Task, model: ControlNODE, feat: EnsembleFeatures, mask: torch.Tensor, goals,
-                        members: list[tuple[int, int]], windows: dict[str, Windows], seed: int) -> dict[str, float]:
-    """Per skill, on train and validation windows (never the test split: no fit reads it): mean distance
-    (mm) between the plan's first TCP target and the demonstrated one, beside the "hold still"
-    baseline (target = the current TCP). A skill
-    whose error is not well below holding still has not learnt to move (issue 11)."""
+def first_action_errors(loss: ControlLoss, val_batch: tuple[torch.Tensor, ...], windows: dict[str, Windows],
+                        seed: int) -> dict[str, float]:
+    """Action errors of the plan's first step (raw units, never on the test split: no fit reads it).
+
+    val_first_action_pos_mm: mean TCP-target distance (mm) on the validation batch. Then per skill, on
+    train and validation windows: the mean distance (mm) between the plan's first TCP target and the
+    demonstrated one, beside the "hold still" baseline (target = the current TCP). A skill whose error
+    is not well below holding still has not learnt to move (issue 11)."""
+    task, members = loss.task, loss.members
+    x, u, _ = val_batch
+    uhat = loss.first_action(x[:, :, 0])
+    pos = task.workspace_high - task.workspace_low
+    out = {"val_first_action_pos_mm": float(((uhat[..., :3] - u[:, :, 0, :3])
+                                             * torch.tensor(pos / 2)).norm(dim=-1).mean() * 1000)}
     half = torch.tensor((task.workspace_high - task.workspace_low) / 2)
     tcp = task.part_slice("tcp_pose")
-    out: dict[str, float] = {}
     for part, w in windows.items():
         x, u, _ = w.subset(256, torch.Generator().manual_seed(seed + 2))
         x0 = x[:, :, 0]
-        uhat = feat.control_to_action(model(feat.state(x0) * mask, feat.goal(goals(x0), x0), steps=1), x0)[:, :, 0]
+        uhat = loss.first_action(x0)
         err = ((uhat[..., :3] - u[:, :, 0, :3]) * half).norm(dim=-1).mean(1) * 1000  # (E,)
         demo_p = task.denormalize_pos(u[:, :, 0, :3].double().numpy())
         hold = torch.tensor(np.linalg.norm(demo_p - x0[..., tcp][..., :3].double().numpy(), axis=-1).mean(1) * 1000)
@@ -353,12 +359,6 @@ def input_mask(task: Task, hidden_parts: list[str]) -> torch.Tensor:
     for name in hidden_parts:
         m[task.part_slice(name)] = 0.0
     return m
-
-
-def _stats_of(feat: EnsembleFeatures) -> list[MemberStats]:
-    names = [f.name for f in dataclasses.fields(MemberStats)]
-    E = feat.mean_x.shape[0]
-    return [MemberStats(**{n: getattr(feat, n)[e, 0].double().numpy() for n in names}) for e in range(E)]
 
 
 class NodeILPolicy:
@@ -385,19 +385,11 @@ class NodeILPolicy:
         self.mask = torch.tensor(ck.get("input_mask", [1.0] * task.state_dim), dtype=torch.float32)
         self._single: dict[int, tuple[ControlNODE, EnsembleFeatures]] = {}
 
-    def _member(self, skill: int):
-        """A one-member view (weights sliced) so batch-1 MPC does not pay for the whole ensemble."""
+    def _member(self, skill: int) -> tuple[ControlNODE, EnsembleFeatures]:
+        """A one-member view (weights copied) so batch-1 MPC does not pay for the whole ensemble."""
         if skill not in self._single:
-            e, E = self.index[skill], self.model.encode.weight.shape[0]
-            m = self.model
-            single = ControlNODE(1, self.task.state_dim, self.task.goal_dim, ACTION_DIM, m.horizon,
-                                 m.field.mlp.out.weight.shape[1], len(m.field.mlp.hidden), m.zdim - ACTION_DIM,
-                                 m.solver)
-            single.load_state_dict({k: v[e:e + 1] for k, v in m.state_dict().items()})
-            single.eval()
-            feat = EnsembleFeatures(self.task, [_stats_of(self.feat)[e]], self.feat.relative)
-            assert E == len(_stats_of(self.feat))
-            self._single[skill] = (single, feat)
+            e = self.index[skill]
+            self._single[skill] = (self.model.member(e), self.feat.member(e))
         return self._single[skill]
 
     @torch.no_grad()

@@ -2,15 +2,19 @@
 
 Shapes: E members, B windows per member, D = state features, U = action features, G = goal
 features, A = augmentation. All inputs are already standardised (see nodeil.data.features).
+``select(idx)`` / ``member(e)`` cut an ensemble down to some of its members (the MPC policy runs one
+member at batch 1).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import torch
 from torch import nn
 
 from nodeil.config import SolverConfig
-from nodeil.models.ode import TimeMLP, solve
+from nodeil.models.ode import EnsembleLinear, TimeMLP, member_state, solve
 
 
 class _DynamicsField(nn.Module):
@@ -41,10 +45,23 @@ class DynamicNODE(nn.Module):
                  augment: int = 8, solver: SolverConfig | None = None):
         super().__init__()
         self.state_dim, self.action_dim, self.augment = state_dim, action_dim, augment
+        self.hidden, self.layers = hidden, layers
         self.field = _DynamicsField(members, state_dim, action_dim, augment, hidden, layers)
         self.solver = solver or SolverConfig()
         self.register_buffer("_t01", torch.tensor([0.0, 1.0]))
         self.to(getattr(torch, self.solver.dtype))
+
+    def select(self, idx: Sequence[int]) -> DynamicNODE:
+        """The members ``idx`` (in that order) as an ensemble of their own, weights copied. It is built as
+        any DynamicNODE is, so its initialisation draws from torch's global RNG before the copy."""
+        sub = DynamicNODE(len(idx), self.state_dim, self.action_dim, self.hidden, self.layers, self.augment,
+                          self.solver)
+        sub.load_state_dict(member_state(self, idx))
+        return sub.train(self.training)
+
+    def member(self, e: int) -> DynamicNODE:
+        """Member ``e`` alone (E = 1); see ``select``."""
+        return self.select([e])
 
     def step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """x (E, B, D), u (E, B, U) -> x_next (E, B, D), in x's dtype (the solve runs in the model's)."""
@@ -99,9 +116,8 @@ class ControlNODE(nn.Module):
     def __init__(self, members: int, state_dim: int, goal_dim: int, action_dim: int, horizon: int,
                  hidden: int = 640, layers: int = 3, augment: int = 8, solver: SolverConfig | None = None):
         super().__init__()
-        from nodeil.models.ode import EnsembleLinear
-
-        self.action_dim, self.horizon = action_dim, horizon
+        self.state_dim, self.goal_dim, self.action_dim, self.horizon = state_dim, goal_dim, action_dim, horizon
+        self.hidden, self.layers, self.augment = hidden, layers, augment
         self.zdim = action_dim + augment
         cond = state_dim + goal_dim
         self.encode = EnsembleLinear(members, cond, self.zdim)
@@ -109,6 +125,18 @@ class ControlNODE(nn.Module):
         self.cond_field = _CondField(self.field, self.zdim)
         self.solver = solver or SolverConfig()
         self.to(getattr(torch, self.solver.dtype))
+
+    def select(self, idx: Sequence[int]) -> ControlNODE:
+        """The members ``idx`` (in that order) as an ensemble of their own, weights copied. It is built as
+        any ControlNODE is, so its initialisation draws from torch's global RNG before the copy."""
+        sub = ControlNODE(len(idx), self.state_dim, self.goal_dim, self.action_dim, self.horizon, self.hidden,
+                          self.layers, self.augment, self.solver)
+        sub.load_state_dict(member_state(self, idx))
+        return sub.train(self.training)
+
+    def member(self, e: int) -> ControlNODE:
+        """Member ``e`` alone (E = 1); see ``select``."""
+        return self.select([e])
 
     def forward(self, x0: torch.Tensor, g: torch.Tensor, steps: int | None = None) -> torch.Tensor:
         """x0 (E, B, D), g (E, B, G) -> actions (E, B, steps, U); steps defaults to the horizon.

@@ -8,6 +8,7 @@ multiplies (E, batch, 640) blocks with one batched GEMM instead of E small ones.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from torch import nn
@@ -61,6 +62,14 @@ class EnsembleLinear(nn.Module):
         if self.tape is not None and torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad):
             return _TapedLinear.apply(x, self.weight, self.bias, self.tape)
         return torch.baddbmm(self.bias, x, self.weight)
+
+
+def member_state(model: nn.Module, idx: Sequence[int]) -> dict[str, torch.Tensor]:
+    """``model``'s state dict with every EnsembleLinear weight and bias cut to the members ``idx`` (in that
+    order, leading axis), every other entry as it is: the weights of a sub-ensemble built like ``model``."""
+    ensemble = {f"{name}.{p}" if name else p for name, m in model.named_modules(remove_duplicate=False)
+                if isinstance(m, EnsembleLinear) for p in ("weight", "bias")}
+    return {k: v[list(idx)] if k in ensemble else v for k, v in model.state_dict().items()}
 
 
 class WeightGradTape:
