@@ -109,6 +109,8 @@ def fit_fingerprint(cfg: Any, relative: bool, seed: int, demos: list[Demo], boun
 # --------------------------------------------------------------------------------------------- dynamics
 def fit_dynamics(task: Task, demos: list[Demo], bounds, splits, cfg: DynamicsConfig, relative: bool, seed: int,
                  out: Path, resume_ckpt: Path | None = None) -> tuple[History, dict[str, float]]:
+    """Fit the Dynamic-NODE ensemble (a member per (split, skill)) to the H-step open-loop rollouts of its
+    train demos' windows, each member's best weights chosen on its validation windows; writes ``out``."""
     torch.manual_seed(seed)
     members = members_of(len(splits), len(task.skills))
     feat = EnsembleFeatures.from_demos(task, demos, bounds, splits, members, relative)
