@@ -19,6 +19,9 @@ demos:
   max_attempts: 150
   max_episode_steps: 600
   action_noise: 0.0025   # paper: 0 (DART: executed targets perturbed, labels the expert's own)
+  action_noise_per_task: {}
+  rotation_noise: 0.0     # paper: 0 (DART on the executed target's orientation, degrees)
+  rotation_noise_per_task: {}
   tail_steps: 8          # Kits Assembling: expert steps past the first success (the release skill)
   workers: 2             # feedback expert processes (demos identical at any worker count: one env per episode)
 maniskill:

@@ -108,10 +108,26 @@ class DemosConfig:
     max_episode_steps: int = _f(600, "step limit of one expert episode", lo=1)
     action_noise: float = _f(0.0, "feedback expert: std (m) of Gaussian noise on the executed TCP target while the "
                              "recorded action stays the expert's (DART: demos show how to steer back); 0 = paper", lo=0)
+    action_noise_per_task: dict[str, float] = _f({}, "action_noise for the named tasks instead of the common one "
+                                                 "(task: std in m)")
+    rotation_noise: float = _f(0.0, "feedback expert: std (degrees, per axis of a world-frame rotation vector) of "
+                               "Gaussian noise on the executed TCP target's orientation, the recorded action again "
+                               "the expert's (DART for orientation); 0 = paper", lo=0)
+    rotation_noise_per_task: dict[str, float] = _f({}, "rotation_noise for the named tasks instead of the common one "
+                                                   "(task: std in degrees)")
     tail_steps: int = _f(8, "feedback expert, tasks whose last skill is a release (Kits Assembling): steps recorded "
                          "past the first success, so the release skill is shown (it would be one step long)", lo=0)
     workers: int = _f(1, "feedback expert: processes collecting episodes side by side (reruns with the same value are "
                       "identical)", lo=1)
+
+    def for_task(self, task_name: str) -> DemosConfig:
+        """This config with the task's own entries (action_noise_per_task, rotation_noise_per_task) applied."""
+        cfg = self
+        if task_name in self.action_noise_per_task:
+            cfg = dataclasses.replace(cfg, action_noise=self.action_noise_per_task[task_name])
+        if task_name in self.rotation_noise_per_task:
+            cfg = dataclasses.replace(cfg, rotation_noise=self.rotation_noise_per_task[task_name])
+        return cfg
 
 
 @dataclass(frozen=True)

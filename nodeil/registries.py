@@ -89,6 +89,12 @@ def check_names(p: Params) -> Params:
         for t in getattr(p.control, key):
             if t not in task_names():
                 raise ParamsError(f"control.{key}: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
+    for key in ("action_noise_per_task", "rotation_noise_per_task"):
+        for t, value in getattr(p.demos, key).items():
+            if t not in task_names():
+                raise ParamsError(f"demos.{key}: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")
+            if value < 0:
+                raise ParamsError(f"demos.{key}.{t}: {value} is negative; a noise std is >= 0")
     for t, per_method in p.budgets.factor_per_task.items():
         if t not in task_names():
             raise ParamsError(f"budgets.factor_per_task: unknown task {t!r}; allowed tasks: {', '.join(task_names())}")

@@ -13,6 +13,7 @@ from nodeil.tracking import start_run
 def main() -> None:
     ctx = begin("demos")
     p, task = ctx.params, get_task(ctx.task_name)
+    d = p.demos.for_task(task.name)  # the task's own DART noise (demos.*_noise_per_task)
     expert = read_json(ctx.art("expert") / "expert.json", "expert summary")
     out = ctx.art("demos")
     # a full disk fails now, not after every episode is collected (minutes): float32 obs + actions
@@ -25,7 +26,7 @@ def main() -> None:
                                   p.demos.max_episode_steps, seed_base=1000 + 100_000 * p.base.seed,
                                   rl_model_path=ctx.art("expert") / "rl_policy.pt",
                                   rl_control_mode=p.expert.rl.control_mode, min_success_rate=p.expert.min_success_rate,
-                                  action_noise=p.demos.action_noise,
+                                  action_noise=d.action_noise, rotation_noise=d.rotation_noise,
                                   tail_steps=p.demos.tail_steps if task.has_release_skill else 0,
                                   workers=p.demos.workers)
         save_demos(out, task, episodes, task.env_id, p.demos.max_episode_steps, p.expert.source)

@@ -51,6 +51,37 @@ def test_feedback_demos_are_identical_at_any_worker_count_and_chunk():
     assert _same_episodes(one, two)
 
 
+def test_rotation_noise_perturbs_the_executed_orientation_and_records_the_experts_action(monkeypatch):
+    # DART for orientation: the env executes a turned target, the demo records the expert's own
+    # action for the state it saw; with the noise at 0 the episode is the one collected without it
+    from nodeil.experts import feedback
+    from nodeil.tasks import get_task
+    from nodeil.tasks.geometry import quat_angle_deg
+
+    task = get_task("peg_insertion")
+    executed = []
+    env_action = task.env_action
+
+    def spy(env, u):
+        executed.append(np.array(u))
+        return env_action(env, u)
+
+    env = feedback.make_feedback_env(task, 40)
+    try:
+        plain = feedback.run_feedback_episode(task, env, 1003, 30, 0.0025, 0)
+        zero = feedback.run_feedback_episode(task, env, 1003, 30, 0.0025, 0, rotation_noise=0.0)
+        monkeypatch.setattr(task, "env_action", spy)
+        turned = feedback.run_feedback_episode(task, env, 1003, 30, 0.0025, 0, rotation_noise=3.0)
+    finally:
+        env.close()
+    assert _same_episodes([plain], [zero])
+    assert not np.array_equal(plain.states, turned.states)
+    for x, u in zip(turned.states[:-1], turned.actions):  # the labels: the expert's action on the visited state
+        np.testing.assert_array_equal(u, task.expert_action(x))
+    angles = quat_angle_deg(np.stack(executed)[:, 3:7], turned.actions[:, 3:7])
+    assert 0.5 < float(np.median(angles)) < 10.0  # a few degrees: std 3 per axis
+
+
 @pytest.mark.parametrize("algo", ["sac", "ppo"])
 def test_the_rl_policy_round_trips_as_plain_data(tmp_path, algo):
     """save_rl_policy / load_rl_model: the rebuilt policy acts exactly as the trained model does."""

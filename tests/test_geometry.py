@@ -16,6 +16,7 @@ from nodeil.tasks.geometry import (
     quat_from_matrix,
     quat_to_euler_xyz,
     quat_to_mat,
+    rotation_quat,
 )
 
 ATOL = 1e-9
@@ -117,3 +118,15 @@ def test_180_degree_turns_keep_maniskills_representative(axis):
     ref = rc.matrix_to_quaternion(torch.as_tensor(m)).numpy()
     np.testing.assert_allclose(quat_from_matrix(m), ref, rtol=0, atol=ATOL)
     np.testing.assert_allclose(quat_to_mat(quat_from_matrix(m)), m, rtol=0, atol=1e-12)
+
+
+def test_rotation_quat_matches_maniskills_axis_angle_conversion():
+    rng = np.random.default_rng(5)
+    rotvecs = np.concatenate([rng.normal(0.0, 0.5, (200, 3)), rng.normal(0.0, 1e-9, (5, 3)), np.zeros((1, 3))])
+    ours = rotation_quat(rotvecs)
+    theirs = rc.axis_angle_to_quaternion(torch.as_tensor(rotvecs)).numpy()
+    np.testing.assert_allclose(ours, theirs, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(ours, axis=-1), 1.0, atol=1e-12)
+    # a quarter turn about z takes x to y
+    q = rotation_quat(np.array([0.0, 0.0, np.pi / 2]))
+    np.testing.assert_allclose(quat_to_mat(q) @ np.array([1.0, 0.0, 0.0]), [0.0, 1.0, 0.0], atol=1e-12)

@@ -53,7 +53,7 @@ def _raise_if_weak(task: Task, source: str, stats: dict, n_demos: int, min_succe
 
 
 def feedback_episodes(task_name: str, seeds: list[int], max_episode_steps: int, action_noise: float,
-                      tail_steps: int) -> list[Episode]:
+                      tail_steps: int, rotation_noise: float = 0.0) -> list[Episode]:
     """One job: the feedback expert from each of ``seeds``, each on an env of its own.
 
     A fresh env per episode is what makes an episode depend on its seed alone: a reused env carries
@@ -68,7 +68,8 @@ def feedback_episodes(task_name: str, seeds: list[int], max_episode_steps: int, 
     for seed in seeds:
         env = make_feedback_env(task, max_episode_steps + tail_steps + 1)
         try:
-            episodes.append(run_feedback_episode(task, env, seed, max_episode_steps, action_noise, tail_steps))
+            episodes.append(run_feedback_episode(task, env, seed, max_episode_steps, action_noise, tail_steps,
+                                                 rotation_noise))
         finally:
             env.close()
     return episodes
@@ -76,7 +77,7 @@ def feedback_episodes(task_name: str, seeds: list[int], max_episode_steps: int, 
 
 def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_steps: int, seed_base: int,
                       min_success_rate: float, action_noise: float = 0.0, tail_steps: int = 0, workers: int = 1,
-                      chunk: int = 8) -> tuple[list[Episode], dict[str, float]]:
+                      chunk: int = 8, rotation_noise: float = 0.0) -> tuple[list[Episode], dict[str, float]]:
     """State-feedback expert episodes, recorded as they run (nothing to relabel or replay).
 
     Seeds run in chunks of ``chunk`` on ``workers`` processes, but their results are taken in seed
@@ -102,7 +103,7 @@ def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_s
                     seeds = [seed_base + i for i in range(next_seed, min(next_seed + chunk, max_attempts))]
                     if seeds:
                         jobs.append(pool.submit(feedback_episodes, task.name, seeds, max_episode_steps,
-                                                action_noise, tail_steps))
+                                                action_noise, tail_steps, rotation_noise))
                         next_seed += len(seeds)
                 for job in jobs:
                     for ep in job.result():
@@ -131,11 +132,11 @@ def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_s
 
 def collect(task: Task, source: str, n_demos: int, max_attempts: int, max_episode_steps: int, seed_base: int,
             rl_model_path: Path | None = None, rl_control_mode: str = "pd_ee_delta_pose",
-            min_success_rate: float = 0.0, action_noise: float = 0.0, tail_steps: int = 0, workers: int = 1
-            ) -> tuple[list[Episode], dict[str, float]]:
+            min_success_rate: float = 0.0, action_noise: float = 0.0, tail_steps: int = 0, workers: int = 1,
+            rotation_noise: float = 0.0) -> tuple[list[Episode], dict[str, float]]:
     if source == "feedback":
         return _collect_feedback(task, n_demos, max_attempts, max_episode_steps, seed_base, min_success_rate,
-                                 action_noise, tail_steps, workers)
+                                 action_noise, tail_steps, workers, rotation_noise=rotation_noise)
     rl_model = None
     if source == "planner":
         env = TcpRecorder(task.make_env(task.planner_control_mode, max_episode_steps), task)

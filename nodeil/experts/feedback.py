@@ -21,6 +21,7 @@ import numpy as np
 
 from nodeil.experts.recording import POLICY_CONTROL_MODE, Episode
 from nodeil.tasks.base import Task
+from nodeil.tasks.geometry import quat_mul, rotation_quat
 
 
 def step_towards(task: Task, x: np.ndarray, p_target: np.ndarray, q_target: np.ndarray, gripper: float,
@@ -42,7 +43,7 @@ def step_towards(task: Task, x: np.ndarray, p_target: np.ndarray, q_target: np.n
 
 
 def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action_noise: float = 0.0,
-                         tail_steps: int = 0) -> Episode:
+                         tail_steps: int = 0, rotation_noise: float = 0.0) -> Episode:
     """One expert episode from ``seed`` on a pd_ee_pose ``env``; ends at the first success (as a
     rollout does) or after ``max_steps``.
 
@@ -54,7 +55,10 @@ def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action
     ``action_noise`` > 0 (m): the *executed* TCP target is the expert's plus Gaussian noise of that
     std per axis, while the *recorded* action stays the expert's own (DART, Laskey et al. 2017):
     the demos then visit the states just off the nominal path, labelled with how the expert steers
-    back, which is what a closed-loop imitator needs once it drifts. Seeded by ``seed``."""
+    back, which is what a closed-loop imitator needs once it drifts. ``rotation_noise`` > 0 (degrees)
+    does the same for the target's orientation: a world-frame rotation whose rotation vector has
+    that std per axis, drawn after the position's noise (so 0 leaves every draw, and every demo,
+    as it was). Seeded by ``seed``."""
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     x = task.state(env)
@@ -67,6 +71,9 @@ def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action
         if action_noise > 0:
             executed = u.copy()
             executed[:3] = task.normalize_pos(task.denormalize_pos(u[:3]) + rng.normal(0.0, action_noise, 3))
+        if rotation_noise > 0:
+            executed = executed.copy()
+            executed[3:7] = quat_mul(rotation_quat(rng.normal(0.0, np.deg2rad(rotation_noise), 3)), u[3:7])
         info = env.step(task.env_action(env, executed))[-1]
         x = task.state(env)
         states.append(x)

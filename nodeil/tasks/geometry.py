@@ -85,6 +85,15 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
 
 
+def rotation_quat(rotvec: np.ndarray) -> np.ndarray:
+    """The unit wxyz quaternion of the rotation by |rotvec| radians about rotvec's direction (identity at 0)."""
+    rotvec = np.asarray(rotvec, float)
+    angle = np.linalg.norm(rotvec, axis=-1, keepdims=True)
+    # sin(a/2)/a -> 1/2 as a -> 0: the series avoids 0/0 at the identity
+    scale = np.where(angle > 1e-8, np.sin(angle / 2) / np.maximum(angle, 1e-12), 0.5 - angle**2 / 48)
+    return np.concatenate([np.cos(angle / 2), rotvec * scale], -1)
+
+
 def quat_conj(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, float)
     return q * np.array([1.0, -1.0, -1.0, -1.0])
