@@ -14,13 +14,20 @@ independent intervals.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 import pandas as pd
-from scipy.stats import binomtest
 
 from nodeil.report.intervals import wilson_interval
+
+
+def mcnemar_exact(fixed: int, broke: int) -> float:
+    """Two-sided exact McNemar p-value: twice the smaller tail of Binomial(fixed + broke, 1/2), at most 1."""
+    n = fixed + broke
+    tail = sum(math.comb(n, i) for i in range(min(fixed, broke) + 1)) / 2**n
+    return min(1.0, 2 * tail)
 
 
 def outcomes(piece: Path, method: str) -> pd.Series:
@@ -54,7 +61,7 @@ def table(base: Path, candidates: list[Path], method: str) -> str:
             cells += ["base", "", ""]
         else:
             fixed, broke = int(((c == 1) & (b == 0)).sum()), int(((c == 0) & (b == 1)).sum())
-            p = binomtest(fixed, fixed + broke).pvalue if fixed + broke else 1.0
+            p = mcnemar_exact(fixed, broke)
             cells += [str(fixed), str(broke), f"{p:.3f}"]
         rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows) + "\n"
