@@ -109,8 +109,7 @@ stages:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/segment.py
       - nodeil/data
-      - nodeil/tasks    # skills and goals (Task)
-      - nodeil/experts  # the skill entry rules (Task.entry_rules name feedback-module predicates)
+      - nodeil/tasks    # skills, goals and the skill entry / exit rules (Task)
       - artifacts/${item}/demos
       params:
       - base.seed

@@ -22,8 +22,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from nodeil.experts.collect import expert_episode  # noqa: E402
-from nodeil.experts.recording import POLICY_CONTROL_MODE, TcpRecorder, replay_tcp_actions  # noqa: E402
+from nodeil.experts.recording import TcpRecorder, replay_tcp_actions  # noqa: E402
 from nodeil.tasks import get_task, task_names  # noqa: E402
+from nodeil.tasks.base import POLICY_CONTROL_MODE  # noqa: E402
 
 SEED_BASE = 20_000_000
 

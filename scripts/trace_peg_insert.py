@@ -20,10 +20,11 @@ sys.path.insert(0, str(root))
 
 from nodeil.data.demos import load_demos  # noqa: E402
 from nodeil.evaluate.rollout import RolloutOptions, rollout  # noqa: E402
-from nodeil.experts.peg_feedback import peg_geometry  # noqa: E402
+from nodeil.experts.peg_feedback import expert_action  # noqa: E402
 from nodeil.methods import load_policy  # noqa: E402
 from nodeil.registries import load_checked  # noqa: E402
 from nodeil.tasks import get_task  # noqa: E402
+from nodeil.tasks.peg_insertion import peg_geometry  # noqa: E402
 
 
 class Traced:
@@ -38,7 +39,7 @@ class Traced:
         tilt = float(np.degrees(np.arccos(np.clip(np.asarray(g["axis_in_hole"])[0], -1.0, 1.0))))
         tcp = x[self.task.part_slice("tcp_pose")][:3]
         cmd = (self.task.denormalize_pos(u[:3]) - tcp) * 1000
-        expert = (self.task.denormalize_pos(self.task.expert_action(x)[:3]) - tcp) * 1000
+        expert = (self.task.denormalize_pos(expert_action(self.task, x)[:3]) - tcp) * 1000
         self.rows.append((skill, np.asarray(g["head_in_hole"]) * 1000, tilt, cmd, expert))
         return u
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from nodeil.closeup import CAMERA, FRAMINGS, OVERVIEW, CloseupTask, views
-from nodeil.experts.recording import POLICY_CONTROL_MODE
 from nodeil.tasks import get_task
+from nodeil.tasks.base import POLICY_CONTROL_MODE
 
 #: the env attribute holding each task's target, the thing the close-up frames
 TARGET_ACTOR = {"peg_insertion": "box", "kits_assembling": "board", "beaker_filling": "beaker",

@@ -9,8 +9,8 @@ import torch
 
 from nodeil.data.demos import DemoFileError, load_demos, save_demos
 from nodeil.data.features import EnsembleFeatures, MemberStats
-from nodeil.experts.recording import Episode
 from nodeil.io import atomic_path
+from nodeil.tasks.base import Episode
 
 
 def _episodes(peg, n=3, T=6):

@@ -94,8 +94,8 @@ def test_install_is_idempotent_and_reversible():
 
 def test_peg_insertion_episode_states_identical(both):
     """A Peg Insertion episode, same seed and same commanded TCP targets: every state equal to the bit."""
-    from nodeil.experts.recording import POLICY_CONTROL_MODE
     from nodeil.tasks import get_task
+    from nodeil.tasks.base import POLICY_CONTROL_MODE
 
     task = get_task("peg_insertion")
     env = task.make_env(POLICY_CONTROL_MODE, 60)

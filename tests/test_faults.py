@@ -284,9 +284,9 @@ def test_a_full_disk_fails_naming_the_folder_and_leaves_no_temporary(tmp_path, m
     import numpy as np
 
     from nodeil.data.demos import save_demos
-    from nodeil.experts.recording import Episode
     from nodeil.io import DiskFullError, ensure_free_space
     from nodeil.tasks import get_task
+    from nodeil.tasks.base import Episode
 
     task = get_task("peg_insertion")
     ep = Episode(seed=1, states=np.zeros((4, task.state_dim)), actions=np.zeros((3, 8)), success=True)

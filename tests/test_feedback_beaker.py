@@ -40,11 +40,11 @@ def test_action_is_a_function_of_the_state_alone(task, episodes):
     vel = task.part_slice("tcp_velocity")
     for ep in episodes[:2]:
         for x, u in zip(ep.states[:-1], ep.actions):
-            np.testing.assert_array_equal(task.expert_action(x), u)  # what was recorded is what x gives
-            np.testing.assert_array_equal(task.expert_action(x.copy()), task.expert_action(x))
+            np.testing.assert_array_equal(bfb.expert_action(task, x), u)  # what was recorded is what x gives
+            np.testing.assert_array_equal(bfb.expert_action(task, x.copy()), bfb.expert_action(task, x))
             x0 = x.copy()
             x0[vel] = 0.0
-            np.testing.assert_array_equal(task.expert_action(x0), u)
+            np.testing.assert_array_equal(bfb.expert_action(task, x0), u)
 
 
 def test_steps_are_bounded_and_the_lead_is_small(task, episodes):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nodeil.data.segment import segment_demo
-from nodeil.experts.feedback import action_lead_mm, make_feedback_env, run_feedback_episode
+from nodeil.experts.feedback import action_lead_mm, expert_action, make_feedback_env, run_feedback_episode
 
 SEEDS = [20_000 + i for i in range(10)]
 
@@ -37,11 +37,11 @@ def test_action_is_a_function_of_the_state_alone(task, episodes):
     vel = task.part_slice("tcp_velocity")
     for ep in episodes[:3]:
         for x, u in zip(ep.states[:-1], ep.actions):
-            np.testing.assert_array_equal(task.expert_action(x), u)  # recorded action replays from x
-            np.testing.assert_array_equal(task.expert_action(x.copy()), task.expert_action(x))
+            np.testing.assert_array_equal(expert_action(task, x), u)  # recorded action replays from x
+            np.testing.assert_array_equal(expert_action(task, x.copy()), expert_action(task, x))
             x0 = x.copy()
             x0[vel] = 0.0
-            np.testing.assert_array_equal(task.expert_action(x0), u)  # tcp_velocity is not read
+            np.testing.assert_array_equal(expert_action(task, x0), u)  # tcp_velocity is not read
             assert u.shape == (8,) and np.abs(u[:3]).max() < 1.0 and u[7] == 1.0
             assert np.linalg.norm(u[3:7]) == pytest.approx(1.0, abs=1e-6)
 

@@ -34,11 +34,11 @@ def test_action_is_a_function_of_the_state_alone(task, episodes):
     vel = task.part_slice("tcp_velocity")
     for ep in episodes[:3]:
         for x, u in zip(ep.states[:-1], ep.actions):
-            np.testing.assert_array_equal(task.expert_action(x), u)  # same state -> the recorded action
-            np.testing.assert_array_equal(task.expert_action(x.copy()), task.expert_action(x))
+            np.testing.assert_array_equal(hf.expert_action(task, x), u)  # same state -> the recorded action
+            np.testing.assert_array_equal(hf.expert_action(task, x.copy()), hf.expert_action(task, x))
             x0 = x.copy()
             x0[vel] = 0.0  # the learned policy does not see the TCP velocity
-            np.testing.assert_array_equal(task.expert_action(x0), u)
+            np.testing.assert_array_equal(hf.expert_action(task, x0), u)
 
 
 def test_steps_are_bounded_and_command_lead_is_small(task, episodes):

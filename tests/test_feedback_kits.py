@@ -9,7 +9,7 @@ import torch
 from nodeil.data.segment import segment_demo
 from nodeil.experts import kits_feedback as kf
 from nodeil.experts.feedback import action_lead_mm, make_feedback_env, run_feedback_episode
-from nodeil.tasks import get_task
+from nodeil.tasks import get_task, kits_assembling
 
 N_EPISODES = 10
 SEED0 = 20_000
@@ -41,11 +41,11 @@ def test_action_is_a_function_of_the_state_alone(task, episodes):
     vel = task.part_slice("tcp_velocity")
     for ep in episodes[:3]:
         for x, u in zip(ep.states[:-1], ep.actions):
-            np.testing.assert_array_equal(task.expert_action(x), u)  # same state -> the recorded action
-            np.testing.assert_array_equal(task.expert_action(x.copy()), task.expert_action(x))
+            np.testing.assert_array_equal(kf.expert_action(task, x), u)  # same state -> the recorded action
+            np.testing.assert_array_equal(kf.expert_action(task, x.copy()), kf.expert_action(task, x))
             x0 = x.copy()
             x0[vel] = 0.0  # the learned policy does not see the TCP velocity
-            np.testing.assert_array_equal(task.expert_action(x0), u)
+            np.testing.assert_array_equal(kf.expert_action(task, x0), u)
 
 
 def test_steps_are_bounded_and_command_lead_is_small(task, episodes):
@@ -65,8 +65,8 @@ def test_five_skills_gripper_closes_once_and_the_release_starts_in_the_pocket(ta
         assert len(bounds) == 5 and all(e - s >= 2 for s, e in bounds), bounds
         # the place skill begins at the first state within PLACE_RADIUS of the slot in X-Y
         pl0 = bounds[3][0]
-        xy = [kf.kits_geometry(task, x)["xy_err"] for x in ep.states[pl0 - 1:pl0 + 1]]
-        assert xy[0] >= kf.PLACE_RADIUS > xy[1] and task.enters(3, ep.states[pl0]), xy
+        xy = [kits_assembling.kits_geometry(task, x)["xy_err"] for x in ep.states[pl0 - 1:pl0 + 1]]
+        assert xy[0] >= kits_assembling.PLACE_RADIUS > xy[1] and task.enters(3, ep.states[pl0]), xy
         psi = ep.actions[:, -1]
         closes = np.flatnonzero(psi < 0)
         # one closed stretch: from the first close (reach's last step) to the step before the release
@@ -95,7 +95,7 @@ def test_a_piece_low_on_the_rim_is_lifted_not_pressed(task, episodes):
         shift = y[piece.start:piece.start + 3] - x[piece.start:piece.start + 3]
         y[:3] = x[:3] + shift  # the TCP moves with the piece (same grasp)
         assert task.holding(y) and not task.release_ready(y)
-        dz[off] = task.denormalize_pos(task.expert_action(y)[:3])[2] - y[2]
+        dz[off] = task.denormalize_pos(kf.expert_action(task, y)[:3])[2] - y[2]
     assert dz[0.0005] < -0.002 and dz[0.0045] > 0.0, dz
 
 
@@ -111,14 +111,14 @@ def test_holding_and_empty_grasp_read_from_the_state(task, episodes):
         e = x.copy()
         e[op] = 0.0
         assert task.empty_grasp(e) and not task.holding(e)
-        assert task.expert_action(e)[-1] > 0
+        assert kf.expert_action(task, e)[-1] > 0
 
 
 def test_reach_target_goal_is_the_tcp_place_pose(task, episodes):
     for ep in episodes[:3]:
         g = task.goal(ep.states, 2)
         np.testing.assert_allclose(task.goal(torch.as_tensor(ep.states), 2).numpy(), g, atol=1e-12)
-        p, q = kf.place_tcp_pose(kf.kits_geometry(task, ep.states[-1]), 0.0)
+        p, q = kf.place_tcp_pose(kits_assembling.kits_geometry(task, ep.states[-1]), 0.0)
         np.testing.assert_allclose(g[-1, :3], p, atol=1e-9)
         rel0 = segment_demo(task, ep.states, ep.actions, 2e-4, 0.02)[4][0]
         # where the release starts, the TCP is (about) at its place pose

@@ -10,7 +10,7 @@ import torch
 from nodeil.data.segment import segment_demo
 from nodeil.experts import peg_feedback as pf
 from nodeil.experts.feedback import action_lead_mm, make_feedback_env, run_feedback_episode
-from nodeil.tasks import get_task
+from nodeil.tasks import get_task, peg_insertion
 
 N_EPISODES = 10
 SEED0 = 30_000
@@ -42,10 +42,10 @@ def test_action_is_a_function_of_the_state_alone(task, episodes):
     vel = task.part_slice("tcp_velocity")
     for ep in episodes[0][:2] + episodes[1][:1]:  # noisy demos too: their labels are the expert's own
         for x, u in zip(ep.states[:-1], ep.actions):
-            np.testing.assert_array_equal(task.expert_action(x), u)
+            np.testing.assert_array_equal(pf.expert_action(task, x), u)
             x0 = x.copy()
             x0[vel] = 0.0  # the learned policy does not see the TCP velocity
-            np.testing.assert_array_equal(task.expert_action(x0), u)
+            np.testing.assert_array_equal(pf.expert_action(task, x0), u)
 
 
 def test_steps_are_bounded_and_command_lead_is_small(task, episodes):
@@ -66,8 +66,8 @@ def test_four_skills_the_insert_entered_by_its_state_rule_and_one_closed_stretch
         # within INSERT_RADIUS of the standoff point or past it
         ins0 = bounds[3][0]
         assert task.enters(3, ep.states[ins0]) and not task.enters(3, ep.states[ins0 - 1])
-        g = pf.peg_geometry(task, ep.states[ins0])
-        assert np.linalg.norm(np.asarray(g["head_in_hole"])[1:]) < pf.INSERT_RADIUS
+        g = peg_insertion.peg_geometry(task, ep.states[ins0])
+        assert np.linalg.norm(np.asarray(g["head_in_hole"])[1:]) < peg_insertion.INSERT_RADIUS
         # the exit rule (back to the carry) never holds on a demo: segment_demo would refuse it
         assert not any(task.leaves(3, x) for x in ep.states[ins0:])
         closes = np.flatnonzero(ep.actions[:, -1] < 0)
@@ -82,13 +82,13 @@ def test_holding_and_empty_grasp_read_from_the_state(task, episodes):
     e = ep.states[-1].copy()
     e[op] = 0.0
     assert task.empty_grasp(e) and not task.holding(e)
-    assert task.expert_action(e)[-1] > 0  # closed on nothing: the expert opens again
+    assert pf.expert_action(task, e)[-1] > 0  # closed on nothing: the expert opens again
 
 
 def test_grasp_goal_matches_the_expert_and_works_on_torch(task, episodes):
     for ep in episodes[0][:3]:
         x = ep.states[0]
-        gp, gq = pf.grasp_pose(pf.peg_geometry(task, x))
+        gp, gq = pf.grasp_pose(peg_insertion.peg_geometry(task, x))
         g = task.goal(x, 0)
         np.testing.assert_allclose(g[:3], gp, atol=1e-9)
         assert abs(abs(float(np.dot(g[3:], gq))) - 1.0) < 1e-6  # the stored quaternion is float32-unit
@@ -103,10 +103,10 @@ class _ExpertPolicy:
         self.task = task
 
     def act(self, x, skill):
-        return self.task.expert_action(x)
+        return pf.expert_action(self.task, x)
 
     def plan(self, x, skill, steps=None):
-        return self.task.expert_action(x)[None]
+        return pf.expert_action(self.task, x)[None]
 
 
 def test_skill_only_evaluation_scores_the_expert_one_on_every_skill(task):

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from nodeil.data.segment import SkillTracker, make_splits, segment_demo
-from nodeil.experts import peg_feedback as pf
+from nodeil.tasks.peg_insertion import STANDOFF
 
 
 def _trajectory(peg, opening, psi, insert_from=None):
     """States with the given finger openings; the peg's head (at the origin) is 1 m from the hole
     until step ``insert_from``, from then on at the standoff point on the hole's axis, where the
-    insert skill's state rule (peg_feedback.insert_ready) accepts it."""
+    insert skill's state rule (nodeil.tasks.peg_insertion.insert_ready) accepts it."""
     T = len(psi)
     states = np.zeros((T + 1, peg.state_dim))
     states[:, peg.part_slice("gripper_opening")] = np.asarray(opening)[:, None]
@@ -18,7 +18,7 @@ def _trajectory(peg, opening, psi, insert_from=None):
     states[:, hole.start + 3] = 1.0  # identity orientation: hole frame = world frame
     states[:, hole.start] = 1.0
     if insert_from is not None:
-        states[insert_from:, hole.start] = pf.STANDOFF  # head (half-length 0) at x = -STANDOFF
+        states[insert_from:, hole.start] = STANDOFF  # head (half-length 0) at x = -STANDOFF
     actions = np.zeros((T, 8))
     actions[:, -1] = psi
     return states, actions
@@ -56,14 +56,14 @@ def test_insert_exit_rule_sends_the_tracker_back_to_the_carry_with_hysteresis(pe
     assert tracker.skill == 3 and tracker.exits == 0
     x = states[-1].copy()
     # 50 mm before the standoff: outside the entry radius (40 mm), inside the exit radius (60 mm): stays
-    x[hole_x] = pf.STANDOFF + 0.05
+    x[hole_x] = STANDOFF + 0.05
     assert tracker.observe(x) == 3 and tracker.exits == 0
     # 70 mm: the head has left the standoff region; back to the carry, which does not re-enter at once
-    x[hole_x] = pf.STANDOFF + 0.07
+    x[hole_x] = STANDOFF + 0.07
     assert tracker.observe(x) == 2 and tracker.exits == 1
-    x[hole_x] = pf.STANDOFF + 0.05
+    x[hole_x] = STANDOFF + 0.05
     assert tracker.observe(x) == 2
-    x[hole_x] = pf.STANDOFF + 0.01
+    x[hole_x] = STANDOFF + 0.01
     assert tracker.observe(x) == 3
 
 
@@ -71,7 +71,7 @@ def test_a_demo_on_which_an_exit_rule_fires_is_refused(peg):
     psi = [1] * 4 + [-1] * 10
     opening = [0.08] * 5 + [0.05] + [0.03] * 9
     states, actions = _trajectory(peg, opening, psi, insert_from=10)
-    states[13:, peg.part_slice("hole_pose").start] = pf.STANDOFF + 0.07  # the head backs away, in a demo
+    states[13:, peg.part_slice("hole_pose").start] = STANDOFF + 0.07  # the head backs away, in a demo
     with pytest.raises(ValueError, match="exit rule of skill 3 \\(insert\\) holds on a demo"):
         segment_demo(peg, states, actions, 2e-4, 0.02)
 

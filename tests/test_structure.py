@@ -5,6 +5,7 @@ Why: importing ManiSkill costs each stage ~3 s, and most stages (segment, dynami
 baselines that do not simulate, report) never make an env. A top-level import in a task module, in
 nodeil.tasks.geometry or in a state-feedback expert would bring that cost back silently."""
 
+import ast
 import subprocess
 import sys
 
@@ -16,10 +17,12 @@ import nodeil.tasks as t
 tasks = [t.get_task(n) for n in t.task_names()]
 for task in tasks:
     task.state_dim, task.goal_dim  # goal() on a state, no env
-    if task.feedback_module is not None:
-        task._feedback()  # the state-feedback expert's module (segment reads its grasp / entry rules)
 import nodeil.data.demos, nodeil.data.features, nodeil.data.segment, nodeil.data.windows
 import nodeil.experts.collect, nodeil.experts.feedback, nodeil.experts.recording
+from nodeil.experts.feedback import feedback_expert, feedback_tasks
+for task in tasks:
+    if task.name in feedback_tasks():
+        feedback_expert(task)  # the state-feedback expert's module
 bad = sorted(m for m in sys.modules if m.split(".")[0] in ("mani_skill", "sapien") or m.startswith("nodeil.envs"))
 def origin(v):
     name = v.__name__ if isinstance(v, type(sys)) else getattr(v, "__module__", None)
@@ -156,6 +159,13 @@ def test_no_import_circles():
     # them may import the registry: that would be a circle the walk cannot see
     back = sorted(m for m in graph if m.startswith("nodeil.methods.") and "nodeil.methods" in graph[m])
     assert not back, f"method modules importing the registry nodeil.methods: {back}"
+    # likewise nodeil.experts.feedback imports the state-feedback experts (*_feedback) by scanning its
+    # package: none of them may reach it, at any depth
+    experts = sorted(m for m in graph if m.startswith("nodeil.experts.") and m.endswith("_feedback"))
+    assert experts, "no state-feedback expert modules found"
+    reach = {m: _reachable(graph, m) for m in experts}
+    back = sorted(m for m in experts if "nodeil.experts.feedback" in reach[m])
+    assert not back, f"state-feedback experts importing (at some depth) their registry nodeil.experts.feedback: {back}"
 
     def path(src: str, dst: str) -> list[str] | None:  # a shortest import chain src -> ... -> dst
         prev, frontier = {src: src}, [src]
@@ -177,6 +187,122 @@ def test_no_import_circles():
     circles = [" -> ".join([m, *back]) for m in sorted(graph) for dep in sorted(graph[m])
                if (back := path(dep, m))]
     assert not circles, "import circles:\n" + "\n".join(circles[:10])
+
+
+def _reachable(graph: dict[str, set[str]], src: str) -> set[str]:
+    """Every module ``src`` imports at some depth."""
+    seen, todo = set(), [src]
+    while todo:
+        for dep in graph[todo.pop()]:
+            if dep not in seen:
+                seen.add(dep)
+                todo.append(dep)
+    return seen
+
+
+def _task_modules() -> dict[str, ast.Module]:
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    return {".".join(f.relative_to(root).with_suffix("").parts): ast.parse(f.read_text())
+            for f in sorted((root / "nodeil" / "tasks").glob("*.py"))}
+
+
+def test_tasks_own_their_rules_and_import_no_expert():
+    """The task layer sits below the experts and the envs: no module under nodeil/tasks imports
+    nodeil.experts (at any depth, lazily or not) or nodeil.envs at top level, and none imports a
+    module by a name string (only the package's own discovery of nodeil.tasks.<task>). The rules
+    segmentation and rollouts read (grasp checks, skill entry / exit rules) are functions of the
+    task's own module."""
+    graph = _nodeil_imports()
+    tasks = sorted(m for m in graph if m == "nodeil.tasks" or m.startswith("nodeil.tasks."))
+    assert "nodeil.tasks.peg_insertion" in tasks
+    for mod in tasks:
+        up = sorted(d for d in _reachable(graph, mod) if d.startswith("nodeil.experts"))
+        assert not up, f"{mod} imports (at some depth) {up}: tasks never import their experts"
+    for mod, tree in _task_modules().items():
+        top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
+        names = [a.name for n in top if isinstance(n, ast.Import) for a in n.names]
+        names += [n.module or "" for n in top if isinstance(n, ast.ImportFrom)]
+        assert not [n for n in names if n.startswith("nodeil.envs")], f"{mod} imports nodeil.envs at top level"
+        calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+                 and getattr(n.func, "attr", getattr(n.func, "id", None)) in ("import_module", "__import__")]
+        if mod == "nodeil.tasks.__init__":  # the package finds its own task modules
+            assert calls and all(isinstance(c.args[0], ast.JoinedStr) and c.args[0].values[0].value == "nodeil.tasks."
+                                 for c in calls), ast.dump(calls[0]) if calls else mod
+        else:
+            assert not calls, f"{mod} imports a module by a name string"
+
+    from nodeil.tasks import get_task, task_names
+    from nodeil.tasks.base import Task
+
+    for name in task_names():
+        task = get_task(name)
+        module = type(task).__module__
+        rules = {**task.entry_rules, **task.exit_rules}
+        assert set(rules) <= set(task.skills[3:]), (name, sorted(rules))  # skills after reach_target
+        for skill, rule in rules.items():
+            assert callable(rule) and rule.__module__ == module, (name, skill, rule)
+        if task.segmentation_rule == "gripper":  # the grasp checks are the task's own
+            for check in ("holding", "empty_grasp"):
+                assert getattr(type(task), check) is not getattr(Task, check), (name, check)
+                assert getattr(type(task), check).__module__ == module, (name, check)
+
+
+def test_state_feedback_experts_import_their_tasks_rules():
+    """Every state-feedback expert (nodeil.experts.<name>_feedback) names its task (``TASK``), imports
+    that task's module, and uses the task's rules and geometry as they are there (the same function
+    objects, not copies), and the registry finds each of them."""
+    import importlib
+    import inspect
+    from pathlib import Path
+
+    from nodeil.experts.feedback import feedback_expert, feedback_tasks
+    from nodeil.tasks import get_task, task_names
+
+    graph = _nodeil_imports()
+    root = Path(__file__).resolve().parents[1]
+    found = sorted(f.stem for f in (root / "nodeil" / "experts").glob("*_feedback.py"))
+    assert len(found) == len(feedback_tasks()) >= 5, (found, feedback_tasks())
+    assert set(feedback_tasks()) <= set(task_names())
+    for stem in found:
+        expert = importlib.import_module(f"nodeil.experts.{stem}")
+        task_module = importlib.import_module(expert.TASK.__module__)
+        assert task_module.__name__ in graph[expert.__name__], f"{stem} does not import its task's module"
+        assert feedback_expert(get_task(expert.TASK.name)) is expert
+        shared = [name for name, f in vars(task_module).items()
+                  if inspect.isfunction(f) and f.__module__ == task_module.__name__ and hasattr(expert, name)]
+        for name in shared:
+            assert getattr(expert, name) is getattr(task_module, name), f"{stem}.{name} shadows the task's own"
+        for rule in {**expert.TASK.entry_rules, **expert.TASK.exit_rules}.values():
+            assert rule.__module__ == task_module.__name__
+
+
+def test_a_stage_depends_on_the_experts_exactly_when_it_imports_them():
+    """dvc.yaml lists nodeil/experts in a stage's deps if and only if the stage's script reaches a
+    module of nodeil.experts (at any depth, function-level imports included): an expert edit reruns
+    what runs an expert, and only that (the segment stage reads the tasks' rules, not the experts)."""
+    import yaml
+
+    graph = _nodeil_imports()
+    stages = yaml.safe_load(open("dvc.yaml"))["stages"]
+    wrong = {}
+    for name, stage in stages.items():
+        body = stage.get("do", stage)
+        script = body["cmd"].split(" -m ")[1].split()[0]  # python -m stages.<name> ... / nodeil.<module>
+        tree = ast.parse(open(script.replace(".", "/") + ".py").read())
+        direct = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        direct |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        reach = set()
+        for mod in direct:
+            while mod and mod not in graph:
+                mod = mod.rpartition(".")[0]
+            if mod.startswith("nodeil"):
+                reach |= {mod} | _reachable(graph, mod)
+        imports = any(m.startswith("nodeil.experts") for m in reach)
+        if imports != ("nodeil/experts" in body["deps"]):
+            wrong[name] = "imports nodeil.experts, not a dep" if imports else "lists nodeil/experts, never imports it"
+    assert not wrong, wrong
 
 
 def test_config_imports_no_other_nodeil_module():

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from nodeil.experts.feedback import expert_action, feedback_tasks
 from nodeil.tasks import ACTION_DIM, get_task, task_names
 from nodeil.tasks.base import Task
 
@@ -55,8 +56,8 @@ def test_same_seed_same_state_and_a_reachable_expert(task_env):
     assert not np.array_equal(other, x)  # the seed draws the initial state
     m = task.metrics(env)
     assert set(m) >= {"success", "translation_error_m", "rotation_error_deg"} and m["success"] in (0.0, 1.0)
-    if task.feedback_module is not None:
-        u = task.expert_action(x)
+    if task.name in feedback_tasks():
+        u = expert_action(task, x)
         assert u.shape == (ACTION_DIM,) and np.isfinite(u).all()
         env.step(task.env_action(env, u))  # the env takes the expert's raw TCP-pose action
         assert np.isfinite(task.state(env)).all()

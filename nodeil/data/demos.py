@@ -18,9 +18,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from nodeil.experts.recording import POLICY_CONTROL_MODE, Episode
 from nodeil.io import atomic_path, read_json, write_json
-from nodeil.tasks.base import ACTION_DIM, Task
+from nodeil.tasks.base import ACTION_DIM, POLICY_CONTROL_MODE, Episode, Task
 
 ACTION_LAYOUT = [["tcp_pos_normalised", 3], ["tcp_quat_wxyz", 4], ["gripper", 1]]
 

@@ -16,8 +16,7 @@ import numpy as np
 
 from nodeil.data.segment import SkillTracker
 from nodeil.evaluate.failures import EpisodeTrace, classify
-from nodeil.experts.recording import POLICY_CONTROL_MODE
-from nodeil.tasks.base import Task
+from nodeil.tasks.base import POLICY_CONTROL_MODE, Task
 
 
 @dataclass

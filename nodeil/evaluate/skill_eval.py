@@ -1,7 +1,7 @@
 """Skill-only evaluation: hand a policy the expert's own state at a skill boundary, score that skill.
 
 A chained success rate cannot say which skill is broken: a failed carry hides whether the insert
-works. Here, for each skill k, the task's state-feedback expert (``task.expert_action``) runs
+works. Here, for each skill k, the task's state-feedback expert (nodeil.experts.feedback.expert_action) runs
 from the test episode's seed under the same skill tracker as a rollout until the tracker enters
 skill k; from that state on the policy acts. Skill k counts as completed when the tracker moves
 past it (the last skill: when the task succeeds) within ``opts.max_steps`` policy steps.
@@ -15,6 +15,7 @@ import numpy as np
 
 from nodeil.data.segment import SkillTracker
 from nodeil.evaluate.rollout import DIVERGED_STATE, RolloutOptions, clamp_tcp_target, policy_action
+from nodeil.experts.feedback import expert_action
 from nodeil.tasks.base import Task
 
 
@@ -36,7 +37,7 @@ def skill_rollout(task: Task, env, policy, seed: int, skill: int, opts: RolloutO
     for _ in range(expert_max_steps):  # the expert's own path up to the boundary
         if tracker.observe(x) >= skill:
             break
-        u = task.expert_action(x)
+        u = expert_action(task, x)
         tracker.commanded(float(u[-1]))
         env.step(task.env_action(env, u))
         x = task.state(env)
@@ -62,7 +63,7 @@ def skill_rollout(task: Task, env, policy, seed: int, skill: int, opts: RolloutO
 
 def evaluate_skills(task: Task, policy, seeds: list[int], opts: RolloutOptions) -> list[SkillRecord]:
     """Every skill of the task from every seed's expert boundary state."""
-    from nodeil.experts.recording import POLICY_CONTROL_MODE
+    from nodeil.tasks.base import POLICY_CONTROL_MODE
 
     env = task.make_env(POLICY_CONTROL_MODE, opts.max_steps + 700)
     try:

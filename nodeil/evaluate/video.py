@@ -16,8 +16,8 @@ import gymnasium as gym
 import numpy as np
 
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, rollout
-from nodeil.experts.recording import POLICY_CONTROL_MODE
 from nodeil.io import atomic_path
+from nodeil.tasks.base import POLICY_CONTROL_MODE
 
 #: the placeholder frame RenderEvery returns on steps it does not film (dropped from the video)
 _SKIPPED = np.zeros((0, 0, 3), np.uint8)

@@ -32,9 +32,13 @@ from typing import Any
 
 import numpy as np
 
-from nodeil.experts.feedback import step_towards
+from nodeil.experts.steps import step_towards
 from nodeil.tasks.base import Task
+from nodeil.tasks.beaker_filling import BeakerFilling
 from nodeil.tasks.geometry import quat_conj, quat_mul, quat_rotate
+
+#: the task whose expert this is (nodeil.experts.feedback finds it by this)
+TASK = BeakerFilling
 
 GRIPPER_CLOSED = -1.0
 MAX_POS_STEP = 0.015  # m per control step

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from nodeil.experts.recording import POLICY_CONTROL_MODE, Episode, TcpRecorder, replay_tcp_actions
+from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
 from nodeil.progress import bar
-from nodeil.tasks.base import Task
+from nodeil.tasks.base import POLICY_CONTROL_MODE, Episode, Task
 
 
 class ExpertTooWeakError(RuntimeError):

@@ -2,7 +2,7 @@
 
 The expert follows a path fixed by the waypoints in the state (nodeil.tasks.excavating), each
 step a target pose at most MAX_POS_STEP / MAX_ROT_STEP from the current TCP pose
-(nodeil.experts.feedback.step_towards). The phase is read from x every step (no memory, no
+(nodeil.experts.steps.step_towards). The phase is read from x every step (no memory, no
 step counter, no tcp_velocity):
 
 * approach: to the pre-dig point (from above while still far from it in xy, so the scoop
@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nodeil.experts.feedback import step_towards
+from nodeil.experts.steps import step_towards
 from nodeil.tasks.base import Task
 from nodeil.tasks.excavating import (
     DIG_PITCH_DEG,
@@ -38,10 +38,14 @@ from nodeil.tasks.excavating import (
     SCOOP_DEPTH,
     SURFACE_HEIGHT,
     TIP_LOCAL,
+    Excavating,
     quat_to_matrix,
     scoop_quat,
 )
 from nodeil.tasks.geometry import quat_angle_deg, slerp
+
+#: the task whose expert this is (nodeil.experts.feedback finds it by this)
+TASK = Excavating
 
 MAX_POS_STEP = 0.015  # m per control step in free space
 MAX_ROT_STEP = 0.12  # rad per control step

@@ -1,4 +1,4 @@
-"""State-feedback experts: u_t = task.expert_action(x_t), run directly in the policies' action space.
+"""State-feedback experts: u_t = expert_action(task, x_t), run directly in the policies' action space.
 
 Why: imitation needs demos whose action is a function of the state the policy sees. A
 time-scripted planner (timed refinement moves; targets far ahead of a lagging pd_ee_pose TCP)
@@ -11,34 +11,67 @@ small and ``same state -> same action`` holds by construction
 
 Episodes are recorded as they run (pd_ee_pose, the policy's control mode): the stored states
 are the ones the expert acted on, the stored actions the ones it sent. No relabelling, no replay.
+
+A task's expert is one module here, ``<name>_feedback.py``, that names its task (``TASK``, the
+task class, from the task module whose rules and geometry it imports) and defines
+``expert_action(task, x)`` (its steps: nodeil.experts.steps). This module finds them by scanning
+the package (``feedback_expert``), so a new task's expert is one new file; none of them imports
+this module back, and no task module imports an expert.
 """
 
 from __future__ import annotations
 
+import functools
+import importlib
+import pkgutil
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from nodeil.experts.recording import POLICY_CONTROL_MODE, Episode
-from nodeil.tasks.base import Task
+from nodeil.tasks.base import POLICY_CONTROL_MODE, Episode, Task
+
+#: the suffix of every state-feedback expert's module in this package
+MODULE_SUFFIX = "_feedback"
 
 
-def step_towards(task: Task, x: np.ndarray, p_target: np.ndarray, q_target: np.ndarray, gripper: float,
-                 max_pos_step: float, max_rot_step: float) -> np.ndarray:
-    """u (8,): a TCP target at most ``max_pos_step`` (m) / ``max_rot_step`` (rad) from x's TCP pose,
-    on the way to (p_target, q_target wxyz); the position normalised as every action is."""
-    from nodeil.tasks.geometry import align_quat_sign, slerp
+@functools.cache
+def _experts() -> dict[str, ModuleType]:
+    """{task name: its expert module}: every ``*_feedback`` module of this package, by its ``TASK``."""
+    package = __name__.rpartition(".")[0]
+    found: dict[str, ModuleType] = {}
+    for info in sorted(pkgutil.iter_modules([str(Path(__file__).parent)]), key=lambda m: m.name):
+        if not info.name.endswith(MODULE_SUFFIX):
+            continue
+        module = importlib.import_module(f"{package}.{info.name}")
+        task_cls = getattr(module, "TASK", None)
+        if not (isinstance(task_cls, type) and issubclass(task_cls, Task)):
+            raise TypeError(f"{module.__name__}.TASK must be the task class whose expert it is (nodeil.tasks.<task>), "
+                            f"not {task_cls!r}")
+        if task_cls.name in found:
+            raise ValueError(f"task {task_cls.name!r} has two state-feedback experts: {found[task_cls.name].__name__} "
+                             f"and {module.__name__}")
+        found[task_cls.name] = module
+    return found
 
-    tcp = x[task.part_slice("tcp_pose")]
-    delta = np.asarray(p_target, float) - tcp[:3]
-    n = float(np.linalg.norm(delta))
-    p = tcp[:3] + (delta * (max_pos_step / n) if n > max_pos_step else delta)
-    q0 = tcp[3:7]
-    q1 = align_quat_sign(np.asarray(q_target, float), q0)
-    ang = 2.0 * float(np.arccos(np.clip(abs(np.dot(q0, q1)), -1.0, 1.0)))
-    q = slerp(q0, q1, min(1.0, max_rot_step / ang)) if ang > 1e-9 else q1
-    q = align_quat_sign(q, task.quat_refs["action"] if "action" in task.quat_refs else task.quat_refs["tcp_pose"])
-    return np.concatenate([task.normalize_pos(p), q, [1.0 if gripper >= 0 else -1.0]])
+
+def feedback_tasks() -> list[str]:
+    """The names of the tasks that have a state-feedback expert."""
+    return sorted(_experts())
+
+
+def feedback_expert(task: Task) -> ModuleType:
+    """The module of ``task``'s state-feedback expert (its ``expert_action(task, x)``)."""
+    experts = _experts()
+    if task.name not in experts:
+        raise NotImplementedError(f"task {task.name!r} has no state-feedback expert; use expert.source=planner")
+    return experts[task.name]
+
+
+def expert_action(task: Task, x: np.ndarray) -> np.ndarray:
+    """The state-feedback expert (expert.source = feedback): u (8,) as a function of x alone."""
+    return feedback_expert(task).expert_action(task, x)
 
 
 def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action_noise: float = 0.0,
@@ -62,7 +95,7 @@ def run_feedback_episode(task: Task, env: Any, seed: int, max_steps: int, action
     m = task.metrics(env)
     tail_left = None
     for _ in range(max_steps + tail_steps):
-        u = task.expert_action(x)
+        u = expert_action(task, x)
         executed = u
         if action_noise > 0:
             executed = u.copy()

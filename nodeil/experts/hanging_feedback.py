@@ -29,9 +29,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from nodeil.experts.feedback import step_towards
+from nodeil.experts.steps import step_towards
 from nodeil.tasks.base import Task
 from nodeil.tasks.geometry import quat_angle_deg, quat_mul
+from nodeil.tasks.hanging import Hanging
+
+#: the task whose expert this is (nodeil.experts.feedback finds it by this)
+TASK = Hanging
 
 MAX_POS_STEP = 0.015  # m per control step
 MAX_ROT_STEP = 0.10  # rad per control step

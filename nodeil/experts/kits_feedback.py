@@ -25,53 +25,50 @@ read (the learned policy does not see it):
 The gripper closes once, at the grasp point, and stays closed until the release: the reach /
 grasp / reach_target / place / release segmentation of the "gripper" rule (nodeil.data.segment)
 holds; place and release are entered by the state rules ``place_ready`` and ``release_ready``.
+Those rules, the grasp checks and the geometry they read (``kits_geometry``, ``grasp_pose``) are
+the task's (nodeil.tasks.kits_assembling); this module imports them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from nodeil.experts.feedback import step_towards
+from nodeil.experts.steps import step_towards
 from nodeil.tasks.base import Task
-from nodeil.tasks.geometry import (
-    quat_angle_deg,
-    quat_conj,
-    quat_from_matrix,
-    quat_mul,
-    quat_rotate,
-    quat_to_mat,
-)
+from nodeil.tasks.geometry import quat_angle_deg, quat_conj, quat_mul, quat_rotate
 from nodeil.tasks.kits_assembling import (
     DEFAULT_CLEARANCE,
     HEIGHT_TOL,
     PIECE_HALF_HEIGHT,
-    PIECE_RECTS,
+    PIECE_WIDTH,
+    RELEASE_HEIGHT,
+    RELEASE_XY_TOL,
     XY_TOL,
     YAW_TOL_DEG,
+    KitsAssembling,
+    empty_grasp,
+    grasp_pose,
+    holding,
+    kits_geometry,
+    release_ready_at,
 )
+
+#: the task whose expert this is (nodeil.experts.feedback finds it by this)
+TASK = KitsAssembling
 
 MAX_POS_STEP = 0.015  # m per control step
 MAX_ROT_STEP = 0.12  # rad per control step
 #: carry: step = CARRY_GAIN x the remaining distance to the hover pose, within [CARRY_MIN_STEP, MAX_POS_STEP]
 CARRY_GAIN = 0.25
 CARRY_MIN_STEP = 0.004
-#: grasp this far below the piece's top face (as the planner expert): fingertips stay above the walls
-GRASP_BELOW_TOP = 0.015
 HOVER_HEIGHT = 0.06  # pre-grasp height above the grasp point
 DESCEND_XY_TOL = 0.006
 DESCEND_ROT_TOL_DEG = 5.0
 CLOSE_POS_TOL = 0.005
-#: the long arm's width (m), across which the fingers close
-PIECE_WIDTH = 2 * PIECE_RECTS[0][3]
-#: finger openings (m): below EMPTY the fingers met nothing; a held 25 mm arm reads ~ 0.025
-EMPTY_OPENING = 0.006
-HOLD_WIDTH_MARGIN = 0.004
 DESCEND_MIN_OPENING = PIECE_WIDTH + 0.015  # descend over the arm only with the fingers well apart
 SETTLED_WIDTH_MARGIN = 0.001  # closed this tight: the fingers are on the piece, lift it
-HOLD_DIST = 0.02  # TCP within this of the grasp point (piece frame) while holding
 ON_TABLE_Z = PIECE_HALF_HEIGHT + 0.004  # piece frame below this: still (about) on the table
 PLACE_HOVER = 0.04  # piece frame this high above the slot frame before lowering
-PLACE_RADIUS = 0.05  # piece within this X-Y distance of the slot: the place skill (place_ready)
 LOWER_MAX_STEP = 0.008  # m per step while lowering: time for the X-Y / yaw correction before the walls
 LIFT_Z = 0.03  # piece frame below slot frame + this and far from the slot in X-Y: lift straight up first
 LIFT_XY = 0.03
@@ -80,45 +77,10 @@ FUNNEL_XY = 0.006
 FUNNEL_YAW_DEG = 4.0
 IN_POCKET_HEIGHT = 0.012  # piece frame this close above the slot frame: the piece is down between the walls
 PLACE_DEPTH = -0.001  # lower the piece frame to this height above the slot frame (the floor stops it)
-RELEASE_HEIGHT = 0.004
-RELEASE_XY_TOL = 0.006
-RELEASE_YAW_TOL_DEG = 0.75 * YAW_TOL_DEG  # in the pocket the walls keep the yaw far below this
 #: lever arm (m) of the yaw error in ``misfit``: the long arm's half length plus a margin
 FIT_ARM = 0.05
 FIT_LOWER = 0.75  # lower the last IN_POCKET_HEIGHT only when misfit is below this
 RETREAT = 0.05
-
-
-def kits_geometry(task: Task, x: np.ndarray) -> dict:
-    """Named quantities the expert (and the failure analysis) read from x."""
-    tcp = x[task.part_slice("tcp_pose")]
-    piece = x[task.part_slice("piece_pose")]
-    slot = x[task.part_slice("slot_pose")]
-    # piece in the slot frame: X-Y distance, yaw, height (as KitsAssemblingEnv.placement_errors)
-    rel_p = quat_rotate(quat_conj(slot[3:7]), piece[:3] - slot[:3])
-    rel_m = quat_to_mat(quat_mul(quat_conj(slot[3:7]), piece[3:7]))
-    return {"tcp_p": tcp[:3], "tcp_q": tcp[3:7], "piece_p": piece[:3], "piece_q": piece[3:7],
-            "slot_p": slot[:3], "slot_q": slot[3:7],
-            "xy_err": float(np.linalg.norm(piece[:2] - slot[:2])),
-            "yaw_err_deg": float(np.degrees(np.arctan2(rel_m[1, 0], rel_m[0, 0]))),
-            "height": float(piece[2] - slot[2]), "rel_p": rel_p,
-            "opening": float(x[task.part_slice("gripper_opening")][0])}
-
-
-def grasp_pose(g: dict) -> tuple[np.ndarray, np.ndarray]:
-    """TCP grasp pose: pointing down at the long arm's centre, closing along the piece's y axis (the
-    sign nearer the TCP's current closing axis, so the wrist turns <= 90 deg)."""
-    rot = quat_to_mat(g["piece_q"])
-    tcp_closing = quat_to_mat(g["tcp_q"])[:, 1]
-    c = np.array([rot[0, 1], rot[1, 1], 0.0])
-    c /= max(np.linalg.norm(c), 1e-9)
-    if float(c @ tcp_closing) < 0:
-        c = -c
-    z = np.array([0.0, 0.0, -1.0])
-    q = quat_from_matrix(np.stack([np.cross(c, z), c, z], axis=1))
-    p = np.asarray(g["piece_p"], float) + rot @ np.array([PIECE_RECTS[0][0], PIECE_RECTS[0][1], 0.0])
-    p[2] = g["piece_p"][2] + PIECE_HALF_HEIGHT - GRASP_BELOW_TOP
-    return p, q
 
 
 def place_tcp_pose(g: dict, height: float) -> tuple[np.ndarray, np.ndarray]:
@@ -130,20 +92,6 @@ def place_tcp_pose(g: dict, height: float) -> tuple[np.ndarray, np.ndarray]:
     slot_q = np.asarray(g["slot_q"])
     p = np.asarray(g["slot_p"]) + np.array([0.0, 0.0, height]) + quat_rotate(slot_q, rel_p)
     return p, quat_mul(slot_q, rel_q)
-
-
-def holding(task: Task, x: np.ndarray) -> bool:
-    """Fingers closed on the piece: closed to about the arm's width (not empty) and the TCP at the
-    grasp point, read in the piece frame."""
-    g = kits_geometry(task, x)
-    if not EMPTY_OPENING < g["opening"] < PIECE_WIDTH + HOLD_WIDTH_MARGIN:
-        return False
-    gp, _ = grasp_pose(g)
-    return float(np.linalg.norm(np.asarray(g["tcp_p"]) - gp)) < HOLD_DIST
-
-
-def empty_grasp(task: Task, x: np.ndarray) -> bool:
-    return float(x[task.part_slice("gripper_opening")][0]) <= EMPTY_OPENING
 
 
 def misfit(g: dict) -> float:
@@ -159,24 +107,6 @@ def in_pocket(g: dict) -> bool:
     if g["xy_err"] >= RELEASE_XY_TOL:  # beside the pocket (e.g. still on the table): not in it
         return False
     return g["height"] < HEIGHT_TOL or (g["height"] < IN_POCKET_HEIGHT and misfit(g) < FIT_LOWER)
-
-
-def place_ready(task: Task, x: np.ndarray) -> bool:
-    """The piece is within PLACE_RADIUS of its slot in X-Y: the skill tracker's rule into the place
-    skill (the final approach, alignment and lowering). Its own Control-NODE is fitted to these
-    few steps alone, at their scale, instead of being the tail of a 60-step carry."""
-    return kits_geometry(task, x)["xy_err"] < PLACE_RADIUS
-
-
-def release_ready(task: Task, x: np.ndarray) -> bool:
-    """The held piece rests in the pocket, within the success tolerances less a margin: let go.
-    This is also the state rule by which the skill tracker enters the release skill."""
-    return _release_ready(kits_geometry(task, x))
-
-
-def _release_ready(g: dict) -> bool:
-    return (g["height"] < RELEASE_HEIGHT and g["xy_err"] < RELEASE_XY_TOL
-            and abs(g["yaw_err_deg"]) < RELEASE_YAW_TOL_DEG)
 
 
 def placed(g: dict) -> bool:
@@ -220,7 +150,7 @@ def _decide(task: Task, x: np.ndarray) -> tuple[str, np.ndarray]:
     if g["piece_p"][2] < ON_TABLE_Z and g["opening"] > PIECE_WIDTH + SETTLED_WIDTH_MARGIN:
         gp, gq = grasp_pose(g)
         return "close", go(gp, gq, -1.0)
-    if _release_ready(g):  # the geometry is already at hand: not release_ready(task, x)
+    if release_ready_at(g):  # the geometry is already at hand: not release_ready(task, x)
         return "release", go(tcp_p, tcp_q, +1.0)
     if in_pocket(g):
         p, q = place_tcp_pose(g, PLACE_DEPTH)

@@ -14,15 +14,21 @@ steps towards by at most MAX_POS_STEP / MAX_ROT_STEP per control step:
 
 Skills (nodeil.data.segment's gripper rule): reach, grasp, reach_target (the carry), insert
 (entered by the state rule ``insert_ready``: the head near the hole's axis from the standoff on).
+The state rules and the geometry they read (``peg_geometry``, ``holding``, ``empty_grasp``, the
+insert rules, ``STANDOFF``) are the task's (nodeil.tasks.peg_insertion); this module imports them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from nodeil.experts.feedback import step_towards
+from nodeil.experts.steps import step_towards
 from nodeil.tasks.base import Task
 from nodeil.tasks.geometry import quat_angle_deg, quat_conj, quat_from_matrix, quat_mul, quat_rotate
+from nodeil.tasks.peg_insertion import STANDOFF, PegInsertion, empty_grasp, holding, peg_geometry
+
+#: the task whose expert this is (nodeil.experts.feedback finds it by this)
+TASK = PegInsertion
 
 MAX_POS_STEP = 0.015  # m per control step (below evaluate.max_tcp_step: the clamp costs the expert nothing)
 MAX_ROT_STEP = 0.12  # rad per control step
@@ -33,11 +39,6 @@ DESCEND_ROT_TOL_DEG = 8.0
 #: close once this near the grasp point (the fingers open 80 mm around a 25 mm peg)
 CLOSE_XY_TOL = 0.008
 CLOSE_Z_TOL = 0.006
-#: finger openings (m): below EMPTY the fingers met nothing; a held 25 mm peg reads ~ 0.025
-EMPTY_OPENING = 0.006
-HOLD_WIDTH_MARGIN = 0.004
-HOLD_AXIS_DIST = 0.02  # TCP within this of the peg's axis line while holding
-STANDOFF = 0.03  # head this far in front of the box face before pushing
 #: the advance towards the face ramps down from full speed (aligned) to none at this lateral error
 ALIGN_LATERAL_TOL = 0.004
 ALIGN_ROT_TOL_DEG = 6.0
@@ -45,26 +46,6 @@ ALIGN_ROT_TOL_DEG = 6.0
 INSIDE_LATERAL_TOL = 0.004
 PUSH_STEP = 0.01
 PUSH_DEPTH = 0.01  # final head depth past the hole centre
-INSERT_RADIUS = 0.04  # head within this of the hole axis from the standoff on: the insert skill
-#: ... and once it is this far off again, the insert skill is left for the carry (the demos never
-#: come back out past 40 mm once in; 20 mm of hysteresis keeps the tracker from chattering)
-INSERT_EXIT_RADIUS = 0.06
-
-
-def peg_geometry(task: Task, x: np.ndarray) -> dict[str, np.ndarray | float]:
-    """Named quantities the expert (and the failure analysis) read from x."""
-    tcp = x[task.part_slice("tcp_pose")]
-    peg = x[task.part_slice("peg_pose")]
-    head = x[task.part_slice("peg_head_pos")]
-    hole = x[task.part_slice("hole_pose")]
-    half_length = float(np.linalg.norm(head - peg[:3]))
-    axis = (head - peg[:3]) / max(half_length, 1e-9)
-    head_in_hole = quat_rotate(quat_conj(hole[3:7]), head - hole[:3])
-    axis_in_hole = quat_rotate(quat_conj(hole[3:7]), axis)
-    return {"tcp_p": tcp[:3], "tcp_q": tcp[3:7], "peg_p": peg[:3], "peg_q": peg[3:7], "head": head,
-            "hole_p": hole[:3], "hole_q": hole[3:7], "half_length": half_length, "axis": axis,
-            "head_in_hole": head_in_hole, "axis_in_hole": axis_in_hole,
-            "opening": float(x[task.part_slice("gripper_opening")][0])}
 
 
 def grasp_pose(g: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -78,50 +59,6 @@ def grasp_pose(g: dict) -> tuple[np.ndarray, np.ndarray]:
     p = np.asarray(g["peg_p"]) - a * back
     p[2] = max(float(g["peg_p"][2]), 0.012)
     return p, q
-
-
-def peg_width(task: Task) -> float:
-    """The peg's face width (m): the task's geometry param; ManiSkill's randomised widths are <= 50 mm."""
-    hw = getattr(task, "peg_half_width", None)
-    return 2 * hw if hw is not None else 0.05
-
-
-def holding(task: Task, x: np.ndarray) -> bool:
-    """Fingers closed on the peg: closed to about the peg's width, not empty, TCP on the peg's axis line."""
-    g = peg_geometry(task, x)
-    if not EMPTY_OPENING < g["opening"] < peg_width(task) + HOLD_WIDTH_MARGIN:
-        return False
-    rel = np.asarray(g["tcp_p"]) - np.asarray(g["peg_p"])
-    along = float(rel @ g["axis"])
-    off_axis = float(np.linalg.norm(rel - along * g["axis"]))
-    return off_axis < HOLD_AXIS_DIST and abs(along) < float(g["half_length"])
-
-
-def empty_grasp(task: Task, x: np.ndarray) -> bool:
-    return float(x[task.part_slice("gripper_opening")][0]) <= EMPTY_OPENING
-
-
-def _standoff_distance(task: Task, x: np.ndarray) -> float:
-    """How far (m) the peg's head is from the hole's axis at or past the standoff point."""
-    g = peg_geometry(task, x)
-    h = np.asarray(g["head_in_hole"])
-    before_standoff = max(0.0, (-float(g["half_length"]) - STANDOFF) - float(h[0]))
-    return float(np.hypot(before_standoff, np.linalg.norm(h[1:])))
-
-
-def insert_ready(task: Task, x: np.ndarray) -> bool:
-    """The peg's head is within INSERT_RADIUS of the hole's axis at or past the standoff point: the
-    skill tracker's rule into the insert skill (align at the standoff, then push). Its own
-    Control-NODE is fitted to these steps alone, at their scale, not as the tail of the carry."""
-    return _standoff_distance(task, x) < INSERT_RADIUS
-
-
-def insert_lost(task: Task, x: np.ndarray) -> bool:
-    """The head has moved more than INSERT_EXIT_RADIUS away from the standoff region: the rule
-    out of the insert skill, back to the carry. Seen on fresh seeds (not the test split): an insert
-    policy entered 30-40 mm before the standoff drifted backwards for 0.4 m and never returned,
-    since nothing but the carry has learnt to bring the peg to the hole."""
-    return _standoff_distance(task, x) > INSERT_EXIT_RADIUS
 
 
 def expert_action(task: Task, x: np.ndarray) -> np.ndarray:

@@ -10,15 +10,12 @@ policy will face, and an episode is kept only if the replay succeeds too.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from nodeil.tasks.base import Task
-
-POLICY_CONTROL_MODE = "pd_ee_pose"
+from nodeil.tasks.base import Episode, Task
 
 
 class TcpRecorder(gym.Wrapper):
@@ -38,16 +35,6 @@ class TcpRecorder(gym.Wrapper):
         gripper = float(np.asarray(action).reshape(-1)[-1])
         self.actions.append(self.task.tcp_action_from_state(self.task.state(self.env), gripper))
         return out
-
-
-@dataclass
-class Episode:
-    seed: int
-    states: np.ndarray  # (T + 1, state_dim)
-    actions: np.ndarray  # (T, ACTION_DIM)
-    env_states: list[dict] = field(default_factory=list)
-    success: bool = False
-    metrics: dict[str, float] = field(default_factory=dict)
 
 
 def replay_tcp_actions(task: Task, env: gym.Env, seed: int, actions: np.ndarray, settle_steps: int = 0) -> Episode:

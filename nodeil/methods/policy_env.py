@@ -29,9 +29,8 @@ import numpy as np
 from nodeil.data.demos import Demo
 from nodeil.data.features import STD_FLOOR
 from nodeil.data.segment import SkillTracker
-from nodeil.experts.recording import POLICY_CONTROL_MODE
 from nodeil.methods.bc import step_skills
-from nodeil.tasks.base import ACTION_DIM, Task
+from nodeil.tasks.base import ACTION_DIM, POLICY_CONTROL_MODE, Task
 
 Frame = Literal["absolute", "relative"]
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from nodeil.experts.recording import POLICY_CONTROL_MODE
 from nodeil.io import atomic_path
+from nodeil.tasks.base import POLICY_CONTROL_MODE
 
 
 def _frame(env) -> np.ndarray:

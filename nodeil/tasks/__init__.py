@@ -2,8 +2,9 @@
 
 Every module in this package except ``base`` and ``geometry``-style helpers registers its task
 with ``@register_task``; they are imported here so that a new task is one new file here (plus its
-env in nodeil.envs). Nothing here imports mani_skill or SAPIEN at import time: most stages use a
-task without a simulator (tests/test_structure.py keeps it so).
+env in nodeil.envs and its state-feedback expert in nodeil.experts, which import it, never the
+reverse: docs/development.md, "A task"). Nothing here imports mani_skill or SAPIEN at import time:
+most stages use a task without a simulator (tests/test_structure.py keeps it so).
 """
 
 import importlib

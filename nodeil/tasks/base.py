@@ -2,17 +2,20 @@
 
 A task adapter owns everything task-specific: making its ManiSkill3 env, the state vector x
 (named parts in a fixed order), the goal g of each skill, the action u = (p, q, psi) and its
-conversion to the env's controller, the success / error metrics, and the privileged expert.
-Stages never contain task-specific code; they look a task up here by name. The env classes
-themselves are in nodeil.envs, imported only when an env is made (``make_env``): a task is
-usable without the simulator, which most stages never start.
+conversion to the env's controller, the success / error metrics, and the state rules that
+segmentation and rollouts read (grasp checks, skill entry / exit rules: pure functions of x, in
+the task's module, which its state-feedback expert in nodeil.experts imports; a task never
+imports its expert). Stages never contain task-specific code; they look a task up here by name.
+The env classes themselves are in nodeil.envs, imported only when an env is made (``make_env``):
+a task is usable without the simulator, which most stages never start.
 """
 
 from __future__ import annotations
 
 import copy
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -31,6 +34,27 @@ def env_numpy(t: Any) -> np.ndarray:
 #: workspace box), TCP target orientation as a wxyz quaternion (4, sign-aligned), gripper flag psi
 #: (+1 open, -1 closed). The controller receives Euler "XYZ" angles, converted only at env.step.
 ACTION_DIM = 8
+#: the control mode of every demo, rollout and policy: the env takes TCP-pose targets (position in the
+#: robot-root frame, Euler XYZ, gripper); ``Task.env_action`` converts an action u into one. Experts that
+#: act in another mode (the planner, RL) are relabelled and replayed in it (nodeil.experts.recording).
+POLICY_CONTROL_MODE = "pd_ee_pose"
+
+
+@dataclass
+class Episode:
+    """One recorded episode of a task, as the experts produce it and the demos file stores it."""
+
+    seed: int
+    states: np.ndarray  # (T + 1, state_dim)
+    actions: np.ndarray  # (T, ACTION_DIM)
+    env_states: list[dict] = field(default_factory=list)
+    success: bool = False
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+#: a state rule: ``rule(task, x) -> bool`` for one state x (state_dim,); a pure function of x, defined
+#: in the task's module (Task.entry_rules / exit_rules; a grasping task's holding / empty_grasp)
+Rule = Callable[[Any, np.ndarray], bool]
 
 
 @dataclass(frozen=True)
@@ -195,30 +219,19 @@ class Task(ABC):
         Without it (after a reset or a set_state) the env is evaluated afresh."""
 
 
-    # ---- state-feedback expert and grasp checks -----------------------------------------------
-    #: module in nodeil.experts holding the task's state-feedback expert: ``expert_action(task, x)``
-    #: and, for grasping tasks, ``holding(task, x)`` / ``empty_grasp(task, x)``; imported on first
-    #: use, so that the task modules do not import their experts (which import the task modules)
-    feedback_module: str | None = None
-
-    def _feedback(self) -> Any:
-        import importlib
-
-        if self.feedback_module is None:
-            raise NotImplementedError(f"task {self.name!r} has no state-feedback expert; use expert.source=planner")
-        return importlib.import_module(f"nodeil.experts.{self.feedback_module}")
-
-    def expert_action(self, x: np.ndarray) -> np.ndarray:
-        """The state-feedback expert (expert.source = feedback): u (8,) as a function of x alone."""
-        return self._feedback().expert_action(self, x)
-
+    # ---- state rules: grasp checks, skill entry / exit ---------------------------------------
+    # Pure functions of x, defined in the task's module beside its goals; segmentation (offline,
+    # nodeil.data.segment) and the skill tracker online read them here, and the task's state-feedback
+    # expert (nodeil.experts.<task>_feedback) imports the same functions from the task module.
     def holding(self, x: np.ndarray) -> bool:
-        """Grasping tasks: True while the fingers hold the object (read from x); False without a grasp."""
-        return self.segmentation_rule == "gripper" and bool(self._feedback().holding(self, x))
+        """Grasping tasks: True while the fingers hold the object (read from x). A grasping task
+        (segmentation_rule "gripper") overrides this with its module's rule; without a grasp: False."""
+        return False
 
     def empty_grasp(self, x: np.ndarray) -> bool:
-        """Grasping tasks: True when the fingers are closed on nothing (finger opening ~ 0)."""
-        return self.segmentation_rule == "gripper" and bool(self._feedback().empty_grasp(self, x))
+        """Grasping tasks: True when the fingers are closed on nothing (finger opening ~ 0); overridden
+        like ``holding``; without a grasp: False."""
+        return False
 
     #: grasping tasks whose last skill is ``release`` (the object must be let go to succeed): the
     #: demos run on ``demos.tail_steps`` past the first success so that the release skill has steps
@@ -226,16 +239,16 @@ class Task(ABC):
     has_release_skill: bool = False
 
     #: grasping tasks: skills after reach_target that a *state* rule enters, by skill name -> the
-    #: name of a predicate ``f(task, x) -> bool`` in the feedback module. The skill tracker moves
-    #: from the skill before into that skill once the predicate holds (offline and online alike),
-    #: e.g. Kits Assembling's place (the piece near the pocket) and release (it rests in the pocket).
-    entry_rules: dict[str, str] = {}
+    #: rule (a ``Rule`` of the task's module). The skill tracker moves from the skill before into that
+    #: skill once the rule holds (offline and online alike), e.g. Kits Assembling's place (the piece
+    #: near the pocket) and release (it rests in the pocket).
+    entry_rules: dict[str, Rule] = {}
     #: skills (entered by a state rule) that the tracker leaves again, back to the skill before,
-    #: once the named predicate holds: the skill's precondition is lost (e.g. Peg Insertion's
-    #: insert, once the head has moved well away from the hole's axis). The predicate must never
-    #: hold on a demo (the segment stage refuses a demo where it does): it is a recovery online,
-    #: with a margin (hysteresis) beyond the entry rule so that the tracker does not chatter.
-    exit_rules: dict[str, str] = {}
+    #: once the rule holds: the skill's precondition is lost (e.g. Peg Insertion's insert, once the
+    #: head has moved well away from the hole's axis). The rule must never hold on a demo (the
+    #: segment stage refuses a demo where it does): it is a recovery online, with a margin
+    #: (hysteresis) beyond the entry rule so that the tracker does not chatter.
+    exit_rules: dict[str, Rule] = {}
 
     def enters(self, skill: int, x: np.ndarray) -> bool:
         """True when the state rule of skill ``skill`` (see ``entry_rules``) holds at x."""
@@ -245,10 +258,10 @@ class Task(ABC):
         """True when the exit rule of skill ``skill`` (see ``exit_rules``) holds at x."""
         return self._rule_holds(self.exit_rules, skill, x)
 
-    def _rule_holds(self, rules: dict[str, str], skill: int, x: np.ndarray) -> bool:
-        """The feedback-module predicate ``rules`` names for skill ``skill``, at x (False if none)."""
+    def _rule_holds(self, rules: dict[str, Rule], skill: int, x: np.ndarray) -> bool:
+        """The rule ``rules`` holds for skill ``skill``, at x (False if it has none)."""
         rule = rules.get(self.skills[skill]) if 0 <= skill < len(self.skills) else None
-        return rule is not None and bool(getattr(self._feedback(), rule)(self, x))
+        return rule is not None and bool(rule(self, x))
 
     def release_ready(self, x: np.ndarray) -> bool:
         """Tasks with a release skill: True once the held object sits where it must be let go (read from x)."""

@@ -112,7 +112,6 @@ class BeakerFilling(Task):
     #: the paper's g: the object's or target's pose
     paper_goal_parts = ("beaker_pose", "beaker_pose")
     segmentation_rule = "distance"
-    feedback_module = "beaker_feedback"
     high_precision = True
     planner_control_mode = "pd_ee_pose"
     state_parts = (

@@ -131,7 +131,6 @@ class Excavating(Task):
     #: the paper's g: the object's or target's pose
     paper_goal_parts = ("pool_pose", "pool_pose", "pool_pose")
     segmentation_rule = "distance"
-    feedback_module = "excavating_feedback"
     high_precision = False
     planner_control_mode = "pd_ee_pose"
     state_parts = (

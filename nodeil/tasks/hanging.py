@@ -120,7 +120,6 @@ class Hanging(Task):
     #: the paper's g: the object's or target's pose
     paper_goal_parts = ("rod_pose", "rod_pose")
     segmentation_rule = "distance"
-    feedback_module = "hanging_feedback"
     high_precision = False
     planner_control_mode = "pd_ee_pose"
     state_parts = (

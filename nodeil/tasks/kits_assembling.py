@@ -19,12 +19,14 @@ State x (28,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_v
 m/s + angular 3 rad/s, world frame), gripper_opening (1, m), piece_pose (7), slot_pose (7).
 Skills: reach, grasp, reach_target (carry the piece towards the pocket), place (the final
 approach, alignment and lowering into the pocket; entered once the piece is within 50 mm of the
-slot in X-Y, kits_feedback.place_ready), release (open and back off; entered once the piece rests
-in the pocket, kits_feedback.release_ready).
+slot in X-Y, ``place_ready``), release (open and back off; entered once the piece rests in the
+pocket, ``release_ready``).
 Goal g: the piece pose for reach / grasp; for the later skills the TCP pose that puts the piece (as
 it sits in the hand) onto the slot frame, slot * piece^-1 * tcp.
 
-State-feedback expert (``expert_action``, ``holding``, ``empty_grasp``): nodeil.experts.kits_feedback.
+The state rules (``holding``, ``empty_grasp``, ``place_ready``, ``release_ready``) and the geometry
+they read (``kits_geometry``, ``grasp_pose``) are functions of x here; the state-feedback expert,
+nodeil.experts.kits_feedback, imports them.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from nodeil.tasks.base import StatePart, Task, env_numpy, register_task
-from nodeil.tasks.geometry import quat_angle_deg
+from nodeil.tasks.geometry import quat_angle_deg, quat_conj, quat_from_matrix, quat_mul, quat_rotate, quat_to_mat
 
 #: (centre x, centre y, half x, half y) of the L's two arms in the piece frame (m)
 PIECE_RECTS = ((0.0, 0.0, 0.045, 0.0125), (-0.0325, 0.03, 0.0125, 0.0175))
@@ -56,6 +58,85 @@ TILT_TOL_DEG = 10.0
 # the last joint's limits, and the TCP quaternion stays well away from its sign reference's flip
 NOMINAL_PIECE_YAW = 0.0
 NOMINAL_BOARD_YAW = 0.0
+
+# ---- the state rules (segmentation, rollouts and the expert read them) -------------------------
+#: grasp this far below the piece's top face (as the planner expert): fingertips stay above the walls
+GRASP_BELOW_TOP = 0.015
+#: the long arm's width (m), across which the fingers close
+PIECE_WIDTH = 2 * PIECE_RECTS[0][3]
+#: finger openings (m): below EMPTY the fingers met nothing; a held 25 mm arm reads ~ 0.025
+EMPTY_OPENING = 0.006
+HOLD_WIDTH_MARGIN = 0.004
+HOLD_DIST = 0.02  # TCP within this of the grasp point (piece frame) while holding
+PLACE_RADIUS = 0.05  # piece within this X-Y distance of the slot: the place skill (place_ready)
+RELEASE_HEIGHT = 0.004
+RELEASE_XY_TOL = 0.006
+RELEASE_YAW_TOL_DEG = 0.75 * YAW_TOL_DEG  # in the pocket the walls keep the yaw far below this
+
+
+def kits_geometry(task: Task, x: np.ndarray) -> dict:
+    """Named quantities the rules, the expert (and the failure analysis) read from x."""
+    tcp = x[task.part_slice("tcp_pose")]
+    piece = x[task.part_slice("piece_pose")]
+    slot = x[task.part_slice("slot_pose")]
+    # piece in the slot frame: X-Y distance, yaw, height (as KitsAssemblingEnv.placement_errors)
+    rel_p = quat_rotate(quat_conj(slot[3:7]), piece[:3] - slot[:3])
+    rel_m = quat_to_mat(quat_mul(quat_conj(slot[3:7]), piece[3:7]))
+    return {"tcp_p": tcp[:3], "tcp_q": tcp[3:7], "piece_p": piece[:3], "piece_q": piece[3:7],
+            "slot_p": slot[:3], "slot_q": slot[3:7],
+            "xy_err": float(np.linalg.norm(piece[:2] - slot[:2])),
+            "yaw_err_deg": float(np.degrees(np.arctan2(rel_m[1, 0], rel_m[0, 0]))),
+            "height": float(piece[2] - slot[2]), "rel_p": rel_p,
+            "opening": float(x[task.part_slice("gripper_opening")][0])}
+
+
+def grasp_pose(g: dict) -> tuple[np.ndarray, np.ndarray]:
+    """TCP grasp pose: pointing down at the long arm's centre, closing along the piece's y axis (the
+    sign nearer the TCP's current closing axis, so the wrist turns <= 90 deg)."""
+    rot = quat_to_mat(g["piece_q"])
+    tcp_closing = quat_to_mat(g["tcp_q"])[:, 1]
+    c = np.array([rot[0, 1], rot[1, 1], 0.0])
+    c /= max(np.linalg.norm(c), 1e-9)
+    if float(c @ tcp_closing) < 0:
+        c = -c
+    z = np.array([0.0, 0.0, -1.0])
+    q = quat_from_matrix(np.stack([np.cross(c, z), c, z], axis=1))
+    p = np.asarray(g["piece_p"], float) + rot @ np.array([PIECE_RECTS[0][0], PIECE_RECTS[0][1], 0.0])
+    p[2] = g["piece_p"][2] + PIECE_HALF_HEIGHT - GRASP_BELOW_TOP
+    return p, q
+
+
+def holding(task: Task, x: np.ndarray) -> bool:
+    """Fingers closed on the piece: closed to about the arm's width (not empty) and the TCP at the
+    grasp point, read in the piece frame."""
+    g = kits_geometry(task, x)
+    if not EMPTY_OPENING < g["opening"] < PIECE_WIDTH + HOLD_WIDTH_MARGIN:
+        return False
+    gp, _ = grasp_pose(g)
+    return float(np.linalg.norm(np.asarray(g["tcp_p"]) - gp)) < HOLD_DIST
+
+
+def empty_grasp(task: Task, x: np.ndarray) -> bool:
+    return float(x[task.part_slice("gripper_opening")][0]) <= EMPTY_OPENING
+
+
+def place_ready(task: Task, x: np.ndarray) -> bool:
+    """The piece is within PLACE_RADIUS of its slot in X-Y: the skill tracker's rule into the place
+    skill (the final approach, alignment and lowering). Its own Control-NODE is fitted to these
+    few steps alone, at their scale, instead of being the tail of a 60-step carry."""
+    return kits_geometry(task, x)["xy_err"] < PLACE_RADIUS
+
+
+def release_ready(task: Task, x: np.ndarray) -> bool:
+    """The held piece rests in the pocket, within the success tolerances less a margin: let go.
+    This is also the state rule by which the skill tracker enters the release skill."""
+    return release_ready_at(kits_geometry(task, x))
+
+
+def release_ready_at(g: dict) -> bool:
+    """``release_ready`` on the geometry ``kits_geometry`` read (for a caller that has it at hand)."""
+    return (g["height"] < RELEASE_HEIGHT and g["xy_err"] < RELEASE_XY_TOL
+            and abs(g["yaw_err_deg"]) < RELEASE_YAW_TOL_DEG)
 
 
 def _qconj(task: Task, q: Any) -> Any:
@@ -88,9 +169,8 @@ class KitsAssembling(Task):
     #: the paper's g: the object's or target's pose
     paper_goal_parts = ("piece_pose", "piece_pose", "slot_pose", "slot_pose", "slot_pose")
     has_release_skill = True
-    entry_rules = {"place": "place_ready", "release": "release_ready"}
+    entry_rules = {"place": place_ready, "release": release_ready}
     segmentation_rule = "gripper"
-    feedback_module = "kits_feedback"
     high_precision = True
     planner_control_mode = "pd_joint_pos"
     state_parts = (
@@ -115,6 +195,12 @@ class KitsAssembling(Task):
 
     def env_kwargs(self) -> dict[str, Any]:
         return {"clearance": self.clearance}
+
+    def holding(self, x: np.ndarray) -> bool:
+        return holding(self, x)  # the module's rule (a method body does not see the class's names)
+
+    def empty_grasp(self, x: np.ndarray) -> bool:
+        return empty_grasp(self, x)
 
     def state(self, env) -> np.ndarray:
         base = env.unwrapped

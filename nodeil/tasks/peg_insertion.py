@@ -10,10 +10,14 @@ State x (31,), in this order: tcp_pose (pos 3 + wxyz quat 4, world frame), tcp_v
 3 m/s + angular 3 rad/s, world frame), gripper_opening (1, m), peg_pose (7), peg_head_pos (3), hole_pose (7).
 Skills: reach, grasp, reach_target (carry the peg to the standoff in front of the hole), insert
 (align on the hole's axis and push; entered once the head is near the axis from the standoff on,
-peg_feedback.insert_ready).
+``insert_ready``; left again for the carry once it is well off, ``insert_lost``).
 Goal g: the grasp pose for reach/grasp; for the carry and the insert, where the TCP must go for the
 head to reach the hole centre. The TCP velocity makes the state Markov: without it the expert's next
 displacement (accelerating or braking) is not a function of x.
+
+The state rules (``holding``, ``empty_grasp``, ``insert_ready``, ``insert_lost``) are functions of x
+here, read by segmentation and rollouts through the task and imported by the state-feedback expert
+(nodeil.experts.peg_feedback).
 """
 
 from __future__ import annotations
@@ -23,10 +27,80 @@ from typing import Any
 import numpy as np
 
 from nodeil.tasks.base import StatePart, Task, env_numpy, register_task
-from nodeil.tasks.geometry import quat_angle_deg
+from nodeil.tasks.geometry import quat_angle_deg, quat_conj, quat_rotate
 
 PAPER_PEG_HALF_WIDTH = 0.0125  # 25 mm face
 PAPER_CLEARANCE = 0.0045  # 34 mm hole
+
+#: finger openings (m): below EMPTY the fingers met nothing; a held 25 mm peg reads ~ 0.025
+EMPTY_OPENING = 0.006
+HOLD_WIDTH_MARGIN = 0.004
+HOLD_AXIS_DIST = 0.02  # TCP within this of the peg's axis line while holding
+STANDOFF = 0.03  # head this far in front of the box face before pushing
+INSERT_RADIUS = 0.04  # head within this of the hole axis from the standoff on: the insert skill
+#: ... and once it is this far off again, the insert skill is left for the carry (the demos never
+#: come back out past 40 mm once in; 20 mm of hysteresis keeps the tracker from chattering)
+INSERT_EXIT_RADIUS = 0.06
+
+
+def peg_geometry(task: Task, x: np.ndarray) -> dict[str, np.ndarray | float]:
+    """Named quantities the rules, the expert (and the failure analysis) read from x."""
+    tcp = x[task.part_slice("tcp_pose")]
+    peg = x[task.part_slice("peg_pose")]
+    head = x[task.part_slice("peg_head_pos")]
+    hole = x[task.part_slice("hole_pose")]
+    half_length = float(np.linalg.norm(head - peg[:3]))
+    axis = (head - peg[:3]) / max(half_length, 1e-9)
+    head_in_hole = quat_rotate(quat_conj(hole[3:7]), head - hole[:3])
+    axis_in_hole = quat_rotate(quat_conj(hole[3:7]), axis)
+    return {"tcp_p": tcp[:3], "tcp_q": tcp[3:7], "peg_p": peg[:3], "peg_q": peg[3:7], "head": head,
+            "hole_p": hole[:3], "hole_q": hole[3:7], "half_length": half_length, "axis": axis,
+            "head_in_hole": head_in_hole, "axis_in_hole": axis_in_hole,
+            "opening": float(x[task.part_slice("gripper_opening")][0])}
+
+
+def peg_width(task: Task) -> float:
+    """The peg's face width (m): the task's geometry param; ManiSkill's randomised widths are <= 50 mm."""
+    hw = getattr(task, "peg_half_width", None)
+    return 2 * hw if hw is not None else 0.05
+
+
+def holding(task: Task, x: np.ndarray) -> bool:
+    """Fingers closed on the peg: closed to about the peg's width, not empty, TCP on the peg's axis line."""
+    g = peg_geometry(task, x)
+    if not EMPTY_OPENING < g["opening"] < peg_width(task) + HOLD_WIDTH_MARGIN:
+        return False
+    rel = np.asarray(g["tcp_p"]) - np.asarray(g["peg_p"])
+    along = float(rel @ g["axis"])
+    off_axis = float(np.linalg.norm(rel - along * g["axis"]))
+    return off_axis < HOLD_AXIS_DIST and abs(along) < float(g["half_length"])
+
+
+def empty_grasp(task: Task, x: np.ndarray) -> bool:
+    return float(x[task.part_slice("gripper_opening")][0]) <= EMPTY_OPENING
+
+
+def _standoff_distance(task: Task, x: np.ndarray) -> float:
+    """How far (m) the peg's head is from the hole's axis at or past the standoff point."""
+    g = peg_geometry(task, x)
+    h = np.asarray(g["head_in_hole"])
+    before_standoff = max(0.0, (-float(g["half_length"]) - STANDOFF) - float(h[0]))
+    return float(np.hypot(before_standoff, np.linalg.norm(h[1:])))
+
+
+def insert_ready(task: Task, x: np.ndarray) -> bool:
+    """The peg's head is within INSERT_RADIUS of the hole's axis at or past the standoff point: the
+    skill tracker's rule into the insert skill (align at the standoff, then push). Its own
+    Control-NODE is fitted to these steps alone, at their scale, not as the tail of the carry."""
+    return _standoff_distance(task, x) < INSERT_RADIUS
+
+
+def insert_lost(task: Task, x: np.ndarray) -> bool:
+    """The head has moved more than INSERT_EXIT_RADIUS away from the standoff region: the rule
+    out of the insert skill, back to the carry. Seen on fresh seeds (not the test split): an insert
+    policy entered 30-40 mm before the standoff drifted backwards for 0.4 m and never returned,
+    since nothing but the carry has learnt to bring the peg to the hole."""
+    return _standoff_distance(task, x) > INSERT_EXIT_RADIUS
 
 
 @register_task
@@ -36,10 +110,9 @@ class PegInsertion(Task):
     skills = ("reach", "grasp", "reach_target", "insert")
     #: the paper's g: the object's or target's pose
     paper_goal_parts = ("peg_pose", "peg_pose", "hole_pose", "hole_pose")
-    entry_rules = {"insert": "insert_ready"}
-    exit_rules = {"insert": "insert_lost"}
+    entry_rules = {"insert": insert_ready}
+    exit_rules = {"insert": insert_lost}
     segmentation_rule = "gripper"
-    feedback_module = "peg_feedback"
     high_precision = True
     state_parts = (
         StatePart("tcp_pose", 7, "pose"),
@@ -63,6 +136,12 @@ class PegInsertion(Task):
 
     def env_kwargs(self) -> dict[str, Any]:
         return {"peg_half_width": self.peg_half_width, "clearance": self.clearance}
+
+    def holding(self, x: np.ndarray) -> bool:
+        return holding(self, x)  # the module's rule (a method body does not see the class's names)
+
+    def empty_grasp(self, x: np.ndarray) -> bool:
+        return empty_grasp(self, x)
 
     def state(self, env) -> np.ndarray:
         base = env.unwrapped
@@ -95,7 +174,8 @@ class PegInsertion(Task):
         """(..., 7) the grasp pose the expert closes at, in arithmetic that works on numpy and torch:
         the point L/2 + 10 mm behind the peg's centre along its axis (L = half-length, from the head
         position), and the peg's orientation turned by pi about its axis (TCP pointing down, TCP x
-        along the peg). It equals nodeil.experts.peg_feedback.grasp_pose for a peg lying flat."""
+        along the peg). It equals the state-feedback expert's grasp_pose (nodeil.experts.peg_feedback) for a
+        peg lying flat."""
         peg = x[..., self.part_slice("peg_pose")]
         c, q = peg[..., :3], peg[..., 3:7]
         d = x[..., self.part_slice("peg_head_pos")] - c
