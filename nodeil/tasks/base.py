@@ -109,7 +109,9 @@ class Task(ABC):
         reward is half of a step's CPU time (10.8 against 5.1 ms per pd_ee_pose step, measured)."""
         import mani_skill.envs  # noqa: F401  (registers ManiSkill's envs)
 
-        import nodeil.envs  # noqa: F401  (registers ours; imported here, not at the top: see its docstring)
+        # registers ours; here, not at the top: see its docstring. The package, not the task's own env module:
+        # that module imports this task's module for its constants, so importing it here would be a circle
+        import nodeil.envs  # noqa: F401
 
         return gym.make(
             self.env_id,
