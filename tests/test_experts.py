@@ -77,7 +77,7 @@ def test_rotation_noise_perturbs_the_executed_orientation_and_records_the_expert
     assert _same_episodes([plain], [zero])
     assert not np.array_equal(plain.states, turned.states)
     for x, u in zip(turned.states[:-1], turned.actions):  # the labels: the expert's action on the visited state
-        np.testing.assert_array_equal(u, task.expert_action(x))
+        np.testing.assert_array_equal(u, feedback.expert_action(task, x))
     angles = quat_angle_deg(np.stack(executed)[:, 3:7], turned.actions[:, 3:7])
     assert 0.5 < float(np.median(angles)) < 10.0  # a few degrees: std 3 per axis
 
