@@ -41,6 +41,22 @@ def option(default: Any, help: str, *, lo: float | None = None, hi: float | None
 _f = option  # the schema's shorthand; method modules import ``option`` for their sections
 
 
+def replace_path(obj: Any, dotted: str, value: Any) -> Any:
+    """Frozen dataclass ``obj`` with the field at ``dotted`` (e.g. ``optim.iterations``) set to ``value``."""
+    head, _, rest = dotted.partition(".")
+    return dataclasses.replace(obj, **{head: replace_path(getattr(obj, head), rest, value) if rest else value})
+
+
+def with_task_entries(cfg: Any, task_name: str, tables: dict[str, str]) -> Any:
+    """``cfg`` with each ``<table>`` that names ``task_name`` ({task: value}, e.g. ``action_weight_per_task``)
+    applied to the field it stands for (``tables``: table name -> dotted field path)."""
+    for table, field_path in tables.items():
+        entries = getattr(cfg, table)
+        if task_name in entries:
+            cfg = replace_path(cfg, field_path, entries[task_name])
+    return cfg
+
+
 SolverName = Literal["dopri5", "rk4", "euler", "midpoint", "bosh3"]
 
 
@@ -126,12 +142,8 @@ class DemosConfig:
 
     def for_task(self, task_name: str) -> DemosConfig:
         """This config with the task's own entries (action_noise_per_task, rotation_noise_per_task) applied."""
-        cfg = self
-        if task_name in self.action_noise_per_task:
-            cfg = dataclasses.replace(cfg, action_noise=self.action_noise_per_task[task_name])
-        if task_name in self.rotation_noise_per_task:
-            cfg = dataclasses.replace(cfg, rotation_noise=self.rotation_noise_per_task[task_name])
-        return cfg
+        return with_task_entries(self, task_name, {"action_noise_per_task": "action_noise",
+                                                   "rotation_noise_per_task": "rotation_noise"})
 
 
 @dataclass(frozen=True)

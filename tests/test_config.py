@@ -122,6 +122,14 @@ def test_per_task_action_weight_applies_to_the_named_task_only(base):
     assert p.control.for_task("excavating") is p.control  # no entry of its own: the common config
 
 
+def test_per_task_demo_noise_applies_to_the_named_task_only(base):
+    p = params_from_dict(_mutate(_mutate(base, "demos.action_noise_per_task", {"peg_insertion": 0.005}),
+                                 "demos.rotation_noise_per_task", {"peg_insertion": 2.0}))
+    peg = p.demos.for_task("peg_insertion")
+    assert (peg.action_noise, peg.rotation_noise) == (0.005, 2.0)
+    assert p.demos.for_task("hanging") is p.demos  # no entry of its own: the common config
+
+
 def test_per_task_iterations_apply_to_the_named_task_only(base):
     p = params_from_dict(_mutate(base, "control.iterations_per_task", {"hanging": 77}))
     assert p.control.for_task("hanging").optim.iterations == 77

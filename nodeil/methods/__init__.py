@@ -29,6 +29,7 @@ import pkgutil
 from pathlib import Path
 from typing import Any
 
+from nodeil.config import replace_path
 from nodeil.methods.base import Budget, FitResult, FitStep, Method, ParamsView, Policy
 
 __all__ = ["Budget", "FitResult", "FitStep", "Method", "ParamsView", "Policy", "artifact_map", "budget",
@@ -161,11 +162,6 @@ def _get(obj: Any, dotted: str) -> Any:
     return obj
 
 
-def _replace(obj: Any, dotted: str, value: Any) -> Any:
-    head, _, rest = dotted.partition(".")
-    return dataclasses.replace(obj, **{head: _replace(getattr(obj, head), rest, value) if rest else value})
-
-
 def resolved_budget(p: Any, method: str, key: str, task_name: str) -> int:
     """The value of one budget key as the method's fit uses it (``Budget.resolve``)."""
     b = _budget(method)
@@ -178,7 +174,8 @@ def scaled_params(p: Any, method: str, factor: float, task_name: str) -> Any:
     b = _budget(method)
     section = getattr(p, method)
     for key in b.keys:
-        section = _replace(section, key, b.rounded(key, resolved_budget(p, method, key, task_name) * factor, section))
+        scaled = b.rounded(key, resolved_budget(p, method, key, task_name) * factor, section)
+        section = replace_path(section, key, scaled)
     return dataclasses.replace(p, **{method: section})
 
 

@@ -20,7 +20,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 import torch
 
-from nodeil.config import OptimConfig, SolverConfig, option
+from nodeil.config import OptimConfig, SolverConfig, option, with_task_entries
 from nodeil.data.demos import Demo
 from nodeil.data.features import EnsembleFeatures, MemberStats
 from nodeil.data.windows import Windows, member_windows, stack_members
@@ -90,15 +90,9 @@ class ControlConfig:
     def for_task(self, task_name: str) -> ControlConfig:
         """This config with the task's own entries (action_weight_per_task, switch_oversample_per_task,
         iterations_per_task) applied."""
-        cfg = self
-        if task_name in self.action_weight_per_task:
-            cfg = dataclasses.replace(cfg, action_weight=self.action_weight_per_task[task_name])
-        if task_name in self.switch_oversample_per_task:
-            cfg = dataclasses.replace(cfg, switch_oversample=self.switch_oversample_per_task[task_name])
-        if task_name in self.iterations_per_task:
-            cfg = dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim,
-                                                                     iterations=self.iterations_per_task[task_name]))
-        return cfg
+        return with_task_entries(self, task_name, {"action_weight_per_task": "action_weight",
+                                                   "switch_oversample_per_task": "switch_oversample",
+                                                   "iterations_per_task": "optim.iterations"})
 
 
 class CheckpointError(ValueError):
