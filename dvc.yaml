@@ -1,7 +1,7 @@
 # params_check -> expert -> demos -> segment -> dynamics -> control -> evaluate -> ablate -> report,
 # per task in base.tasks (docs/pipeline.md draws the whole graph: baselines, validate, fresh, ladder,
 # curves, sweep, videos, register, maniskill). Each stage declares the params keys it reads
-# (nodeil.stage.begin reads this list and logs / hashes the same keys to MLflow), so editing control.*
+# (nodeil.pipeline.stage.begin reads this list and logs / hashes the same keys to MLflow), so editing control.*
 # reruns every stage that reads control or its checkpoint (tests/test_pipeline.py lists them); per-task
 # stages declare base.seed (never base.tasks / torch_threads / profile). Written by hand; the keys of
 # the stages that fit methods follow the method records (tests/test_structure.py compares them).
@@ -19,7 +19,7 @@ stages:
     deps:
     - nodeil/config.py
     - nodeil/registries.py
-    - nodeil/ladder.py  # the rung names
+    - nodeil/experiments/ladder.py  # the rung names
     - nodeil/methods  # the method sections and names
     - nodeil/tasks    # the task names
     params:
@@ -57,7 +57,7 @@ stages:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/demos.py
       - nodeil/experts
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/tasks
       - nodeil/envs
       - nodeil/data/demos.py
@@ -84,9 +84,9 @@ stages:
       deps:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/maniskill.py
-      - nodeil/maniskill.py
+      - nodeil/experiments/maniskill.py
       - nodeil/experts
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/tasks
       - nodeil/envs
       - nodeil/data/demos.py
@@ -198,7 +198,7 @@ stages:
     - nodeil/methods/bc.py  # the MLP policy BCO and GAIL build on
     - nodeil/methods/regress.py
     - nodeil/methods/policy_env.py
-    - nodeil/pool.py  # GAIL's worker processes
+    - nodeil/pipeline/pool.py  # GAIL's worker processes
     - nodeil/models
     - nodeil/train
     - nodeil/data
@@ -257,7 +257,8 @@ stages:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/evaluate.py
       - nodeil/evaluate
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/experiments/videos.py  # the stage's rollout video
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/tasks
       - nodeil/envs
@@ -290,7 +291,7 @@ stages:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/validate.py
       - nodeil/evaluate
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/experts  # the feedback expert picks the fresh seeds it solves
       - nodeil/tasks
@@ -326,7 +327,7 @@ stages:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/fresh.py
       - nodeil/evaluate
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/experts  # the feedback expert picks the fresh seeds it solves
       - nodeil/tasks
@@ -354,16 +355,16 @@ stages:
       metrics:
       - metrics/${item}/fresh.json:
           cache: false
-  ladder:  # the departure ladder (nodeil.ladder): each departure back to the paper's value, on validate's seeds
+  ladder:  # the departure ladder (nodeil.experiments.ladder): each departure back to the paper's value, on validate's seeds
     foreach: ${ladder.tasks}
     do:
       cmd: python -m stages.ladder --task ${item}
       deps:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/ladder.py
-      - nodeil/ladder.py
+      - nodeil/experiments/ladder.py
       - nodeil/evaluate
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/models
       - nodeil/train
@@ -404,10 +405,10 @@ stages:
       deps:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/videos.py
-      - nodeil/videos.py
-      - nodeil/closeup.py  # the close-up camera
+      - nodeil/experiments/videos.py
+      - nodeil/experiments/closeup.py  # the close-up camera
       - nodeil/evaluate
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/tasks
       - nodeil/envs
@@ -438,7 +439,7 @@ stages:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/ablate.py
       - nodeil/evaluate
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/tasks
       - nodeil/envs
@@ -472,7 +473,7 @@ stages:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/skill_eval.py
       - nodeil/evaluate
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/experts
       - nodeil/tasks
@@ -494,9 +495,9 @@ stages:
       deps:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/curves.py
-      - nodeil/curves.py
+      - nodeil/experiments/curves.py
       - nodeil/evaluate
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/models
       - nodeil/train
@@ -551,9 +552,9 @@ stages:
       deps:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/sweep.py
-      - nodeil/sweep.py
+      - nodeil/experiments/sweep.py
       - nodeil/evaluate
-      - nodeil/pool.py  # the stage's worker processes
+      - nodeil/pipeline/pool.py  # the stage's worker processes
       - nodeil/methods
       - nodeil/models
       - nodeil/train
@@ -595,7 +596,7 @@ stages:
       deps:
       - artifacts/params_check.txt  # params.yaml checked first
       - stages/register.py
-      - nodeil/model_store.py
+      - nodeil/pipeline/model_store.py
       - nodeil/methods
       - nodeil/models
       - nodeil/tasks

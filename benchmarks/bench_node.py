@@ -32,10 +32,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from nodeil.config import SolverConfig  # noqa: E402
 from nodeil.data.demos import load_demos  # noqa: E402
 from nodeil.data.features import EnsembleFeatures  # noqa: E402
-from nodeil.io import read_json  # noqa: E402
 from nodeil.methods.node_il import _windows, members_of  # noqa: E402
 from nodeil.models.nodes import ControlNODE, DynamicNODE  # noqa: E402
 from nodeil.models.ode import WeightGradTape  # noqa: E402
+from nodeil.pipeline.io import read_json  # noqa: E402
 from nodeil.tasks import get_task  # noqa: E402
 
 SETTINGS = {
@@ -569,7 +569,8 @@ def print_queue(task) -> None:
               f"the default run); side by side on one core each: ~{q['two_experiments_two_workers_s'] / 60:.0f} min "
               f"for both (the same as one after the other on both cores)")
     else:
-        print("(no timings/stage_times.csv: run dvc repro, then python -m nodeil.timings, for the queue projection)")
+        print("(no timings/stage_times.csv: run dvc repro, then python -m nodeil.pipeline.timings, "
+              "for the queue projection)")
 
 
 if __name__ == "__main__":

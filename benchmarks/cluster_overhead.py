@@ -29,8 +29,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from nodeil.cluster import SCHEDULER_ENV  # noqa: E402
-from nodeil.pool import JobPool  # noqa: E402
+from nodeil.pipeline.cluster import SCHEDULER_ENV  # noqa: E402
+from nodeil.pipeline.pool import JobPool  # noqa: E402
 
 SEED_BASE = 90_000
 

@@ -3,7 +3,7 @@
 Every section is a frozen dataclass. ``load_params`` rejects unknown keys, wrong types and
 out-of-range values *before any work starts*, naming the dotted key, the bad value and what is
 allowed; ``nodeil.registries.check_names`` then checks the task and method names against the
-registries (every stage runs both in ``nodeil.stage.begin``). This module imports nothing else
+registries (every stage runs both in ``nodeil.pipeline.stage.begin``). This module imports nothing else
 of nodeil: every other module may import it. Field docstrings live in ``metadata["help"]`` so the
 schema documents itself (``python -m nodeil.registries`` prints it, method sections included).
 """
@@ -197,7 +197,7 @@ class EvaluateConfig:
 
 @dataclass(frozen=True)
 class VideosConfig:
-    """Rollout videos of every method (stage videos, nodeil.videos): per method, a success and a
+    """Rollout videos of every method (stage videos, nodeil.experiments.videos): per method, a success and a
     failure of the evaluate stage's test episodes where it had both, and a contact sheet."""
 
     methods: list[str] = _f(["node_il"], "methods filmed (a subset of evaluate.methods)")
@@ -245,12 +245,12 @@ class FreshConfig:
 
 @dataclass(frozen=True)
 class LadderConfig:
-    """The departure ladder (stage ladder, nodeil.ladder): NODE-IL with one departure at a time set
+    """The departure ladder (stage ladder, nodeil.experiments.ladder): NODE-IL with one departure at a time set
     back to the paper's value, refit and rolled out on the validate stage's seeds (never a test seed)."""
 
     tasks: list[str] = _f([], "tasks laddered (a subset of base.tasks; [] = no ladder stage)")
-    rungs: list[str] = _f(["without_dynamics"], "rungs run (nodeil.ladder.RUNGS: without_dynamics, action_weight_0, "
-                          "..., paper_pure)")
+    rungs: list[str] = _f(["without_dynamics"], "rungs run (nodeil.experiments.ladder.RUNGS: without_dynamics, "
+                          "action_weight_0, ..., paper_pure)")
     splits: int = _f(3, "ladder the first this-many splits (3: the issue's protocol)", lo=1)
 
 
@@ -269,7 +269,7 @@ class SweepConfig:
 
 @dataclass(frozen=True)
 class CurvesConfig:
-    """The baselines' learning curves (nodeil.curves): success on validation episodes that no split
+    """The baselines' learning curves (nodeil.experiments.curves): success on validation episodes that no split
     tests on, against each method's budget scaled by ``factors``."""
 
     methods: list[str] = _f(["bc", "bco", "gail", "gp_il"], "methods whose budget curve is measured (those whose "
@@ -593,7 +593,7 @@ def read_yaml(path: str | Path) -> Any:
 
 def parse_yaml(text: str, source: str) -> Any:
     """``read_yaml`` of a text (``source`` names it in every error): a merged profile is checked
-    with the same reader before it is written (``nodeil.profile``)."""
+    with the same reader before it is written (``nodeil.pipeline.profile``)."""
     from ruamel.yaml import YAML
     from ruamel.yaml.constructor import DuplicateKeyError
     from ruamel.yaml.error import YAMLError

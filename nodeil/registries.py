@@ -2,7 +2,7 @@
 
 ``nodeil.config`` is the schema every module imports, so it cannot import the registries (they
 import its sections); the method sections and these checks live one level up and run at every
-stage's start (``nodeil.stage.begin``), right after the schema's, before any work.
+stage's start (``nodeil.pipeline.stage.begin``), right after the schema's, before any work.
 ``python -m nodeil.registries`` prints the whole schema.
 """
 
@@ -14,7 +14,7 @@ from typing import Any
 
 from nodeil import config
 from nodeil.config import Params, ParamsError, describe, params_type
-from nodeil.ladder import check_rungs
+from nodeil.experiments.ladder import check_rungs
 from nodeil.methods import budget_methods, matrix_methods, method_names, method_sections
 from nodeil.tasks import get_task, task_names
 
@@ -143,7 +143,7 @@ def check_command(params: str = "params.yaml", out: Path = CHECK_OUT) -> int:
     a stage's outputs (git-tracked metrics included) before it runs the stage's command, so a stage
     checking its params itself would fail cleanly but lose its committed metrics; this stage runs
     first and every other stage depends on its output, so a bad key stops ``dvc repro`` here."""
-    from nodeil.io import atomic_path
+    from nodeil.pipeline.io import atomic_path
 
     try:
         load_checked(params)

@@ -1,6 +1,6 @@
 # Default ("laptop") profile: every stage, on 2 CPU cores, in minutes. Each deviation from the
 # paper's protocol is a smaller budget or a measured-faster solver; the paper's full protocol is
-# profiles/paper.yaml (switch: `python -m nodeil.profile paper`). Schema: `python -m nodeil.registries`.
+# profiles/paper.yaml (switch: `python -m nodeil.pipeline.profile paper`). Schema: `python -m nodeil.registries`.
 base:
   profile: default
   seed: 0
@@ -8,7 +8,7 @@ base:
   n_splits: 3            # paper: 5 (budget)
   train_fraction: 0.7    # paper: 70 / 30
   val_fraction: 0.15     # of each split's train demos, for checkpoint selection (never the test split)
-  torch_threads: 1       # scripts/run.sh runs two tasks side by side (nodeil.lanes): a 2-thread process beside other load is 20-50x slower. Dynamic-/Control-NODE fits are bitwise the same at 1 or 2 threads; GP-IL's GP algebra is not
+  torch_threads: 1       # scripts/run.sh runs two tasks side by side (nodeil.pipeline.lanes): a 2-thread process beside other load is 20-50x slower. Dynamic-/Control-NODE fits are bitwise the same at 1 or 2 threads; GP-IL's GP algebra is not
 expert:
   source: feedback       # feedback (state-feedback expert, u = f(x)) | planner (time-scripted mplib) | rl (SB3)
   check_episodes: 5
@@ -81,7 +81,7 @@ fresh:                   # stage fresh: Table II beyond the demo seeds (reported
   episodes_per_split: 8  # 24 fresh seeds per task
 ladder:                  # stage ladder: the default's departures back to the paper's value, on validation rollouts
   tasks: [peg_insertion, kits_assembling, beaker_filling, excavating, hanging]
-  rungs: [without_dynamics]   # the method's claim; every rung (nodeil.ladder.RUNGS): profiles/reproduction.yaml
+  rungs: [without_dynamics]   # the method's claim; every rung (nodeil.experiments.ladder.RUNGS): profiles/reproduction.yaml
   splits: 1              # split 0 (its 10 validation demos + 5 fresh seeds); reproduction profile: 3 splits (budget)
 videos:                  # stage videos: a success and a failure per method where evaluate had both (fresh env per video)
   methods: [node_il, bc, gail, bco, gp_il]

@@ -1,5 +1,5 @@
 # Paper profile: the NODE-IL paper's full protocol (Table I, Sec. IV-D). Switch to it with
-# `python -m nodeil.profile paper` (back: `python -m nodeil.profile default`). Its file, profiles/paper.yaml,
+# `python -m nodeil.pipeline.profile paper` (back: `python -m nodeil.pipeline.profile default`). Its file, profiles/paper.yaml,
 # holds only what differs from profiles/default.yaml: every other value, the paper's too where the default
 # shares it, is the default's (tests/test_config.py::test_paper_profile_is_the_papers_protocol checks them).
 base:

@@ -3,7 +3,7 @@
     python scripts/compare_metrics.py RUN_A/metrics RUN_B/metrics
 
 Every JSON value (and CSV cell) present in both folders is compared exactly, except keys that
-are timings (``nodeil.timings.is_timing``: ``*seconds*``, ``*_ms``, ``*per_second``, ``wall_*``, ``*_s``; a
+are timings (``nodeil.pipeline.timings.is_timing``: ``*seconds*``, ``*_ms``, ``*per_second``, ``wall_*``, ``*_s``; a
 run since timings left metrics/ has none, an older one does). Files only one side has are
 listed, not compared. Exit status 1 if any compared value differs.
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from nodeil.timings import is_timing as _is_timing  # the rule that keeps timings out of metrics/
+from nodeil.pipeline.timings import is_timing as _is_timing  # the rule that keeps timings out of metrics/
 
 
 def _flatten(v, prefix: str = "") -> dict:

@@ -62,7 +62,7 @@ import sys
 
 import yaml
 
-from nodeil.profile import profile_data  # YAML 1.2, as DVC reads it (PyYAML would read 3e-4 as a string)
+from nodeil.pipeline.profile import profile_data  # YAML 1.2, as DVC reads it (PyYAML would read 3e-4 as a string)
 
 params = profile_data("reproduction")  # profiles/default.yaml with profiles/reproduction.yaml over it
 params["base"]["tasks"] = [sys.argv[1]]

@@ -6,7 +6,7 @@ bash scripts/setup.sh
 export PATH="$PWD/.venv/bin:$PATH" MLFLOW_DISABLE_TELEMETRY=true
 [ -d .git ] || git init -q
 # one run per checkout, refused at once (before it opens an MLflow run); the kernel drops the lock
-# when this shell dies, SIGKILL included (nodeil.lanes takes its own lock too)
+# when this shell dies, SIGKILL included (nodeil.pipeline.lanes takes its own lock too)
 mkdir -p logs
 exec 9>>logs/.run.lock
 if ! flock -n 9; then
@@ -15,18 +15,18 @@ if ! flock -n 9; then
   exit 3
 fi
 echo "pid $$, started $(date -u +%Y-%m-%dT%H:%MZ)" > logs/.run.owner
-# one MLflow parent run groups this repro's stage runs (nodeil.tracking)
-NODEIL_PARENT_RUN=$(python -m nodeil.tracking open-parent "dvc repro $(date -u +%Y-%m-%dT%H:%MZ)")
+# one MLflow parent run groups this repro's stage runs (nodeil.pipeline.tracking)
+NODEIL_PARENT_RUN=$(python -m nodeil.pipeline.tracking open-parent "dvc repro $(date -u +%Y-%m-%dT%H:%MZ)")
 export NODEIL_PARENT_RUN
 rc=0
 if [ "$#" -gt 0 ]; then
   dvc repro "$@" || rc=$?          # explicit targets / options: plain dvc repro
 else
   # every task's stages in side-by-side dvc repro lanes (DVC's documented parallel execution), then
-  # the report; the outputs are those of one plain `dvc repro` (nodeil/lanes.py)
-  python -m nodeil.lanes --lanes "${NODEIL_LANES:-2}" || rc=$?
+  # the report; the outputs are those of one plain `dvc repro` (nodeil/pipeline/lanes.py)
+  python -m nodeil.pipeline.lanes --lanes "${NODEIL_LANES:-2}" || rc=$?
 fi
-python -m nodeil.tracking close-parent "$NODEIL_PARENT_RUN" "$rc"
-# the stages' wall times, Table IV's train / step times: untracked, they differ on every run (nodeil/timings.py)
-[ "$rc" -ne 0 ] || python -m nodeil.timings
+python -m nodeil.pipeline.tracking close-parent "$NODEIL_PARENT_RUN" "$rc"
+# the stages' wall times, Table IV's train / step times: untracked, they differ on every run (nodeil/pipeline/timings.py)
+[ "$rc" -ne 0 ] || python -m nodeil.pipeline.timings
 exit "$rc"

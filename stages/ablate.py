@@ -11,12 +11,12 @@ import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.evaluate.run import submit_evaluation, summarize
-from nodeil.io import atomic_path, write_json
 from nodeil.methods import artifact_map, method_inputs, studied
-from nodeil.pool import JobPool
-from nodeil.stage import begin, training_data
+from nodeil.pipeline.io import atomic_path, write_json
+from nodeil.pipeline.pool import JobPool
+from nodeil.pipeline.stage import begin, training_data
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:

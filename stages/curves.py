@@ -1,7 +1,7 @@
 """curves: each baseline's learning curve — success on validation episodes against its budget.
 
 Every (method, factor) point but factor 1 retrains the method on split ``curves.split``'s train
-demos with its budget scaled (nodeil.curves); factor 1 is the baseline stage's own model of that
+demos with its budget scaled (nodeil.experiments.curves); factor 1 is the baseline stage's own model of that
 split, the one Table II tests. Each is rolled out from fresh validation seeds the expert solves;
 no split's test demos are touched. Writes ``metrics/<task>/curves.json`` (per method: the points,
 and whether the profile's budget was budget-limited), ``curves.csv`` (one row per point, for
@@ -12,16 +12,16 @@ import math
 
 import pandas as pd
 
-from nodeil.curves import fit_point, summarize_curve
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, aggregate
 from nodeil.evaluate.run import evaluate_one_split
 from nodeil.evaluate.seeds import CURVE_SEED_BASE, solved_seeds
-from nodeil.io import atomic_path, read_json, write_json
+from nodeil.experiments.curves import fit_point, summarize_curve
 from nodeil.methods import artifact_map, budget, scaled_params, task_budgets
-from nodeil.pool import JobPool
-from nodeil.stage import begin, training_data
+from nodeil.pipeline.io import atomic_path, read_json, write_json
+from nodeil.pipeline.pool import JobPool
+from nodeil.pipeline.stage import begin, training_data
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:

@@ -2,12 +2,12 @@
 
 from nodeil.data.demos import save_demos
 from nodeil.experts.collect import collect
-from nodeil.io import ensure_free_space, read_json, write_json
+from nodeil.pipeline.io import ensure_free_space, read_json, write_json
+from nodeil.pipeline.stage import begin
+from nodeil.pipeline.tracking import start_run
 from nodeil.report.snapshots import render_demo_snapshots
-from nodeil.stage import begin
 from nodeil.tasks import get_task
 from nodeil.tasks.base import ACTION_DIM
-from nodeil.tracking import start_run
 
 
 def main() -> None:

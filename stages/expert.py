@@ -1,10 +1,10 @@
 """expert: prepare and measure the task's expert (SB3 RL training, or the motion planner)."""
 
 from nodeil.experts.measure import prepare_expert
-from nodeil.io import write_json
-from nodeil.stage import begin
+from nodeil.pipeline.io import write_json
+from nodeil.pipeline.stage import begin
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 #: the summary entries that are the same on every rerun (the timings go to metrics/ only)
 DETERMINISTIC = ("source", "success_rate", "check_episodes")

@@ -13,12 +13,12 @@ tables, and logs the history to MLflow (run ``<task>__<step>``). Nothing here na
 
 import argparse
 
-from nodeil.io import write_json
 from nodeil.methods import fit_step, method_inputs, task_budgets
 from nodeil.methods.base import StepInputs
-from nodeil.stage import begin, log_history, plot_history, training_data
+from nodeil.pipeline.io import write_json
+from nodeil.pipeline.stage import begin, log_history, plot_history, training_data
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:

@@ -1,4 +1,4 @@
-"""ladder: the departure ladder (nodeil.ladder) — each of the default's departures set back to the
+"""ladder: the departure ladder (nodeil.experiments.ladder) — each of the default's departures set back to the
 paper's value, one at a time, the studied method (NODE-IL, ``nodeil.methods.studied``: the ladder's
 rungs are its dynamics.* and control.* keys) refit and rolled out on the validate stage's seeds.
 
@@ -13,13 +13,13 @@ import pandas as pd
 
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions
 from nodeil.evaluate.run import record_rollouts, submit_evaluation, summarize
-from nodeil.io import read_json, write_json
-from nodeil.ladder import NOT_A_PARAM, RUNGS, dynamics_path, fit_rung
+from nodeil.experiments.ladder import NOT_A_PARAM, RUNGS, dynamics_path, fit_rung
 from nodeil.methods import artifact_map, studied
-from nodeil.pool import JobPool
-from nodeil.stage import begin, training_data
+from nodeil.pipeline.io import read_json, write_json
+from nodeil.pipeline.pool import JobPool
+from nodeil.pipeline.stage import begin, training_data
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:

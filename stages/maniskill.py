@@ -1,10 +1,10 @@
 """maniskill: the demos as ManiSkill trajectories (ManiSkill's recorder), checked with its replay tool."""
 
-from nodeil.io import write_json
-from nodeil.maniskill import TRAJECTORY, export_demos, replay
-from nodeil.stage import begin
+from nodeil.experiments.maniskill import TRAJECTORY, export_demos, replay
+from nodeil.pipeline.io import write_json
+from nodeil.pipeline.stage import begin
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:

@@ -1,7 +1,7 @@
 """register: every method's trained policy of every split as an MLflow model, registered by name.
 
 Each (method, split) policy that the evaluate stage tests becomes a pyfunc model
-(nodeil.model_store) logged to a run of its own under ``policy/`` and registered as a new version
+(nodeil.pipeline.model_store) logged to a run of its own under ``policy/`` and registered as a new version
 of ``nodeil-<task>-<method>`` (tagged with its split). Before anything is written the stage checks
 the round trip: the loaded model's actions on states from the split's test demos must equal the
 policy's own, to the bit. Writes ``registry/<task>.json``: each model's registered name and alias
@@ -9,7 +9,7 @@ policy's own, to the bit. Writes ``registry/<task>.json``: each model's register
 byte-identical; the run id and version number, new on every run, stay in MLflow (the alias resolves
 to the latest). Load a model through nodeil, which checks those hashes before anything runs:
 
-    nodeil.model_store.load_registered("peg_insertion", "node_il", 0).predict(frame)
+    nodeil.pipeline.model_store.load_registered("peg_insertion", "node_il", 0).predict(frame)
 """
 
 from pathlib import Path
@@ -17,18 +17,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from nodeil.io import write_json
 from nodeil.methods import artifact_map, load_policy
-from nodeil.model_store import (
+from nodeil.pipeline.io import write_json
+from nodeil.pipeline.model_store import (
     load_checked_model,
     log_policy_model,
     project_requirements,
     register,
     state_columns,
 )
-from nodeil.stage import begin, training_data
+from nodeil.pipeline.stage import begin, training_data
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 ROOT = Path(__file__).resolve().parents[1]
 #: states per split the round trip compares (spread over one test demo, every skill visited)

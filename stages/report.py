@@ -1,11 +1,13 @@
 """report: regenerate reports/ from the metrics files alone (ours beside the paper's numbers).
 
-No timings: they live in timings/ (nodeil.timings), so the same metrics give the same reports, byte
+No timings: they live in timings/ (nodeil.pipeline.timings), so the same metrics give the same reports, byte
 for byte."""
 
 from pathlib import Path
 
-from nodeil.io import atomic_path, write_json
+from nodeil.pipeline.io import atomic_path, write_json
+from nodeil.pipeline.stage import begin
+from nodeil.pipeline.tracking import start_run
 from nodeil.report.figures import (
     fig4_errors,
     fig5_data,
@@ -42,9 +44,7 @@ from nodeil.report.tables import (
     table_rows,
     validation_rows,
 )
-from nodeil.stage import begin
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 #: the report's one metrics file, at the top level so that `dvc exp show`'s columns stay short
 SUMMARY = Path("summary.json")
@@ -81,8 +81,8 @@ def main() -> None:
         md.append(_write(t4, out, "table4_dynamics", "Table IV — Dynamic-NODE vs GP dynamics", PM + ". Open-loop: "
                          "each model rolls the recorded actions of the held-out test demos over 8-step windows. "
                          "Closed-loop: the evaluate stage. Training and per-step inference times, measured side by "
-                         "side in one process, are in timings/README.md (`python -m nodeil.timings`): timings differ "
-                         "on every run, so no tracked file holds them."))
+                         "side in one process, are in timings/README.md (`python -m nodeil.pipeline.timings`): "
+                         "timings differ on every run, so no tracked file holds them."))
     md.append(_write(ablation_rows(metrics, ablated), out, "table5_ablation", "Table V — ablation", ABLATION_NOTE))
     ladder_md = write_ladder_section(metrics, tasks, out)
     if ladder_md:

@@ -4,10 +4,10 @@ import numpy as np
 
 from nodeil.data.demos import load_demos
 from nodeil.data.segment import make_splits, segment_demo
-from nodeil.io import write_json
-from nodeil.stage import begin
+from nodeil.pipeline.io import write_json
+from nodeil.pipeline.stage import begin
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:

@@ -3,11 +3,11 @@ state at its boundary (split 0's test episodes)."""
 
 from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.evaluate.skill_eval import evaluate_skills, skill_success
-from nodeil.io import write_json
 from nodeil.methods import artifact_map, load_policy, studied
-from nodeil.stage import begin, training_data
+from nodeil.pipeline.io import write_json
+from nodeil.pipeline.stage import begin, training_data
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:

@@ -4,18 +4,18 @@ import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions
 from nodeil.evaluate.run import summarize
-from nodeil.io import atomic_path, write_json
-from nodeil.pool import JobPool
-from nodeil.stage import begin, training_data
-from nodeil.sweep import (
+from nodeil.experiments.sweep import (
     WITHOUT_DYNAMICS,
     points,
     subsample_train,
     train_and_evaluate,
     train_and_evaluate_without_dynamics,
 )
+from nodeil.pipeline.io import atomic_path, write_json
+from nodeil.pipeline.pool import JobPool
+from nodeil.pipeline.stage import begin, training_data
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
 
 
 def main() -> None:

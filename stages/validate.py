@@ -13,8 +13,8 @@ from nodeil.evaluate.rollout import RolloutOptions, aggregate
 from nodeil.evaluate.run import finish_rollouts, record_rollouts, submit_evaluation
 from nodeil.evaluate.seeds import VALIDATE_SEED_BASE, solved_seeds
 from nodeil.methods import artifact_map, load_policy
-from nodeil.pool import JobPool
-from nodeil.stage import begin, training_data
+from nodeil.pipeline.pool import JobPool
+from nodeil.pipeline.stage import begin, training_data
 from nodeil.tasks import get_task
 
 VAL_DEMO, FRESH_VAL = "val_demo", "fresh_val"

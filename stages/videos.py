@@ -3,14 +3,14 @@
 import pandas as pd
 
 from nodeil.evaluate.rollout import RolloutOptions
-from nodeil.io import write_json
+from nodeil.experiments.videos import contact_sheet, film_job, pick_episodes, stride_for, summary
 from nodeil.methods import artifact_map
 from nodeil.methods import labels as method_labels
-from nodeil.pool import JobPool
-from nodeil.stage import begin, training_data
+from nodeil.pipeline.io import write_json
+from nodeil.pipeline.pool import JobPool
+from nodeil.pipeline.stage import begin, training_data
+from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
-from nodeil.tracking import start_run
-from nodeil.videos import contact_sheet, film_job, pick_episodes, stride_for, summary
 
 
 def main() -> None:

@@ -40,7 +40,7 @@ class Cluster:
             return c.run(os.getpid)
 
     def task_prefixes(self) -> set[str]:
-        """The job functions the scheduler has run (keys are ``<function>-<uuid>``, nodeil.cluster)."""
+        """The job functions the scheduler has run (keys are ``<function>-<uuid>``, nodeil.pipeline.cluster)."""
         with self.client() as c:
             return set(c.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.task_prefixes)))
 
@@ -49,7 +49,7 @@ _LIBC = ctypes.CDLL(None, use_errno=True)  # loaded here: the forked child befor
 
 
 def _die_with_test() -> None:
-    _LIBC.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG (as nodeil.signals.die_with_parent)
+    _LIBC.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG (as nodeil.pipeline.signals.die_with_parent)
 
 
 def _start(args: list[str], log: Path, env: dict[str, str]) -> subprocess.Popen:
@@ -122,7 +122,7 @@ def slow_job(i: int, marks: str, seconds: float) -> int:
 def where_job(name: str) -> tuple[str, int, int]:
     """Write ``name`` relative to the working directory; (that directory, this pid, the pid a pool of
     this job's own ran its job on)."""
-    from nodeil.pool import JobPool
+    from nodeil.pipeline.pool import JobPool
 
     Path(name).write_text("written by a cluster job\n")
     with JobPool(2) as pool:

@@ -331,7 +331,7 @@ def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_
     """The registry's contract, for every method it holds (a new one is tested the moment it
     registers): fit on 2 Peg Insertion demos with the smoke budgets, load split 0 as a Policy, act."""
     from nodeil.methods import Policy, fit_method, get_method
-    from nodeil.profile import load_profile
+    from nodeil.pipeline.profile import load_profile
 
     demos, bounds, splits = peg_data
     p = load_profile("smoke")
@@ -353,7 +353,7 @@ def test_every_registered_method_fits_loads_and_acts(method, peg, peg_data, tmp_
     import mlflow.pyfunc
     import pandas as pd
 
-    from nodeil.model_store import save_policy_model, state_columns
+    from nodeil.pipeline.model_store import save_policy_model, state_columns
 
     save_policy_model(tmp_path / "model", peg.name, method, fit.artifacts, 0, peg.state_dim, ["nodeil"])
     last = len(peg.skills) - 1
@@ -371,7 +371,7 @@ def test_every_registered_method_sees_the_goal_variant_of_inputs_goal(method, pe
     policy input changes with the variant. The default's checkpoints record no goal (their bytes)."""
     from nodeil.config import to_dict
     from nodeil.methods import fit_method, get_method
-    from nodeil.profile import load_profile
+    from nodeil.pipeline.profile import load_profile
     from nodeil.registries import params_from_dict
 
     demos, bounds, splits = peg_data

@@ -1,4 +1,4 @@
-"""nodeil.closeup: the videos stage's second camera frames each task's target, on the real render env.
+"""nodeil.experiments.closeup: the videos stage's second camera frames each task's target, on the real render env.
 
 Oracles: SAPIEN's own camera matrices (the target projects onto the image centre, in front of the
 camera, nearer than the overview's), the renderer's per-actor segmentation (the target's actor
@@ -9,7 +9,7 @@ image, not a blank). One env and two renders per task: SAPIEN's CPU renderer is 
 import numpy as np
 import pytest
 
-from nodeil.closeup import CAMERA, FRAMINGS, OVERVIEW, CloseupTask, views
+from nodeil.experiments.closeup import CAMERA, FRAMINGS, OVERVIEW, CloseupTask, views
 from nodeil.tasks import get_task
 from nodeil.tasks.base import POLICY_CONTROL_MODE
 

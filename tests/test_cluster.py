@@ -1,4 +1,4 @@
-"""JobPool on a real Dask cluster (NODEIL_SCHEDULER, nodeil.cluster): a scheduler and two single-thread
+"""JobPool on a real Dask cluster (NODEIL_SCHEDULER, nodeil.pipeline.cluster): a scheduler and two single-thread
 workers on 127.0.0.1 (tests/dask_cluster.py). Jobs give byte-identical results to the process pool's,
 run on one torch thread with flushed denormals in the stage's folder, survive a worker killed under
 them, and a wrong address fails in seconds naming it. No mocks: every job crosses the network."""
@@ -16,8 +16,8 @@ import time
 import pytest
 from dask_cluster import local_cluster, slow_job, torch_job, where_job
 
-from nodeil.cluster import SCHEDULER_ENV, ClusterJobError, SchedulerUnreachable
-from nodeil.pool import JobPool
+from nodeil.pipeline.cluster import SCHEDULER_ENV, ClusterJobError, SchedulerUnreachable
+from nodeil.pipeline.pool import JobPool
 
 pytestmark = pytest.mark.cluster
 
@@ -108,7 +108,7 @@ def test_an_unreachable_scheduler_fails_in_seconds_naming_the_address(monkeypatc
 
 
 def test_without_the_variable_distributed_is_never_imported():
-    code = ("import sys\nfrom nodeil.pool import JobPool\nwith JobPool(1) as pool:\n"
+    code = ("import sys\nfrom nodeil.pipeline.pool import JobPool\nwith JobPool(1) as pool:\n"
             "    assert pool.submit(abs, -3).result() == 3\n"
             "assert 'distributed' not in sys.modules, 'distributed imported'\n")
     env = {k: v for k, v in os.environ.items() if k != SCHEDULER_ENV}

@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from nodeil.config import ParamsError, describe
-from nodeil.profile import load_profile, merged, profile_data
+from nodeil.pipeline.profile import load_profile, merged, profile_data
 from nodeil.registries import check_names, load_params, params_from_dict
 
 
@@ -111,7 +111,7 @@ def _mutate(d, path, value):
 ])
 def test_bad_params_name_the_key_and_the_allowed_values(base, path, value, message):
     with pytest.raises(ParamsError) as e:
-        check_names(params_from_dict(_mutate(base, path, value)))  # schema, then names (as nodeil.stage.begin)
+        check_names(params_from_dict(_mutate(base, path, value)))  # schema, then names (as nodeil.pipeline.stage.begin)
     assert message in str(e.value)
 
 
@@ -195,7 +195,7 @@ def test_switching_profile_validates_first_and_importing_the_module_changes_noth
     (root / "params.yaml").write_text("untouched\n")
     monkeypatch.chdir(root)
     monkeypatch.setattr(sys, "argv", ["pytest", "smoke"])  # a profile name in argv must not act on import
-    import nodeil.profile as profile
+    import nodeil.pipeline.profile as profile
 
     importlib.reload(profile)
     assert (root / "params.yaml").read_text() == "untouched\n"

@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from nodeil.curves import budget_limited, budget_verdict, summarize_curve
+from nodeil.experiments.curves import budget_limited, budget_verdict, summarize_curve
 from nodeil.methods import budget, budget_methods, get_method, scaled_params, task_budgets
 from nodeil.registries import load_params
 from nodeil.report.tables import BUDGET_MARK, budget_note, ranking_notes, table_rows

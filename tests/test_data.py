@@ -9,7 +9,7 @@ import torch
 
 from nodeil.data.demos import DemoFileError, load_demos, save_demos
 from nodeil.data.features import EnsembleFeatures, MemberStats, action_offset
-from nodeil.io import atomic_path
+from nodeil.pipeline.io import atomic_path
 from nodeil.tasks.base import Episode
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from nodeil.experts.collect import ExpertTooWeakError, collect
 from nodeil.experts.measure import prepare_expert
-from nodeil.profile import load_profile
+from nodeil.pipeline.profile import load_profile
 
 
 def test_rl_expert_trains_saves_and_feeds_the_demos_stage(tmp_path, peg):

@@ -58,7 +58,7 @@ def test_control_refuses_dynamics_trained_on_other_data(tmp_path, peg):
 
 
 def test_unwritable_mlflow_store_is_a_clear_error(tmp_path, monkeypatch):
-    from nodeil.tracking import TrackingError, start_run
+    from nodeil.pipeline.tracking import TrackingError, start_run
 
     blocker = tmp_path / "not_a_folder"
     blocker.write_text("")  # even root cannot create a database inside a regular file
@@ -69,7 +69,7 @@ def test_unwritable_mlflow_store_is_a_clear_error(tmp_path, monkeypatch):
 
 
 def test_empty_mlflow_db_and_absent_server_are_clear_errors(tmp_path, monkeypatch):
-    from nodeil.tracking import TrackingError, start_run
+    from nodeil.pipeline.tracking import TrackingError, start_run
 
     (tmp_path / "mlflow.db").write_bytes(b"")
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
@@ -136,10 +136,10 @@ def test_checkpoint_with_numpy_arrays_round_trips(tmp_path):
 _STOPPABLE_STAGE = """
 import sys, time
 from pathlib import Path
-from nodeil.pool import JobPool
-from nodeil.io import atomic_path
-from nodeil.signals import install_stop_handlers
-from nodeil.tracking import start_run
+from nodeil.pipeline.pool import JobPool
+from nodeil.pipeline.io import atomic_path
+from nodeil.pipeline.signals import install_stop_handlers
+from nodeil.pipeline.tracking import start_run
 
 install_stop_handlers()
 out = Path(sys.argv[1])
@@ -209,7 +209,7 @@ def test_a_stopped_stage_ends_its_workers_and_mlflow_run_and_writes_nothing(tmp_
 
 
 def test_a_truncated_mlflow_db_names_the_file_and_the_remedy(tmp_path, monkeypatch):
-    from nodeil.tracking import TrackingError, start_run
+    from nodeil.pipeline.tracking import TrackingError, start_run
 
     db = tmp_path / "mlflow.db"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{db}")
@@ -227,7 +227,7 @@ def test_an_experiments_parent_run_ends_with_its_last_stage(tmp_path, monkeypatc
     KILLED after a stage stopped by SIGTERM / Ctrl-C (dvc queue kill)."""
     from mlflow.tracking import MlflowClient
 
-    from nodeil.tracking import start_run
+    from nodeil.pipeline.tracking import start_run
 
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     monkeypatch.setenv("DVC_EXP_NAME", "exp-test")
@@ -253,7 +253,7 @@ def test_an_experiments_parent_run_ends_with_its_last_stage(tmp_path, monkeypatc
 
 
 def test_serve_refuses_an_address_clearly():
-    from nodeil.tracking import _cli
+    from nodeil.pipeline.tracking import _cli
 
     with pytest.raises(SystemExit, match="takes a port number, got '0.0.0.0:5078'.*127.0.0.1 only"):
         _cli(["serve", "0.0.0.0:5078"])
@@ -273,7 +273,7 @@ def test_a_stage_started_outside_the_repo_refuses_and_writes_nothing(tmp_path):
 
 
 def test_a_zero_filled_checkpoint_is_not_a_checkpoint_and_no_advice_to_run_its_code(tmp_path):
-    from nodeil.io import NotACheckpointError, load_torch
+    from nodeil.pipeline.io import NotACheckpointError, load_torch
 
     path = tmp_path / "control_node.pt"
     path.write_bytes(b"\0" * 4096)
@@ -291,7 +291,7 @@ def test_a_full_disk_fails_naming_the_folder_and_leaves_no_temporary(tmp_path, m
     import numpy as np
 
     from nodeil.data.demos import save_demos
-    from nodeil.io import DiskFullError, ensure_free_space
+    from nodeil.pipeline.io import DiskFullError, ensure_free_space
     from nodeil.tasks import get_task
     from nodeil.tasks.base import Episode
 

@@ -9,7 +9,7 @@ import torch
 from synthetic_demos import random_walk_demos
 
 from nodeil.config import OptimConfig
-from nodeil.ladder import RUNGS, check_rungs, control_config
+from nodeil.experiments.ladder import RUNGS, check_rungs, control_config
 from nodeil.methods.node_il import (
     ControlConfig,
     DynamicsConfig,

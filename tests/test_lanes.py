@@ -1,8 +1,8 @@
-"""nodeil.lanes: which stages each side-by-side dvc repro lane gets."""
+"""nodeil.pipeline.lanes: which stages each side-by-side dvc repro lane gets."""
 
 import os
 
-from nodeil.lanes import task_targets
+from nodeil.pipeline.lanes import task_targets
 
 
 def test_each_task_gets_its_own_stages_and_the_report_is_left_for_the_end():
@@ -32,7 +32,7 @@ import heapq  # noqa: E402
 
 import pytest  # noqa: E402
 
-from nodeil.lanes import StageQueue, critical_path  # noqa: E402
+from nodeil.pipeline.lanes import StageQueue, critical_path  # noqa: E402
 
 #: two tasks: a long chain a (prep -> fit -> eval) and a short one b, plus a's independent sweep
 UPSTREAM = {"prep@a": set(), "fit@a": {"prep@a"}, "sweep@a": {"prep@a"}, "eval@a": {"fit@a"},
@@ -93,7 +93,7 @@ def test_a_second_runner_is_refused_naming_the_first(tmp_path):
     """Two runners in one checkout walked the DAG side by side; the second must stop at once."""
     import pytest
 
-    from nodeil.lanes import run_lock
+    from nodeil.pipeline.lanes import run_lock
 
     lock = tmp_path / "logs" / ".lanes.lock"
     with run_lock(lock):
@@ -106,7 +106,7 @@ def test_a_second_runner_is_refused_naming_the_first(tmp_path):
 
 _RUNNER = """
 import sys, time
-from nodeil.lanes import start_child
+from nodeil.pipeline.lanes import start_child
 child = start_child([sys.executable, "-c", "import time; time.sleep(120)"], None)
 print(child.pid, flush=True)
 time.sleep(120)

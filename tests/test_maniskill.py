@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from nodeil.data.demos import load_demos, save_demos
+from nodeil.experiments.maniskill import TCP_ACTIONS_KEY, TRAJECTORY, ExportMismatchError, export_demos, main, replay
 from nodeil.experts.collect import _collect_feedback
-from nodeil.maniskill import TCP_ACTIONS_KEY, TRAJECTORY, ExportMismatchError, export_demos, main, replay
 from nodeil.tasks import get_task
 
 NOISE, STEPS = 0.0025, 600

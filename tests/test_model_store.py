@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from nodeil.model_store import (
+from nodeil.pipeline.model_store import (
     TamperedModelError,
     load_checked_model,
     model_digest,
@@ -21,7 +21,7 @@ def bc_model(peg, tmp_path_factory):
     from synthetic_demos import random_walk_demos
 
     from nodeil.methods import fit_method, get_method
-    from nodeil.profile import load_profile
+    from nodeil.pipeline.profile import load_profile
 
     demos, bounds, splits = random_walk_demos(peg, 6, 20, (5, 10, 15))
     tmp = tmp_path_factory.mktemp("bc")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from nodeil.profile import apply_overlay, switch
+from nodeil.pipeline.profile import apply_overlay, switch
 
 pytestmark = pytest.mark.pipeline  # pytest -m "not pipeline" runs everything else
 
@@ -29,7 +29,9 @@ def _run(cmd, cwd, env):
 
 
 @pytest.fixture(scope="module")
-def repo(tmp_path_factory):
+def built(tmp_path_factory):
+    """The smoke DAG run once in a scratch repo, then committed whole (sources, dvc.lock, metrics)
+    as ``built``, with a copy of its MLflow store beside it: the state every test starts from."""
     root = tmp_path_factory.mktemp("pipeline") / "repo"
     shutil.copytree(REPO, root, ignore=IGNORE)
     switch("smoke", root)  # params.yaml <- profiles/default.yaml with profiles/smoke.yaml over it
@@ -40,7 +42,24 @@ def repo(tmp_path_factory):
            "GIT_COMMITTER_NAME": "nodeil-test", "GIT_COMMITTER_EMAIL": "test@localhost"}
     _run("git init -q && git add -A && git -c user.email=t@t -c user.name=t commit -qm init", root, env)
     out = _run("dvc repro", root, env)
+    _run("git add -A && git -c user.email=t@t -c user.name=t commit -qm built && git tag built", root, env)
+    shutil.copyfile(root / "mlflow.db", root.parent / "mlflow.db.built")
     return root, env, out
+
+
+@pytest.fixture
+def repo(built):
+    """The built repo as the smoke DAG left it, whatever the test before did (no test depends on
+    another's order): tracked files back to the ``built`` commit, untracked files (a new method's
+    module) removed, the MLflow store copied back, and every DVC output checked out from the cache
+    as dvc.lock names it."""
+    root, env, _ = built
+    _run("git reset -q --hard built && git clean -fdq", root, env)
+    for sidecar in ("mlflow.db-journal", "mlflow.db-wal", "mlflow.db-shm"):
+        (root / sidecar).unlink(missing_ok=True)
+    shutil.copyfile(root.parent / "mlflow.db.built", root / "mlflow.db")
+    _run("dvc checkout -f -q", root, env)
+    return built
 
 
 def test_every_stage_wrote_its_outputs(repo):
@@ -124,7 +143,7 @@ def test_forced_rerun_leaves_every_tracked_file_byte_identical(repo):
     means every metrics file (evaluate's included) is byte-identical and so is dvc.lock, i.e. every
     stage's outputs hash the same: the expert's output holds no timings, so rerunning it alone
     invalidates nothing downstream."""
-    from nodeil.timings import is_timing
+    from nodeil.pipeline.timings import is_timing
 
     root, env, _ = repo
     ev = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
@@ -133,12 +152,11 @@ def test_forced_rerun_leaves_every_tracked_file_byte_identical(repo):
     timing = json.loads((root / "timings/peg_insertion/evaluate.json").read_text())
     assert timing["wall_seconds"] > 0 and timing["node_il"]["plan_ms_mean"] > 0
     assert "plan_ms" in (root / "timings/peg_insertion/evaluate_episodes.csv").read_text().split("\n", 1)[0]
-    _run("git add -A && git -c user.email=t@t -c user.name=t commit -qm first-repro", root, env)
     out = _run("dvc repro -f", root, env)
     assert out.count("Running stage") >= 16, out[-2000:]
     status = _run("git status --porcelain", root, env)
     assert status == "", f"tracked files changed on a forced rerun:\n{status}\n" + _run("git diff --stat", root, env)
-    _run("python -m nodeil.timings", root, env)
+    _run("python -m nodeil.pipeline.timings", root, env)
     assert re.search(r"\|\s*peg_insertion\s*\|\s*evaluate\s*\|", (root / "timings/README.md").read_text())
 
 
@@ -155,7 +173,7 @@ def test_mlflow_has_a_run_per_stage_and_finds_evaluate_runs_by_tag(repo):
     assert {"peg_insertion__evaluate__node_il__split0", "peg_insertion__evaluate__node_il__split1",
             "all__report"} <= names
     split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0'")
-    # (sets: the forced rerun above ran every stage a second time, with runs of the same names)
+    # (sets: an MLflow store may hold runs of the same names from reruns)
     assert sorted({r.info.run_name for r in split0}) == [f"peg_insertion__evaluate__{m}__split0"
                                                          for m in ("bc", "bco", "gail", "gp_il", "node_il")]
     split0 = client.search_runs([exp.experiment_id], "tags.stage = 'evaluate' and tags.split = '0' and "
@@ -205,12 +223,11 @@ def test_a_misspelt_key_stops_repro_before_any_output_is_deleted(repo):
     """DVC deletes a stage's outputs before its command runs: with the check inside the stage, a
     misspelt key failed cleanly but left metrics/<task>/expert.json deleted. params_check runs first."""
     root, env, _ = repo
-    _run("git add -A && git -c user.email=t@t -c user.name=t commit -qm before-misspelling --allow-empty", root, env)
     params = (root / "params.yaml").read_text()
     (root / "params.yaml").write_text(params.replace("check_episodes: 1", "check_episode: 1", 1))
     try:
         r = subprocess.run("dvc repro", cwd=root, env=env, shell=True, capture_output=True, text=True)
-        lanes = subprocess.run([sys.executable, "-m", "nodeil.lanes"], cwd=root, env=env, capture_output=True,
+        lanes = subprocess.run([sys.executable, "-m", "nodeil.pipeline.lanes"], cwd=root, env=env, capture_output=True,
                                text=True)
     finally:
         (root / "params.yaml").write_text(params)
@@ -262,8 +279,6 @@ def test_queued_experiments_land_in_the_repo_store_tagged(repo):
 
     root, env, _ = repo
     env = {k: v for k, v in env.items() if k != "MLFLOW_TRACKING_URI"}  # exercise the default store path
-    # (after the forced-rerun test the tree may already be clean: every rerun since left it byte-identical)
-    _run("git add -A && (git diff --cached --quiet || git -c user.email=t@t -c user.name=t commit -qm lock)", root, env)
     for sigma in (0.05, 0.3):
         _run(f"dvc exp run --queue -n sigma{sigma} -S 'ablate.noise_sigmas=[{sigma}]'", root, env)
     _run("dvc queue start -j 2", root, env)
@@ -347,11 +362,10 @@ def test_a_new_method_is_its_module_and_its_params_section(repo):
     """A sixth method (tests/toy_method.py: nearest-neighbour replay) is one new module in
     nodeil/methods/ and params.yaml edits (its section, its name in the method lists), nothing else:
     dvc repro fits it in the baseline matrix and it appears in evaluate, the sweep and the report,
-    without rerunning any other method's fit. (Last in this file: it leaves the method in.)"""
+    without rerunning any other method's fit."""
     root, env, _ = repo
     before = json.loads((root / "metrics/peg_insertion/evaluate.json").read_text())
-    # what the earlier tests and the pipeline's outputs left in git status (the scratch repo commits
-    # only its sources, before the first dvc repro): the new method must add exactly two entries
+    # the built repo is committed whole: the new method must add exactly two entries to git status
     git_status = "git status --porcelain --untracked-files=all"
     status_before = set(_run(git_status, root, env).splitlines())
     shutil.copyfile(REPO / "tests" / "toy_method.py", root / "nodeil/methods/nearest.py")

@@ -1,7 +1,7 @@
 """Profiles as overlays (issue 30): profiles/default.yaml is the one complete file, every other
 profile holds only what differs, and params.yaml is the merge of the profile it names. The oracles
 are values known from the profiles' protocols (the smoke profile's 2 splits, the reproduction's 5)
-and exact texts for the splice of nodeil.overlay."""
+and exact texts for the splice of nodeil.pipeline.overlay."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from nodeil.config import ParamsError, option, parse_yaml, read_yaml
-from nodeil.ladder import RUNGS
-from nodeil.overlay import UnknownKey, apply, leaves
-from nodeil.profile import _section_paths, load_profile, merged, names, profile_data
+from nodeil.experiments.ladder import RUNGS
+from nodeil.pipeline.overlay import UnknownKey, apply, leaves
+from nodeil.pipeline.profile import _section_paths, load_profile, merged, names, profile_data
 from nodeil.registries import schema
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,7 +30,7 @@ def root(tmp_path):
 
 def test_params_yaml_is_the_merge_of_the_profile_it_names():
     """The committed params.yaml never drifts from the profile files: an edit of params.yaml alone
-    fails here (edit profiles/default.yaml or the overlay, then `python -m nodeil.profile NAME`)."""
+    fails here (edit profiles/default.yaml or the overlay, then `python -m nodeil.pipeline.profile NAME`)."""
     assert names(ROOT) == PROFILES
     name = read_yaml(ROOT / "params.yaml")["base"]["profile"]
     assert (ROOT / "params.yaml").read_bytes() == merged(name, ROOT).encode("utf-8")
@@ -142,7 +142,7 @@ def test_dvc_reads_a_merged_profile_as_we_do(tmp_path):
         assert load_yaml(path) == read_yaml(path) == profile_data(name, ROOT)
 
 
-# ---- nodeil.overlay on small texts: the exact output ----
+# ---- nodeil.pipeline.overlay on small texts: the exact output ----
 BASE = ("# base header\n"
         "a:   # section a\n"
         "  b: 1   # about 1\n"
@@ -173,9 +173,9 @@ def test_overlay_refuses_an_unknown_key_and_a_splice_that_changes_another_value(
     with pytest.raises(UnknownKey) as e:
         apply(BASE, "a: {c: {w: 1}}\n", SECTIONS)
     assert e.value.path == ("a", "c", "w")
-    import nodeil.overlay
+    import nodeil.pipeline.overlay
 
-    monkeypatch.setattr(nodeil.overlay, "_one_line", lambda value: "[9]")  # a broken splice
+    monkeypatch.setattr(nodeil.pipeline.overlay, "_one_line", lambda value: "[9]")  # a broken splice
     with pytest.raises(RuntimeError, match="changed a value"):
         apply(BASE, "e:\n  - 3\n", SECTIONS)
     assert parse_yaml(BASE, "base")["a"]["c"] == {"x": 1, "y": [1, 2], "z": 3}

@@ -2,7 +2,7 @@
 
 import time
 
-from nodeil.progress import bar
+from nodeil.pipeline.progress import bar
 
 
 def test_a_log_gets_one_line_per_redraw_with_the_current_count(capsys):

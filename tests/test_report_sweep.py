@@ -5,8 +5,8 @@ import numpy as np
 from nodeil.data.segment import make_splits
 from nodeil.evaluate.rollout import EpisodeRecord, aggregate
 from nodeil.evaluate.run import summarize
+from nodeil.experiments.sweep import points, subsample_train
 from nodeil.report.tables import ranking_notes
-from nodeil.sweep import points, subsample_train
 
 
 def test_sweep_subsets_are_nested_seeded_and_keep_val_and_test():

@@ -63,7 +63,7 @@ def test_sigkill_mid_stage_leaves_no_partial_output(tmp_path):
     """Kill a process in the middle of an atomic write: the target is either old or absent."""
     target = tmp_path / "out.bin"
     code = (
-        "import time, sys\nfrom nodeil.io import atomic_path\n"
+        "import time, sys\nfrom nodeil.pipeline.io import atomic_path\n"
         f"with atomic_path({str(target)!r}) as tmp:\n"
         "    f = open(tmp, 'wb'); f.write(b'x' * 1000); f.flush(); print('writing', flush=True); time.sleep(30)\n"
     )
@@ -74,7 +74,7 @@ def test_sigkill_mid_stage_leaves_no_partial_output(tmp_path):
     time.sleep(0.1)
     assert not target.exists()
     # the temporary sibling is hidden and never read; the next run cleans and replaces it
-    from nodeil.io import atomic_path
+    from nodeil.pipeline.io import atomic_path
 
     with atomic_path(target) as tmp:
         tmp.write_bytes(b"done")

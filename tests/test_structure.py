@@ -60,8 +60,8 @@ def test_every_stage_declares_params_by_key_and_they_resolve():
     Every declared key exists in the schema, so begin() logs and hashes exactly what DVC tracks."""
     import yaml
 
+    from nodeil.pipeline.stage import declared_params, select_params
     from nodeil.registries import load_params
-    from nodeil.stage import declared_params, select_params
 
     stages = yaml.safe_load(open("dvc.yaml"))["stages"]
     p = load_params("params.yaml")
@@ -155,7 +155,7 @@ def test_no_import_circles():
     """No nodeil module imports (at any depth, lazily or not) a module that imports it back."""
     graph = _nodeil_imports()
     assert {"nodeil.config", "nodeil.methods", "nodeil.tasks", "nodeil.tasks.base"} <= set(graph)
-    assert "nodeil.methods" in graph["nodeil.timings"]  # the walk sees function-level imports
+    assert "nodeil.methods" in graph["nodeil.pipeline.timings"]  # the walk sees function-level imports
     # the registry imports its method modules with importlib (invisible to this walk), so none of
     # them may import the registry: that would be a circle the walk cannot see
     back = sorted(m for m in graph if m.startswith("nodeil.methods.") and "nodeil.methods" in graph[m])
@@ -188,6 +188,27 @@ def test_no_import_circles():
     circles = [" -> ".join([m, *back]) for m in sorted(graph) for dep in sorted(graph[m])
                if (back := path(dep, m))]
     assert not circles, "import circles:\n" + "\n".join(circles[:10])
+
+
+def test_layout_plumbing_in_pipeline_experiments_above_it():
+    """nodeil's top level holds only the params schema and the registries' check; the plumbing
+    (stage set-up, tracking, pools, lanes, timings, io, profiles) is nodeil.pipeline, the steps
+    beyond one fit and one evaluation (curves, sweep, ladder, ManiSkill export, videos) are
+    nodeil.experiments, and nothing below them imports an experiment directly: only the report (which
+    reads their metrics), the registries' check (the ladder's rung names) and the experiments
+    themselves (the plumbing reaches the rung names through the registries' check)."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "nodeil"
+    assert sorted(f.name for f in root.glob("*.py")) == ["__init__.py", "config.py", "registries.py"]
+    graph = _nodeil_imports()
+    assert {"nodeil.pipeline.stage", "nodeil.pipeline.pool", "nodeil.experiments.videos"} <= set(graph)
+    allowed = ("nodeil.experiments", "nodeil.report", "nodeil.registries")
+    up = sorted(f"{m} -> {d}" for m in graph if not m.startswith(allowed)
+                for d in graph[m] if d.startswith("nodeil.experiments"))
+    assert not up, f"modules below the experiments importing one: {up}"
+    videos = sorted(f.relative_to(root).as_posix() for f in root.rglob("*.py") if "video" in f.name)
+    assert videos == ["experiments/videos.py"], videos  # one video module
 
 
 def _reachable(graph: dict[str, set[str]], src: str) -> set[str]:

@@ -1,4 +1,4 @@
-"""nodeil.timings: timings leave the tracked metrics files for timings/, and nothing is lost on the way."""
+"""nodeil.pipeline.timings: timings leave the tracked metrics files for timings/, and nothing is lost on the way."""
 
 import csv
 import io
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from nodeil import timings
+from nodeil.pipeline import timings
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -132,7 +132,8 @@ def test_committed_stage_snapshot_covers_every_default_stage():
         else:
             continue
         missing += [n for n in names if n not in snap]
-    assert not missing, f"nodeil/stage_seconds.json lacks {missing}: run `python -m nodeil.timings snapshot`"
+    assert not missing, (f"nodeil/pipeline/stage_seconds.json lacks {missing}: "
+                         "run `python -m nodeil.pipeline.timings snapshot`")
 
 
 def test_tracked_metrics_hold_no_timings():

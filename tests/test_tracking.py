@@ -23,7 +23,7 @@ def _get(url: str) -> bytes:
 def test_the_server_serves_a_runs_artifacts_by_a_path_relative_to_the_repo(tmp_path, monkeypatch):
     from mlflow.tracking import MlflowClient
 
-    from nodeil import tracking
+    from nodeil.pipeline import tracking
 
     repo = tmp_path / "repo"
     repo.mkdir()
@@ -70,8 +70,8 @@ def test_a_fits_curve_is_in_mlflow_while_the_fit_runs(tmp_path, monkeypatch):
     import torch
     from mlflow.tracking import MlflowClient
 
-    from nodeil import tracking
     from nodeil.config import OptimConfig
+    from nodeil.pipeline import tracking
     from nodeil.train.loop import fit
 
     monkeypatch.setenv("NODEIL_REPO_ROOT", str(tmp_path))

@@ -1,12 +1,11 @@
-"""nodeil.videos: which episodes are filmed, how often a frame is taken, and the contact sheet."""
+"""nodeil.experiments.videos: which episodes are filmed, how often a frame is taken, and the contact sheet."""
 
 import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
 
-from nodeil.evaluate.video import RenderEvery
-from nodeil.videos import contact_sheet, pick_episodes, stride_for, summary
+from nodeil.experiments.videos import RenderEvery, contact_sheet, pick_episodes, stride_for, summary
 
 
 def test_pick_episodes_takes_the_first_success_and_failure_split_0_first():

@@ -19,9 +19,9 @@ import numpy as np
 
 from nodeil.config import option
 from nodeil.data.demos import Demo
-from nodeil.io import atomic_path
 from nodeil.methods.base import FitResult, Method, method_dir
 from nodeil.methods.bc import from_target, step_skills, to_target
+from nodeil.pipeline.io import atomic_path
 from nodeil.tasks.base import Task
 from nodeil.train.loop import History
 

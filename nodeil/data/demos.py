@@ -18,7 +18,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from nodeil.io import atomic_path, read_json, write_json
+from nodeil.pipeline.io import atomic_path, read_json, write_json
 from nodeil.tasks.base import ACTION_DIM, POLICY_CONTROL_MODE, Episode, Task
 
 ACTION_LAYOUT = [["tcp_pos_normalised", 3], ["tcp_quat_wxyz", 4], ["gripper", 1]]
@@ -50,7 +50,7 @@ def save_demos(out_dir: Path, task: Task, episodes: list[Episode], env_id: str, 
 
     The HDF5 file is built in memory and written with one Python write: HDF5's own writes on a full
     disk printed "Exception ignored" noise and then crashed the process (exit -11) with the temporary
-    left behind; a Python write fails cleanly (nodeil.io.DiskFullError) and atomic_path removes it."""
+    left behind; a Python write fails cleanly (nodeil.pipeline.io.DiskFullError) and atomic_path removes it."""
     buf = io.BytesIO()
     with atomic_path(out_dir) as tmp:
         tmp.mkdir()

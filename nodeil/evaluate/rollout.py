@@ -167,7 +167,7 @@ def rollout(task: Task, env, policy, seed: int, opts: RolloutOptions, noise_sigm
 
 def evaluate_policy(task: Task, policy, seeds: list[int], opts: RolloutOptions, noise_sigma: float = 0.0,
                     noise_seed: int = 0, desc: str = "") -> list[EpisodeRecord]:
-    from nodeil.progress import bar
+    from nodeil.pipeline.progress import bar
 
     env = task.make_env(POLICY_CONTROL_MODE, opts.max_steps + 10)
     try:

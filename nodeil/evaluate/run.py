@@ -1,4 +1,4 @@
-"""Evaluation jobs on a stage's worker pool (nodeil.pool.JobPool): one job per (method, split),
+"""Evaluation jobs on a stage's worker pool (nodeil.pipeline.pool.JobPool): one job per (method, split),
 every job building its own env and policy, so the records do not depend on the worker count."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions, evaluate_policy
-from nodeil.pool import Job, JobPool
+from nodeil.pipeline.pool import Job, JobPool
 
 
 def evaluate_one_split(task_name: str, method: str, artifacts: dict[str, str], split: int, seeds: list[int],
@@ -91,8 +91,8 @@ def record_rollouts(ctx, results: dict[str, dict[int, list[EpisodeRecord]]],
     import pandas as pd
 
     from nodeil.evaluate.rollout import aggregate
-    from nodeil.io import atomic_path
-    from nodeil.tracking import start_run
+    from nodeil.pipeline.io import atomic_path
+    from nodeil.pipeline.tracking import start_run
 
     rows, summary = [], {}
     for method, per_split in results.items():
@@ -111,8 +111,8 @@ def finish_rollouts(ctx, episodes_csv: Path, summary: dict, record: dict, artifa
     """The end of a rollout stage (evaluate, validate, fresh): ``record`` written as the stage's
     metrics file, one stage-level MLflow run with every method's summary and the episode CSV (and
     ``artifacts``), and the stage marked done."""
-    from nodeil.io import write_json
-    from nodeil.tracking import start_run
+    from nodeil.pipeline.io import write_json
+    from nodeil.pipeline.tracking import start_run
 
     write_json(ctx.metrics_path(ctx.name), record)
     with start_run(ctx.task_name, ctx.name, ctx.flat, ctx.hash) as run:

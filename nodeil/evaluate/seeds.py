@@ -66,7 +66,7 @@ def expert_solved(task_name: str, seeds: list[int], max_episode_steps: int, tail
 def solved_seeds(pool: Any, task_name: str, range_base: int, p: Any, n: int, label: str,
                  exclude: frozenset[int] | set[int] = frozenset()) -> list[int]:
     """The first ``n`` seeds of a range that the expert solves, in order (each batch of candidates
-    checked as one job per worker of ``pool``, a nodeil.pool.JobPool). ``exclude``: seeds that must
+    checked as one job per worker of ``pool``, a nodeil.pipeline.pool.JobPool). ``exclude``: seeds that must
     not appear (the demos'); one that does fails loudly, naming the range."""
     tried = 0
     found: list[int] = []

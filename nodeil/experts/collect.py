@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from nodeil.experts.recording import TcpRecorder, replay_tcp_actions
-from nodeil.progress import bar
+from nodeil.pipeline.progress import bar
 from nodeil.tasks.base import POLICY_CONTROL_MODE, Episode, Task
 
 
@@ -86,7 +86,7 @@ def _collect_feedback(task: Task, n_demos: int, max_attempts: int, max_episode_s
     Every episode runs on a fresh env, so the demos are identical whatever ``workers``, ``chunk``
     or the order in which the pool's workers pick the chunks up."""
     from nodeil.experts.feedback import action_lead_mm
-    from nodeil.pool import JobPool
+    from nodeil.pipeline.pool import JobPool
 
     kept: list[Episode] = []
     attempts = 0

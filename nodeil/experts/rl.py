@@ -66,11 +66,11 @@ def save_rl_policy(model: Any, algo: str, out: Path) -> None:
 
     Not SB3's ``model.save`` zip: loading that unpickles (cloudpickle) whatever classes and
     functions its ``data`` entry names, so a crafted file runs code before SB3 can say it is not a
-    model. This file loads with ``weights_only=True`` (nodeil.io.load_torch), and the policy is
+    model. This file loads with ``weights_only=True`` (nodeil.pipeline.io.load_torch), and the policy is
     rebuilt from our own code."""
     import torch
 
-    from nodeil.io import atomic_path
+    from nodeil.pipeline.io import atomic_path
 
     payload = {"kind": RL_POLICY_KIND, "algo": algo, "observation_space": _box(model.observation_space),
                "action_space": _box(model.action_space), "policy": model.policy.state_dict()}
@@ -86,7 +86,7 @@ def load_rl_model(path: Path | None) -> Any:
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.sac.policies import SACPolicy
 
-    from nodeil.io import load_torch
+    from nodeil.pipeline.io import load_torch
 
     if path is None or not Path(path).exists():
         raise FileNotFoundError(f"RL expert checkpoint {path} is missing: run the expert stage with expert.source=rl")

@@ -84,7 +84,7 @@ def method_sections() -> dict[str, type]:
 def matrix_methods() -> list[str]:
     """The methods the task x method matrix stage (``baseline.methods``) can fit: those without fit
     steps of their own. Read by the fit stage's choices, the checks of ``baseline.methods`` and
-    ``evaluate.methods`` (nodeil.registries) and ``nodeil.timings.stage_name``."""
+    ``evaluate.methods`` (nodeil.registries) and ``nodeil.pipeline.timings.stage_name``."""
     return [n for n in method_names() if all(s.matrix for s in get_method(n).fit_steps())]
 
 

@@ -192,10 +192,10 @@ def fit_gail(task: Task, demos: list[Demo], bounds, splits, cfg: GAILConfig, see
              settle_tol: float, threshold: float) -> tuple[History, dict[str, float]]:
     """Train a generator per split, ``cfg.workers`` splits side by side; write ``out`` (gail.pt) atomically.
 
-    Each split is one job of its own seed on one torch thread (nodeil.pool), so the generators
+    Each split is one job of its own seed on one torch thread (nodeil.pipeline.pool), so the generators
     are the same at any worker count. The returned history averages the splits' per-round
     discriminator loss (train) and validation action MSE (val)."""
-    from nodeil.pool import JobPool
+    from nodeil.pipeline.pool import JobPool
 
     t0 = time.perf_counter()
     with JobPool(min(cfg.workers, len(splits))) as pool:

@@ -24,9 +24,9 @@ from nodeil.config import OptimConfig, SolverConfig, option, with_task_entries
 from nodeil.data.demos import Demo
 from nodeil.data.features import EnsembleFeatures, MemberStats
 from nodeil.data.windows import Windows, member_windows, stack_members
-from nodeil.io import atomic_path, load_torch
 from nodeil.methods.base import FitResult, FitStep, Method, StepInputs
 from nodeil.models.nodes import ControlNODE, DynamicNODE
+from nodeil.pipeline.io import atomic_path, load_torch
 from nodeil.tasks.base import ACTION_DIM, Task
 from nodeil.train.loop import History, fit
 

@@ -21,8 +21,8 @@ from torch import nn
 
 from nodeil.config import OptimConfig
 from nodeil.data.features import STD_FLOOR
-from nodeil.io import atomic_path, load_torch
 from nodeil.models.ode import EnsembleLinear
+from nodeil.pipeline.io import atomic_path, load_torch
 from nodeil.train.loop import History, fit
 
 #: targets are small per-step offsets (a few mm in normalised units): a coarser floor would
@@ -164,7 +164,7 @@ def canonical(obj: Any) -> Any:
     """``obj`` rebuilt with every string interned and every dict, list and tuple new, tensors kept.
 
     torch.save pickles with a memo keyed by object identity, so equal payloads can be saved as
-    different bytes: one assembled from worker results (nodeil.pool) holds separate copies of
+    different bytes: one assembled from worker results (nodeil.pipeline.pool) holds separate copies of
     strings that an in-process one shares. Rebuilt, the bytes depend on the values only."""
     if isinstance(obj, str):
         return sys.intern(obj)

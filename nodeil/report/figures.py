@@ -14,9 +14,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from nodeil.io import atomic_path  # noqa: E402
+from nodeil.experiments.sweep import WITHOUT_DYNAMICS  # noqa: E402
+from nodeil.pipeline.io import atomic_path  # noqa: E402
 from nodeil.report.intervals import wilson_interval  # noqa: E402
-from nodeil.sweep import WITHOUT_DYNAMICS  # noqa: E402
 
 #: Figure 4's quantities: (column in the episodes CSV, axis label)
 FIG4_QUANTITIES = (("translation_error_m", "translation error (m)"), ("rotation_error_deg", "rotation error (deg)"))
@@ -119,7 +119,7 @@ def fig6_noise(ablate: dict[str, dict], base: dict[str, dict], paper: dict, path
     plt.close(fig)
 
 
-#: the sweep's NODE-IL w/o Dynamic-NODE (nodeil.sweep.WITHOUT_DYNAMICS): its label, and its full-train
+#: the sweep's NODE-IL w/o Dynamic-NODE (nodeil.experiments.sweep.WITHOUT_DYNAMICS): its label, and its full-train
 #: point (the ablate stage's variant of that name, on the ablate stage's splits and episodes)
 WITHOUT_DYNAMICS_LABEL, ABLATE_VARIANT = "NODE-IL w/o Dynamic-NODE", "w/o Dynamic-NODE"
 FIG5_COLUMNS = ["task", "method", "source", "n_train", "success", "std", "k", "n", "lo", "hi"]

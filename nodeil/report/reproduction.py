@@ -20,7 +20,7 @@ from typing import Any
 
 import pandas as pd
 
-from nodeil.io import atomic_path
+from nodeil.pipeline.io import atomic_path
 from nodeil.report.piece import write_ladder_section
 from nodeil.report.tables import TASK_LABELS, dynamics_claim, load_metrics
 from nodeil.tasks import task_names

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nodeil.io import atomic_path
+from nodeil.pipeline.io import atomic_path
 from nodeil.tasks.base import POLICY_CONTROL_MODE
 
 

@@ -15,8 +15,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from nodeil.io import atomic_path
 from nodeil.methods import labels as method_labels
+from nodeil.pipeline.io import atomic_path
 from nodeil.report.intervals import wilson_interval
 
 METHOD_LABELS = method_labels()  # {name: label} from the method registry, in the paper's column order
@@ -403,7 +403,7 @@ def dynamics_by_demos_sentence(fig5: pd.DataFrame) -> str:
     """Figure 5's Dynamic-NODE sentence: at each number of train demos where the sweep ran both, NODE-IL
     against NODE-IL w/o Dynamic-NODE, pooled over tasks (k of n episodes, Wilson intervals), "tied" where
     the intervals overlap. ``fig5``: ``nodeil.report.figures.fig5_data``."""
-    from nodeil.sweep import WITHOUT_DYNAMICS
+    from nodeil.experiments.sweep import WITHOUT_DYNAMICS
 
     # sweep points only: the same subsets and test episodes for both (the full-train point of w/o
     # Dynamic-NODE is the ablate stage's subset of evaluate's episodes; the claim sentence compares those)
@@ -651,7 +651,7 @@ def _stage_rank(name: str) -> tuple[int, str]:
 
 
 def timing_rows(timings: dict, tasks: list[str]) -> pd.DataFrame:
-    """Per-stage wall times from ``nodeil.timings.load()`` (``{task: {stage: {"wall_seconds": s}}}``)."""
+    """Per-stage wall times from ``nodeil.pipeline.timings.load()`` (``{task: {stage: {"wall_seconds": s}}}``)."""
     rows = []
     for t in tasks:
         for stage, m in sorted(timings.get(t, {}).items(), key=lambda kv: _stage_rank(kv[0])):
@@ -671,7 +671,7 @@ def table4_rows(metrics: dict, tasks: list[str], with_times: bool = False) -> pd
     8-step windows (metrics/<task>/table4.json, both models timed in one process). Closed-loop
     columns: the evaluate stage's end-of-episode errors and success of the method built on it —
     which is what the paper's Table IV reports (its NODE row equals its closed-loop Table V row).
-    ``with_times``: the training and per-step times too (nodeil.timings merges them in from timings/)."""
+    ``with_times``: the training and per-step times too (nodeil.pipeline.timings merges them in from timings/)."""
     paper = paper_tables()["table4_dynamics_models"]
     rows = []
     for t in tasks:

@@ -13,9 +13,9 @@ from pathlib import Path
 import torch
 
 from nodeil.config import OptimConfig
-from nodeil.io import atomic_path, load_torch
 from nodeil.models.ode import WeightGradTape
-from nodeil.progress import bar as progress_bar
+from nodeil.pipeline.io import atomic_path, load_torch
+from nodeil.pipeline.progress import bar as progress_bar
 
 
 @dataclass
@@ -27,7 +27,7 @@ class History:
 
 
 #: (fit name, iteration, train loss, validation loss, lr) -> None, called at every validation point
-#: of every fit while registered (nodeil.tracking.start_run registers one, so a running stage's
+#: of every fit while registered (nodeil.pipeline.tracking.start_run registers one, so a running stage's
 #: curves can be watched in MLflow). A fit in a worker process has none: its process has no run.
 FitObserver = Callable[[str, int, float, float, float], None]
 _observers: list[FitObserver] = []

@@ -37,10 +37,10 @@ class StageContext:
         return Path("metrics") / self.task_name / f"{stage}.json"
 
     def done(self, wrote: list[str | Path]) -> None:
-        """Move the timings out of the metrics files the stage wrote (nodeil.timings: tracked files
+        """Move the timings out of the metrics files the stage wrote (nodeil.pipeline.timings: tracked files
         hold results only, timings/ the wall times), record the stage's wall time there, and print
         one line saying what it wrote."""
-        from nodeil.timings import separate
+        from nodeil.pipeline.timings import separate
 
         seconds = time.time() - self.t0
         mp = self.metrics_path(self.name)
@@ -48,7 +48,7 @@ class StageContext:
         print(f"[{self.name}:{self.task_name}] wrote {', '.join(map(str, wrote))} in {seconds:.1f}s")
 
 
-DVC_YAML = Path(__file__).resolve().parents[1] / "dvc.yaml"
+DVC_YAML = Path(__file__).resolve().parents[2] / "dvc.yaml"
 
 
 def declared_params(stage: str, dvc_yaml: Path | None = None, item: dict[str, str] | None = None) -> list[str]:
@@ -112,7 +112,7 @@ def begin(stage: str, argv: list[str] | None = None, method: str | None = None) 
     if args.task is not None and args.task not in p.base.tasks:
         print(f"params error: --task {args.task!r} is not in base.tasks {p.base.tasks}", file=sys.stderr)
         raise SystemExit(2)
-    from nodeil.signals import install_stop_handlers
+    from nodeil.pipeline.signals import install_stop_handlers
 
     install_stop_handlers()  # SIGTERM = Ctrl-C (outputs discarded, MLflow run KILLED); dies with dvc
     import torch
@@ -131,7 +131,7 @@ def begin(stage: str, argv: list[str] | None = None, method: str | None = None) 
 def training_data(ctx: StageContext, task):
     """(demos, skill bounds, splits) as the demos and segment stages wrote them."""
     from nodeil.data.demos import load_demos
-    from nodeil.io import read_json
+    from nodeil.pipeline.io import read_json
 
     demos = load_demos(ctx.art("demos"), task)
     seg = read_json(ctx.art("segment") / "segments.json", "segments")
@@ -154,7 +154,7 @@ def plot_history(path: Path, title: str, hist) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from nodeil.io import atomic_path
+    from nodeil.pipeline.io import atomic_path
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
     ax.semilogy(hist.iteration, hist.train_loss, label="train (batch)")

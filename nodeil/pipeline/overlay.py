@@ -1,4 +1,4 @@
-"""A YAML overlay written into its base's text: the params profiles (``nodeil.profile``).
+"""A YAML overlay written into its base's text: the params profiles (``nodeil.pipeline.profile``).
 
 ``apply(base, overlay, is_section)`` is the base text with each value the overlay sets spliced in
 where the base has it, so everything else stays byte for byte, comments and line breaks included.
@@ -240,8 +240,8 @@ def apply(base: str, over: str, is_section: Callable[[Path_], bool], head: str |
     text = _splice(base, edits)
     want = merge(base_data, over_data, is_section)
     if not _strict(parse_yaml(text, f"{sources[1]} over {sources[0]}"), want):
-        raise RuntimeError(f"nodeil.overlay: writing {sources[1]} into {sources[0]} changed a value it does not "
-                           f"set (a splice bug); nothing was written")
+        raise RuntimeError(f"nodeil.pipeline.overlay: writing {sources[1]} into {sources[0]} changed a value it does "
+                           f"not set (a splice bug); nothing was written")
     return text
 
 

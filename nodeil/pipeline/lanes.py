@@ -8,12 +8,12 @@ DVC releases its repo lock while a stage's command runs and holds read/write loc
 deps and outs; ``--wait-for-lock`` makes each lane wait for the repo lock instead of failing when
 the other lane is saving its stage.
 
-    python -m nodeil.lanes [--lanes 2]          # then nothing is left but the report
+    python -m nodeil.pipeline.lanes [--lanes 2]          # then nothing is left but the report
 
 The unit of work is one stage (``dvc repro --single-item <stage@task>``), handed to a free lane
 once every stage it depends on has finished, longest remaining chain first (a stage's duration is
 its last ``wall_seconds`` in ``timings/<task>/<stage>.json``, or on a fresh clone the committed
-``nodeil/stage_seconds.json``: nodeil.timings). With whole tasks per lane the last
+``nodeil/pipeline/stage_seconds.json``: nodeil.pipeline.timings). With whole tasks per lane the last
 task ran alone on one lane for 13 minutes; with stages, a task's sweep runs beside its own
 Control-NODE fit. Each stage's output is appended to ``logs/repro_<task>.log``. When every task
 stage is done, one plain ``dvc repro`` runs what is left (the report). The outputs are the same as
@@ -36,7 +36,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from nodeil.timings import split_stage_name, stage_seconds
+from nodeil.pipeline.timings import split_stage_name, stage_seconds
 
 LOG_DIR = Path("logs")
 #: seconds assumed for a stage that has no recorded wall time yet
@@ -130,7 +130,7 @@ def dvc_stage_graph(tasks: list[str]) -> dict[str, set[str]]:
 
 #: argv: the runner's pid, then the command; a runner that died before the death signal was set
 #: (the child was still starting) is caught by the parent pid check
-_DIE_WITH_PARENT_THEN_EXEC = ("import os, sys; from nodeil.signals import die_with_parent; die_with_parent(); "
+_DIE_WITH_PARENT_THEN_EXEC = ("import os, sys; from nodeil.pipeline.signals import die_with_parent; die_with_parent(); "
                               "os.getppid() == int(sys.argv[1]) or sys.exit('[lanes] the runner died: not started'); "
                               "os.execvp(sys.argv[2], sys.argv[2:])")
 
@@ -138,7 +138,7 @@ _DIE_WITH_PARENT_THEN_EXEC = ("import os, sys; from nodeil.signals import die_wi
 def start_child(cmd: list[str], log: Any) -> subprocess.Popen:
     """A lane's process: in a session of its own (a Ctrl-C in the terminal reaches the runner, which
     stops the lanes in order), and killed with SIGTERM when the runner dies, even by SIGKILL (the
-    stage dies with its dvc, nodeil.signals): a stage must never outlive the runner that started it."""
+    stage dies with its dvc, nodeil.pipeline.signals): a stage must never outlive the runner that started it."""
     # the death signal is set by the child itself, then it execs the command (the setting survives
     # exec): a preexec_fn would run between fork and exec in a process with the lanes' threads, which
     # Python documents as unsafe (the child can deadlock)
@@ -215,7 +215,7 @@ def run_lanes(lanes: int, tasks: list[str]) -> int:
         for th in threads:
             while th.is_alive():
                 th.join(timeout=1.0)
-    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (nodeil.signals)
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (nodeil.pipeline.signals)
         # one stop is enough: a second signal must not cut the clean-up short
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -224,7 +224,7 @@ def run_lanes(lanes: int, tasks: list[str]) -> int:
             for proc in procs.values():
                 if proc.poll() is None:
                     # SIGTERM, not SIGINT: dvc ignores SIGINT while its stage runs; on SIGTERM it exits
-                    # and its stage, which dies with its parent (nodeil.signals), unwinds cleanly
+                    # and its stage, which dies with its parent (nodeil.pipeline.signals), unwinds cleanly
                     proc.terminate()
         for proc in list(procs.values()):
             proc.wait()
@@ -245,8 +245,8 @@ def run_lanes(lanes: int, tasks: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     from nodeil.config import ParamsError
+    from nodeil.pipeline.signals import install_stop_handlers
     from nodeil.registries import load_checked
-    from nodeil.signals import install_stop_handlers
 
     # SIGTERM (or run.sh dying) stops the lanes like Ctrl-C: each lane's dvc gets SIGINT, its stage
     # unwinds (atomic writes discarded, MLflow run KILLED), finished stages are kept

@@ -10,7 +10,7 @@ the demo's (a demo that does not reproduce is an error, never exported), and mer
 into one ``trajectory.h5`` / ``trajectory.json`` with ManiSkill's ``merge_trajectories``. Each
 episode group also keeps our 8-D labels as ``nodeil_tcp_pose_actions``.
 
-``python -m nodeil.maniskill replay --task peg_insertion --count 3`` registers our envs and hands
+``python -m nodeil.experiments.maniskill replay --task peg_insertion --count 3`` registers our envs and hands
 the file to ``mani_skill.trajectory.replay_trajectory`` (any of its options after ``--``).
 """
 
@@ -52,7 +52,8 @@ def _record_chunk(task_name: str, items: list[tuple[int, int, np.ndarray, np.nda
         env = RecordEpisode(make_feedback_env(task, max_episode_steps + tail_steps + 1), out_dir, trajectory_name=name,
                             save_video=False, save_on_reset=False, record_reward=False, record_env_state=True,
                             source_type="nodeil feedback expert",
-                            source_desc=f"nodeil demos of {task_name}, re-run from their seeds by nodeil.maniskill")
+                            source_desc=f"nodeil demos of {task_name}, re-run from their seeds by "
+                                        "nodeil.experiments.maniskill")
         try:
             ep = run_feedback_episode(task, env, seed, max_episode_steps, action_noise, tail_steps)
             same = (ep.states.shape == states.shape and ep.actions.shape == actions.shape
@@ -77,9 +78,9 @@ def export_demos(task, demo_dir: Path, out_dir: Path, max_episode_steps: int, ac
     from mani_skill.trajectory.merge_trajectory import merge_trajectories
 
     from nodeil.data.demos import load_demos
-    from nodeil.io import atomic_path
-    from nodeil.pool import JobPool
-    from nodeil.progress import bar
+    from nodeil.pipeline.io import atomic_path
+    from nodeil.pipeline.pool import JobPool
+    from nodeil.pipeline.progress import bar
 
     demos = load_demos(demo_dir, task)
     items = [(i, d.seed, d.states.astype(np.float32), d.actions.astype(np.float32))
@@ -139,7 +140,7 @@ def episode_count(traj_path: Path) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m nodeil.maniskill",
+    ap = argparse.ArgumentParser(prog="python -m nodeil.experiments.maniskill",
                                  description="Replay a task's exported demos with ManiSkill's replay tool.")
     sub = ap.add_subparsers(dest="cmd", required=True)
     rp = sub.add_parser("replay", help="mani_skill.trajectory.replay_trajectory on artifacts/<task>/maniskill")

@@ -1,9 +1,9 @@
-"""The params profiles. ``python -m nodeil.profile NAME`` writes params.yaml for profile NAME
+"""The params profiles. ``python -m nodeil.pipeline.profile NAME`` writes params.yaml for profile NAME
 (``default``, ``paper``, ``reproduction``, ``smoke``: the files in ``profiles/``).
 
 ``profiles/default.yaml`` is the complete default, the one file holding every key: a new method's
 section goes there and nowhere else. Every other ``profiles/<name>.yaml`` is an overlay holding only
-what differs from it (``nodeil.overlay``: sections merge key by key, lists, scalars and value
+what differs from it (``nodeil.pipeline.overlay``: sections merge key by key, lists, scalars and value
 mappings replace, and a key the default lacks is an error naming the key and the file, so a typo
 cannot add a key). params.yaml is the default with the active profile's overlay written into its
 text and ``base.profile`` set to the profile's name; for the default it is profiles/default.yaml byte
@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from nodeil.config import Params, ParamsError, parse_yaml
-from nodeil.io import atomic_path
-from nodeil.overlay import Path_, UnknownKey, apply, header
+from nodeil.pipeline.io import atomic_path
+from nodeil.pipeline.overlay import Path_, UnknownKey, apply, header
 from nodeil.registries import checked_from_dict, schema
 
 DEFAULT = "default"
@@ -50,7 +50,7 @@ def merged(name: str, root: Path = Path(".")) -> str:
     """params.yaml's text for profile ``name``: the default's text with the overlay written in,
     checked (schema and registries) before it is returned."""
     if name not in names(root):
-        raise SystemExit(f"usage: python -m nodeil.profile NAME; NAME one of: {', '.join(names(root))}")
+        raise SystemExit(f"usage: python -m nodeil.pipeline.profile NAME; NAME one of: {', '.join(names(root))}")
     default = f"profiles/{DEFAULT}.yaml"
     text, where = _text(root / default), default
     if name != DEFAULT:
@@ -76,7 +76,7 @@ def _overlaid(default_text: str, name: str, root: Path) -> str:
         raise ParamsError(f"{overlay}: base.profile is {named!r}; a profile's name is its file's ({name!r})")
     sections = _section_paths(schema()).__contains__
     head = (header(over) + f"# params.yaml of this profile: {default} with {overlay} over it, written by\n"
-            f"# `python -m nodeil.profile {name}`; edit those two files, not this one.\n")
+            f"# `python -m nodeil.pipeline.profile {name}`; edit those two files, not this one.\n")
     try:
         text = apply(default_text, over, sections, head, (default, overlay))
     except UnknownKey as e:
@@ -113,7 +113,7 @@ def switch(name: str, root: Path = Path(".")) -> Path:
 
 def main(argv: list[str]) -> None:
     if len(argv) != 1:
-        raise SystemExit("usage: python -m nodeil.profile NAME (a file in profiles/, without .yaml)")
+        raise SystemExit("usage: python -m nodeil.pipeline.profile NAME (a file in profiles/, without .yaml)")
     src = switch(argv[0])
     print(f"params.yaml <- {src}" + ("" if argv[0] == DEFAULT else f" over profiles/{DEFAULT}.yaml"))
 

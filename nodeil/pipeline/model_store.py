@@ -8,7 +8,7 @@ MLflow artifacts and loads them through the method registry (``nodeil.methods.lo
 acts exactly as the rollout's policy does; loading needs the ``nodeil`` package installed (the
 project's venv), which the model's pip requirements name.
 
-No pickled object: the model's code is nodeil/mlflow_policy.py (MLflow's models-from-code). A
+No pickled object: the model's code is nodeil/pipeline/mlflow_policy.py (MLflow's models-from-code). A
 pyfunc model is still code by design: loading one from an untrusted store runs its code, as
 installing a package does. So ``model_digest`` records a hash of every file of each model in
 ``registry/<task>.json`` and ``load_checked_model`` refuses a model whose files differ (a replaced
@@ -83,7 +83,7 @@ def load_checked_model(model_uri: str, expected: dict[str, str]) -> Any:
 def load_registered(task_name: str, method: str, split: int, registry: Path = Path("registry")) -> Any:
     """The registered model of ``method``'s ``split`` policy on ``task_name``, checked against
     ``registry/<task>.json`` (``models:/nodeil-<task>-<method>@split<k>``)."""
-    from nodeil.io import read_json
+    from nodeil.pipeline.io import read_json
 
     rec = read_json(registry / f"{task_name}.json", "registry record")[method][str(split)]
     return load_checked_model(rec["alias"], rec["files"])

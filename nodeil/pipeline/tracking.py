@@ -6,7 +6,7 @@ store as workspace runs. ``MLFLOW_TRACKING_URI`` overrides it.
 
 Stage runs are nested under one parent run per pipeline run, so MLflow's UI groups what one
 ``dvc repro`` or one experiment produced: ``scripts/run.sh`` opens a parent (``python -m
-nodeil.tracking open-parent``) and exports its id as ``NODEIL_PARENT_RUN``; a ``dvc exp run``
+nodeil.pipeline.tracking open-parent``) and exports its id as ``NODEIL_PARENT_RUN``; a ``dvc exp run``
 experiment (``DVC_EXP_NAME``) gets a parent named after it, made by its first stage.
 """
 
@@ -248,7 +248,7 @@ def start_run(task: str, stage: str, params: dict[str, Any], params_hash: str, m
         with observing(r.log_fit_point):  # curves appear while the stage trains, not when it ends
             yield r
         status = "FINISHED"
-    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (nodeil.signals)
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (nodeil.pipeline.signals)
         status = "KILLED"
         raise
     finally:
@@ -281,7 +281,7 @@ def _cli(argv: list[str]) -> None:
     if argv[:1] == ["serve"] and len(argv) <= 2:
         if len(argv) == 2 and not argv[1].isdigit():
             raise SystemExit(f"serve takes a port number, got {argv[1]!r}: the server listens on 127.0.0.1 only "
-                             f"(e.g. python -m nodeil.tracking serve 5000)")
+                             f"(e.g. python -m nodeil.pipeline.tracking serve 5000)")
         cmd = serve_command(int(argv[1]) if len(argv) == 2 else 5000)
         os.execv(cmd[0], cmd)
     from mlflow.tracking import MlflowClient
@@ -292,7 +292,7 @@ def _cli(argv: list[str]) -> None:
     elif len(argv) == 3 and argv[0] == "close-parent":
         client.set_terminated(argv[1], status="FINISHED" if argv[2] == "0" else "FAILED")
     else:
-        raise SystemExit("usage: python -m nodeil.tracking open-parent NAME | close-parent RUN_ID EXIT_STATUS "
+        raise SystemExit("usage: python -m nodeil.pipeline.tracking open-parent NAME | close-parent RUN_ID EXIT_STATUS "
                          "| serve [PORT]")
 
 

@@ -9,11 +9,11 @@ Each job is a top-level function plus picklable arguments, so a worker runs exac
 parent would; with ``workers <= 1`` jobs run in the parent, lazily, in submission order, on one
 torch thread like a worker. Results then do not depend on the worker count, as long as each job
 builds its own env and model and takes its seeds from its arguments. This module imports nothing
-of nodeil but ``nodeil.signals`` and ``nodeil.cluster`` (which imports nothing of nodeil, and imports
+of nodeil but ``nodeil.pipeline.signals`` and ``nodeil.pipeline.cluster`` (which imports nothing of nodeil, and imports
 ``distributed`` only once ``NODEIL_SCHEDULER`` is set), so any module (a method's fit included) can use it.
 
 With ``NODEIL_SCHEDULER=tcp://host:port`` set, every job (at any ``workers``) goes to that Dask
-scheduler instead (nodeil.cluster, docs/cluster.md): the same function and arguments on a worker
+scheduler instead (nodeil.pipeline.cluster, docs/cluster.md): the same function and arguments on a worker
 process of one torch thread, so the same results. A job's own pools (the sweep's GAIL fit, say)
 then run inline on its worker: the cluster already spreads the jobs.
 """
@@ -26,7 +26,7 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Protocol
 
-from nodeil.cluster import IN_CLUSTER_JOB, SCHEDULER_ENV, ClusterPool
+from nodeil.pipeline.cluster import IN_CLUSTER_JOB, SCHEDULER_ENV, ClusterPool
 
 
 class Job(Protocol):
@@ -40,7 +40,7 @@ def _worker_init() -> None:
 
     import torch
 
-    from nodeil.signals import die_with_parent
+    from nodeil.pipeline.signals import die_with_parent
 
     # a worker stops with its stage, whatever killed the stage (SIGKILL included); Ctrl-C in a
     # terminal reaches the whole process group, and the stage alone decides what to do about it

@@ -4,17 +4,18 @@ A rerun with the same inputs must leave every tracked file byte-identical (two `
 runs, then ``git status`` clean), and ``dvc metrics show`` / ``dvc exp show`` should list quality
 numbers, not hundreds of wall times. Yet every stage measures its speed, and those numbers differ
 on every run. So the stages keep writing what they measured into their metrics files and MLflow,
-and ``StageContext.done`` (nodeil.stage) hands the files the stage wrote under ``metrics/`` to
+and ``StageContext.done`` (nodeil.pipeline.stage) hands the files the stage wrote under ``metrics/`` to
 ``separate``: every entry whose key names a timing (``is_timing``: ``*seconds*``, ``*per_second``,
 ``*_ms*``, ``*_s``, ``wall_*``) moves to the same path under ``timings/``, and the stage's wall time is added
 to ``timings/<task>/<stage>.json``. What stays in ``metrics/`` is a function of the inputs alone.
 
-    python -m nodeil.timings            # timings/README.md: stage wall times, Table IV's train and
+    python -m nodeil.pipeline.timings            # timings/README.md: stage wall times, Table IV's train and
                                         # step times, env throughput, from the last run of each stage
-    python -m nodeil.timings snapshot   # nodeil/stage_seconds.json: the lanes' schedule on a fresh clone
+    python -m nodeil.pipeline.timings snapshot   # nodeil/pipeline/stage_seconds.json: the lanes' schedule
+                                                 # on a fresh clone
 
 ``timings/`` is in .gitignore and is no DVC output: nothing a stage reads depends on it, the
-lanes (nodeil.lanes) only order stages by it.
+lanes (nodeil.pipeline.lanes) only order stages by it.
 """
 
 from __future__ import annotations
@@ -27,12 +28,12 @@ import re
 from pathlib import Path
 from typing import Any
 
-from nodeil.io import atomic_path, write_json
+from nodeil.pipeline.io import atomic_path, write_json
 
 METRICS_DIR = Path("metrics")
 TIMINGS_DIR = Path("timings")
 #: committed stage durations (seconds) from a timed default run: the lanes' schedule where this
-#: checkout has no timings/ yet (a fresh clone); refreshed by ``python -m nodeil.timings snapshot``
+#: checkout has no timings/ yet (a fresh clone); refreshed by ``python -m nodeil.pipeline.timings snapshot``
 STAGE_SECONDS = Path(__file__).with_name("stage_seconds.json")
 #: columns that identify a row of an episodes / curve CSV, kept beside its timing columns
 ID_COLUMNS = ("method", "variant", "n_train", "factor", "budget", "split", "seed")
@@ -188,7 +189,7 @@ def report(root: Path = TIMINGS_DIR, metrics_dir: Path = METRICS_DIR) -> Path:
 
     timings = load(root)
     tasks = _task_order(list(timings))
-    lines = ["# Timings of the last run of each stage (untracked; `python -m nodeil.timings`)", "",
+    lines = ["# Timings of the last run of each stage (untracked; `python -m nodeil.pipeline.timings`)", "",
              "Stages may have run side by side (scripts/run.sh: two lanes), so a stage's time includes the other "
              "lane's load and the total is more than the run's wall time. Quote ratios measured side by side "
              "(benchmarks/), not these seconds: the machines are shared.", ""]
@@ -234,7 +235,7 @@ def _task_order(tasks: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m nodeil.timings", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m nodeil.pipeline.timings", description=__doc__.splitlines()[0])
     ap.add_argument("action", nargs="?", choices=["report", "snapshot"], default="report")
     args = ap.parse_args(argv)
     if args.action == "snapshot":

@@ -1,12 +1,12 @@
 """A stage's jobs on a Dask distributed cluster: ``NODEIL_SCHEDULER=tcp://host:port`` (docs/cluster.md).
 
-``nodeil.pool.JobPool`` hands every job here when the variable is set; unset, the pool reads two names
+``nodeil.pipeline.pool.JobPool`` hands every job here when the variable is set; unset, the pool reads two names
 of this module and ``distributed`` is never imported, so the default path is the process pool exactly as
 before. The variable is no param on purpose: no stage declares it, so switching executors reruns nothing
 in DVC.
 
 A job is the same top-level function and arguments as a process-pool job, run on a worker by
-``run_job``, which gives it what a pool worker gets from ``nodeil.pool._worker_init``: one torch
+``run_job``, which gives it what a pool worker gets from ``nodeil.pipeline.pool._worker_init``: one torch
 thread and flushed denormals, set in the thread that runs the job (both are per-thread state, so a
 WorkerPlugin, which runs in the worker's event-loop thread, would not reach it). Jobs take their
 seeds from their arguments, so their results are byte-identical to the process pool's. On top of
@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 SCHEDULER_ENV = "NODEIL_SCHEDULER"
-#: True while run_job runs a job on a Dask worker: nodeil.pool.JobPool then runs the job's own pools inline
+#: True while run_job runs a job on a Dask worker: nodeil.pipeline.pool.JobPool then runs the job's own pools inline
 IN_CLUSTER_JOB: ContextVar[bool] = ContextVar("IN_CLUSTER_JOB", default=False)
 #: seconds to reach the scheduler before giving up: long enough for a busy scheduler, short enough
 #: that a wrong address fails at once instead of after distributed's default 30 s
@@ -61,7 +61,7 @@ def code_fingerprint(package: Path) -> str:
 def local_code() -> tuple[str, str]:
     """(folder, fingerprint) of the nodeil this process imported, hashed once: a worker keeps the
     modules it imported, so a checkout edited after it started is caught as a mismatch."""
-    folder = Path(__file__).resolve().parent
+    folder = Path(__file__).resolve().parents[1]  # the nodeil package
     return str(folder), code_fingerprint(folder)
 
 
@@ -146,7 +146,7 @@ class ClusterPool:
         self.code = local_code()[1]
         self.futures: list[Any] = []
         if not self.client.scheduler_info().get("workers"):
-            print(f"[nodeil.cluster] the scheduler at {address} has no workers yet: jobs wait until one joins "
+            print(f"[nodeil.pipeline.cluster] the scheduler at {address} has no workers yet: jobs wait until one joins "
                   f"(dask worker {address} --nthreads 1)", file=sys.stderr)
 
     def submit(self, fn: Callable, *args: Any) -> ClusterJob:

@@ -5,7 +5,7 @@ alike (issue 30, item 10). ``CloseupTask(task)`` is the task with render envs th
 ``closeup`` camera looking at the target (the hole, the slot, the beaker mouth, the bed's surface,
 the rod) from 0.3-0.45 m. The camera is one of the env's human render cameras, so ManiSkill's
 ``render_rgb_array`` renders it with the overview and tiles the two side by side (overview on the
-left): every frame ``nodeil.evaluate.video.film_rollout`` takes, its last state included, carries
+left): every frame ``nodeil.experiments.videos.film_rollout`` takes, its last state included, carries
 both views, with no change to nodeil.evaluate, nodeil.envs or nodeil.tasks, on which every
 evaluating stage's committed outputs depend.
 
