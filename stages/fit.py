@@ -8,15 +8,15 @@ Reads the demos and the segment stage's bounds and splits (each fit sees each sp
 only), gives the step the params keys its record declares and nothing else (with the task's
 ``budgets.factor_per_task``, and the task with ``inputs.goal`` where it reads ``inputs``), writes its
 files under ``artifacts/<task>/<step.out>/``, ``metrics/<task>/<step>.json`` and the step's other
-tables, and logs the history to MLflow (run ``<task>__<step>``). Nothing here names a method.
+tables, and logs the history to MLflow (run ``<task>__<step>``). With ``NODEIL_SCHEDULER`` set the fit
+itself is one job on that Dask cluster (``nodeil.pipeline.stage.run_fit``). Nothing here names a method.
 """
 
 import argparse
 
-from nodeil.methods import fit_step, method_inputs, task_budgets
-from nodeil.methods.base import StepInputs
+from nodeil.methods import fit_step
 from nodeil.pipeline.io import write_json
-from nodeil.pipeline.stage import begin, log_history, plot_history, training_data
+from nodeil.pipeline.stage import begin, log_history, plot_history, run_fit
 from nodeil.pipeline.tracking import start_run
 from nodeil.tasks import get_task
 
@@ -33,14 +33,10 @@ def main() -> None:
     if step.threads is not None:
         torch.set_num_threads(step.threads)
     task = get_task(ctx.task_name)
-    demos, bounds, splits = training_data(ctx, task)
-    step_task, view = method_inputs(task_budgets(ctx.params, task.name), task, step.reads)
     out = ctx.task_artifacts / step.out
-    out.mkdir(parents=True, exist_ok=True)
     with start_run(ctx.task_name, step.name, ctx.flat, ctx.hash, extra_tags={"method": method.name},
                    script="fit") as run:
-        fit = step.run(StepInputs(step_task, demos, bounds, splits, view, ctx.params.base.seed, ctx.task_artifacts,
-                                  out, ctx.task_artifacts / f".{step.name}.resume.pt"))
+        fit = run_fit(ctx, step)  # here, or one job on the cluster with NODEIL_SCHEDULER set
         for name, (xs, ys) in fit.curves.items():
             run.log_curve(name, xs, ys)
         log_history(run, step.curve or step.name, fit.history)

@@ -307,6 +307,7 @@ def test_gail_with_sac_runs_a_tiny_budget_end_to_end(peg, peg_data, tmp_path):
     assert 1 <= rec.length <= 8 and rec.success in (0.0, 1.0)
 
 
+@pytest.mark.pipeline  # a pool of worker processes
 def test_gail_splits_fitted_side_by_side_give_the_same_checkpoint(peg, peg_data, tmp_path):
     """gail.workers only schedules: two splits fitted by two worker processes give the same
     generators, byte for byte, as one after the other in the stage's own process."""

@@ -19,7 +19,7 @@ from dask_cluster import local_cluster, slow_job, torch_job, where_job
 from nodeil.pipeline.cluster import SCHEDULER_ENV, ClusterJobError, SchedulerUnreachable
 from nodeil.pipeline.pool import JobPool
 
-pytestmark = pytest.mark.cluster
+pytestmark = [pytest.mark.cluster, pytest.mark.pipeline]  # scheduler and worker processes
 
 
 @pytest.fixture(scope="module")

@@ -38,6 +38,7 @@ def test_a_feedback_demo_depends_on_its_seed_alone():
     assert _same_episodes(after_two[2:], alone)
 
 
+@pytest.mark.pipeline  # a pool of worker processes
 def test_feedback_demos_are_identical_at_any_worker_count_and_chunk():
     from nodeil.experts.collect import _collect_feedback
     from nodeil.tasks import get_task

@@ -163,6 +163,7 @@ def _children(pid: int) -> set[int]:
     return kids
 
 
+@pytest.mark.pipeline  # a stage process and its pool's workers
 @pytest.mark.parametrize("how", ["sigterm_to_stage", "parent_killed"])
 def test_a_stopped_stage_ends_its_workers_and_mlflow_run_and_writes_nothing(tmp_path, monkeypatch, how):
     """SIGTERM to a stage (or SIGKILL to the process that started it, as when dvc dies): the worker

@@ -22,6 +22,7 @@ def _demos(tmp_path, task_name, n=3):
 
 
 # Peg Insertion and one of our custom tasks (its env exists only once nodeil.envs registers it)
+@pytest.mark.pipeline  # the export stage's job and ManiSkill's replay tool, whole
 @pytest.mark.parametrize("task_name", ["peg_insertion", "kits_assembling"])
 def test_maniskills_replay_tool_replays_the_exported_demos(tmp_path, task_name):
     task, tail = _demos(tmp_path, task_name)

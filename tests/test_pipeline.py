@@ -336,24 +336,29 @@ def test_sigkill_mid_stage_then_repro_completes_with_identical_results(repo):
         assert after[k] == before[k]
 
 
-def test_evaluate_and_sweep_on_a_dask_cluster_write_the_same_bytes(repo, tmp_path):
-    """NODEIL_SCHEDULER set (docs/cluster.md): a forced rerun of evaluate and sweep sends every job
-    to a real Dask cluster on 127.0.0.1 (two single-thread workers importing the scratch repo's code)
-    and writes the bytes the process pool wrote: the metrics, the episode tables, and dvc.lock (the
-    hash of every output: the rollout videos, the sweep's refitted models). The variable is no
-    param: nothing else reruns."""
+def test_fits_evaluate_and_sweep_on_a_dask_cluster_write_the_same_bytes(repo, tmp_path):
+    """NODEIL_SCHEDULER set (docs/cluster.md): a forced rerun of the fits, evaluate and sweep sends every
+    job to a real Dask cluster on 127.0.0.1 (two single-thread workers importing the scratch repo's
+    code): each fit step whole as one job (nodeil.pipeline.stage.run_fit; GAIL's per-split pool inline
+    in it), evaluate's and the sweep's rollouts and refits as theirs. They write the bytes the stages'
+    own processes and the process pool wrote: the metrics, the episode tables, and dvc.lock (the hash
+    of every output: the checkpoints, the rollout videos, the sweep's refitted models). The variable is
+    no param: nothing else reruns."""
     from dask_cluster import local_cluster
 
     root, env, _ = repo
-    files = ["metrics/peg_insertion/evaluate.json", "metrics/peg_insertion/evaluate_episodes.csv",
-             "metrics/peg_insertion/sweep.json", "metrics/peg_insertion/sweep_episodes.csv", "dvc.lock"]
+    fits = ["dynamics", "control", "bc", "gail", "gp_il"]
+    files = [*(f"metrics/peg_insertion/{f}.json" for f in fits), "metrics/peg_insertion/evaluate.json",
+             "metrics/peg_insertion/evaluate_episodes.csv", "metrics/peg_insertion/sweep.json",
+             "metrics/peg_insertion/sweep_episodes.csv", "dvc.lock"]
     before = {f: (root / f).read_bytes() for f in files}
+    stages = ("dynamics@peg_insertion control@peg_insertion baseline@peg_insertion-bc baseline@peg_insertion-gail "
+              "gp_il@peg_insertion evaluate@peg_insertion sweep@peg_insertion")
     with local_cluster(tmp_path / "dask", pythonpath=str(root)) as cluster:
-        out = _run("dvc repro -f -s evaluate@peg_insertion sweep@peg_insertion", root,
-                   {**env, "NODEIL_SCHEDULER": cluster.address})
+        out = _run(f"dvc repro -f -s {stages}", root, {**env, "NODEIL_SCHEDULER": cluster.address})
         ran = cluster.task_prefixes()
-    assert "Running stage 'evaluate@peg_insertion'" in out and "Running stage 'sweep@peg_insertion'" in out, out[-2000:]
-    assert {"evaluate_one_split", "render_video_job", "train_and_evaluate"} <= ran, ran  # on the cluster
+    assert out.count("Running stage") == 7, out[-2000:]
+    assert {"fit_job", "evaluate_one_split", "render_video_job", "train_and_evaluate"} <= ran, ran  # on the cluster
     assert [f for f in files if (root / f).read_bytes() != before[f]] == []
     assert "Running stage" not in _run("dvc repro", root, env)  # switching executors invalidated nothing
 

@@ -20,6 +20,7 @@ def _get(url: str) -> bytes:
         return r.read()
 
 
+@pytest.mark.pipeline  # an MLflow server process
 def test_the_server_serves_a_runs_artifacts_by_a_path_relative_to_the_repo(tmp_path, monkeypatch):
     from mlflow.tracking import MlflowClient
 

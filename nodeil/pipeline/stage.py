@@ -142,6 +142,57 @@ def training_data(ctx: StageContext, task):
     return demos, [[tuple(b) for b in bb] for bb in seg["bounds"]], splits
 
 
+def fit_inputs(ctx: StageContext, step: Any) -> Any:
+    """What fit step ``step`` (a ``nodeil.methods.base.FitStep``) gets in stage ``ctx``: the demos and the
+    segment stage's bounds and splits, the task (with ``inputs.goal`` where the step reads ``inputs``),
+    the params keys it declares (``budgets.factor_per_task`` applied) and its output folder, made."""
+    from nodeil.methods import method_inputs, task_budgets
+    from nodeil.methods.base import StepInputs
+    from nodeil.tasks import get_task
+
+    task = get_task(ctx.task_name)
+    demos, bounds, splits = training_data(ctx, task)
+    step_task, view = method_inputs(task_budgets(ctx.params, task.name), task, step.reads)
+    out = ctx.task_artifacts / step.out
+    out.mkdir(parents=True, exist_ok=True)
+    return StepInputs(step_task, demos, bounds, splits, view, ctx.params.base.seed, ctx.task_artifacts, out,
+                      ctx.task_artifacts / f".{step.name}.resume.pt")
+
+
+def run_fit(ctx: StageContext, step: Any) -> Any:
+    """Fit step ``step`` of stage ``ctx``: its ``FitResult``. Here, in the stage's process; or, with
+    ``NODEIL_SCHEDULER`` set, as one job on that Dask cluster (docs/cluster.md), so that a cluster fits
+    tasks and methods side by side while the host only logs. The job reads the inputs and writes the
+    step's files on the shared checkout, on the stage's torch threads with the global RNGs seeded as
+    ``begin`` seeds them: the same bytes as here (tests/test_pipeline.py). It has no MLflow run, so the
+    live loss curves are missing; the whole history is logged when it returns."""
+    from nodeil.pipeline.cluster import SCHEDULER_ENV
+
+    if not os.environ.get(SCHEDULER_ENV):
+        return step.run(fit_inputs(ctx, step))
+    import torch
+
+    from nodeil.pipeline.pool import JobPool
+
+    with JobPool(1) as pool:
+        return pool.submit(fit_job, ctx, step.name, torch.get_num_threads()).result()
+
+
+def fit_job(ctx: StageContext, step_name: str, threads: int) -> Any:
+    """On a cluster worker (``run_fit``): fit step ``step_name`` as the stage's own process would."""
+    import torch
+
+    from nodeil.methods import fit_step
+
+    _, step = fit_step(step_name)
+    torch.set_num_threads(threads)  # the stage's (base.torch_threads or the step's own); run_job restores 1
+    seed = ctx.params.base.seed
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    return step.run(fit_inputs(ctx, step))
+
+
 def log_history(run, prefix: str, hist) -> None:
     run.log_curve(f"{prefix}_train_loss", hist.iteration, hist.train_loss)
     run.log_curve(f"{prefix}_val_loss", hist.iteration, hist.val_loss)
