@@ -108,3 +108,14 @@ def test_a_documented_state_size_is_the_tasks_own():
         assert task is not None, f"docs/tasks.md: {name!r} is no task ({', '.join(task_names())})"
         assert int(dim) == get_task(task).state_dim, (f"docs/tasks.md: {name}'s state x ({dim}), the code has "
                                                       f"{get_task(task).state_dim}")
+
+
+def test_the_readme_headline_table_is_the_reports():
+    """README.md's headline table is generated from reports/table2_*.csv (scripts/readme_headline.py),
+    not typed: after a run that changes the report, the script must be rerun, or this fails."""
+    import runpy
+
+    headline = runpy.run_path(str(ROOT / "scripts" / "readme_headline.py"))
+    block = headline["render"]()
+    assert block in README.read_text(encoding="utf-8"), "run python scripts/readme_headline.py"
+    assert block.count("\n| ") == 6  # the header and one row per task
