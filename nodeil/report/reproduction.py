@@ -20,6 +20,7 @@ from typing import Any
 
 import pandas as pd
 
+from nodeil.methods import studied
 from nodeil.pipeline.io import atomic_path
 from nodeil.report.piece import write_ladder_section
 from nodeil.report.tables import TASK_LABELS, dynamics_claim, load_metrics
@@ -37,7 +38,7 @@ def _piece_metrics(piece: Path, task: str) -> dict[str, Any]:
 
 def _outcomes(m: dict[str, Any]) -> pd.DataFrame:
     v = m["validate_episodes"]
-    return v[v.method == "node_il"][["split", "seed", "success"]].reset_index(drop=True)
+    return v[v.method == studied().name][["split", "seed", "success"]].reset_index(drop=True)
 
 
 def merged_ladder(task_dir: Path) -> dict[str, Any]:

@@ -16,6 +16,7 @@ import pandas as pd
 import yaml
 
 from nodeil.methods import labels as method_labels
+from nodeil.methods import studied
 from nodeil.pipeline.io import atomic_path
 from nodeil.report.intervals import wilson_interval
 
@@ -182,7 +183,7 @@ def _methods(metrics: dict, tasks: list[str], stages: tuple[str, ...] = ("evalua
     the entries with a success rate (fresh.json's "seeds" is a dict too)."""
     found = {m for t in tasks for st in stages for m, v in metrics.get(t, {}).get(st, {}).items()
              if isinstance(v, dict) and "success_rate_mean" in v}
-    return sorted(found | {"node_il"}, key=lambda m: list(METHOD_LABELS).index(m) if m in METHOD_LABELS else 99)
+    return sorted(found | {studied().name}, key=lambda m: list(METHOD_LABELS).index(m) if m in METHOD_LABELS else 99)
 
 
 def _interval_text(episodes: pd.DataFrame, key: str, digits: int) -> str:
@@ -302,7 +303,7 @@ def ladder_successes(metrics: dict, task: str) -> dict[str, Successes]:
     if not lad or eps is None:
         return {}
     seeds = {(int(k), int(s)) for k, v in lad["seeds"].items() for s in v}
-    val = _episodes(metrics, task, "validate", "node_il")
+    val = _episodes(metrics, task, "validate", studied().name)
     if val is None:
         raise ValueError(f"{task}: metrics/{task}/ladder.json exists but validate_episodes.csv has no NODE-IL rows")
     default = val[[(int(k), int(s)) in seeds for k, s in zip(val["split"], val["seed"])]]
@@ -411,7 +412,7 @@ def dynamics_by_demos_sentence(fig5: pd.DataFrame) -> str:
     parts = []
     for n_train in sorted(set(ours.n_train)):
         at = ours[ours.n_train == n_train]
-        with_dyn, without = at[at.method == "node_il"], at[at.method == WITHOUT_DYNAMICS]
+        with_dyn, without = at[at.method == studied().name], at[at.method == WITHOUT_DYNAMICS]
         both = sorted(set(with_dyn.task) & set(without.task))
         if not both:
             continue
@@ -444,7 +445,7 @@ def same_episodes(metrics: dict, task: str) -> pd.DataFrame:
     want = set().union(*pairs.values())
     if any(p != want for p in pairs.values()):
         raise ValueError(f"{task}: the ablation variants ran on different episodes; Table V compares rows on one set")
-    ev = _episodes(metrics, task, "evaluate", "node_il")
+    ev = _episodes(metrics, task, "evaluate", studied().name)
     if ev is None or not want:
         raise ValueError(f"{task}: Table V needs NODE-IL's evaluate episodes and the ablate stage's, and one is empty")
     missing = sorted(want - set(zip(ev["split"], ev["seed"])))
