@@ -85,6 +85,16 @@ def select_params(p: Params, keys: list[str]) -> dict[str, Any]:
     return out
 
 
+def seed_globals(seed: int) -> None:
+    """Seed Python's, NumPy's and torch's global RNGs: a stage's process (``begin``) and a fit job on a
+    cluster worker (``fit_job``) start from the same state."""
+    import torch
+
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
 def begin(stage: str, argv: list[str] | None = None, method: str | None = None) -> StageContext:
     """Parse --task, load + validate params.yaml (failing before any work), seed everything.
 
@@ -119,9 +129,7 @@ def begin(stage: str, argv: list[str] | None = None, method: str | None = None) 
 
     torch.set_num_threads(p.base.torch_threads)
     torch.set_flush_denormal(True)  # ReLU + RMSProp produce denormals: 7x slower iterations without this
-    random.seed(p.base.seed)
-    np.random.seed(p.base.seed)
-    torch.manual_seed(p.base.seed)
+    seed_globals(p.base.seed)
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
     chosen = select_params(p, declared_params(stage, item={"method": method} if method else None))
     flat = {**flatten(chosen), "base.profile": p.base.profile}
@@ -186,10 +194,7 @@ def fit_job(ctx: StageContext, step_name: str, threads: int) -> Any:
 
     _, step = fit_step(step_name)
     torch.set_num_threads(threads)  # the stage's (base.torch_threads or the step's own); run_job restores 1
-    seed = ctx.params.base.seed
-    random.seed(seed)
-    np.random.seed(seed)
-    torch.manual_seed(seed)
+    seed_globals(ctx.params.base.seed)  # as begin seeds the stage's own process
     return step.run(fit_inputs(ctx, step))
 
 
