@@ -12,8 +12,8 @@ import dataclasses
 import pandas as pd
 
 from nodeil.evaluate.rollout import EpisodeRecord, RolloutOptions
-from nodeil.evaluate.run import record_rollouts, submit_evaluation, summarize
-from nodeil.experiments.ladder import NOT_A_PARAM, RUNGS, dynamics_path, fit_rung
+from nodeil.evaluate.run import PendingEvaluation, record_rollouts, summarize
+from nodeil.experiments.ladder import NOT_A_PARAM, RUNGS, dynamics_path, evaluate_rung_split, fit_rung
 from nodeil.methods import artifact_map, studied
 from nodeil.pipeline.io import read_json, write_json
 from nodeil.pipeline.pool import JobPool
@@ -33,16 +33,20 @@ def main() -> None:
     method = studied()
     default = {k: str(v) for k, v in artifact_map(ctx.task_artifacts, [method.name]).items()}
     opts = RolloutOptions.from_params(p, demos)
-    rungs = [RUNGS[name] for name in p.ladder.rungs]
+    # each rung as it applies to this task (the paper's skills are this task's own where it has no state-rule skills)
+    rungs = [RUNGS[name].on(task) for name in p.ladder.rungs]
     with JobPool(p.evaluate.workers) as pool:
         fits = {r.name: pool.submit(fit_rung, task.name, demos, bounds, splits, r, p.control, p.dynamics,
-                                    str(dynamics_path(ctx.task_artifacts)), p.base.seed, str(out / r.name))
+                                    str(dynamics_path(ctx.task_artifacts)), p.base.seed, str(out / r.name), p.segment)
                 for r in rungs if r.refits_control}
         pending = {}
         for r in sorted(rungs, key=lambda r: r.refits_control):  # the rungs without a refit start at once
-            arts = fits[r.name].result() if r.refits_control else default
+            arts = {k: str(v) for k, v in (fits[r.name].result() if r.refits_control else default).items()}
             ropts = dataclasses.replace(opts, **r.evaluate)
-            pending[r.name] = submit_evaluation(pool, task.name, method.name, arts, seeds, ropts, seed=p.base.seed)
+            # split k's rollouts seeded as the evaluate stage's (seed * 1000 + k), on the rung's view of the task
+            pending[r.name] = PendingEvaluation({
+                k: pool.submit(evaluate_rung_split, task.name, r.name, method.name, arts, k, split_seeds, ropts,
+                               p.base.seed * 1000 + k) for k, split_seeds in sorted(seeds.items())})
         results = {r.name: pending[r.name].result() for r in rungs}
     episodes_csv, summary = record_rollouts(ctx, results, label="rung")
     # the default: the validate stage's episodes of the method, on the same splits and seeds (same code path)
@@ -54,11 +58,10 @@ def main() -> None:
     record = {"default": summarize(validated_runs), "seeds": {str(k): v for k, v in seeds.items()},
               "not_run": NOT_A_PARAM}
     for r in rungs:
-        record[r.name] = {**summary[r.name], "paper": r.paper,
-                          "changes": {**{f"control.{k}": v for k, v in r.control.items()},
-                                      **{f"evaluate.{k}": v for k, v in r.evaluate.items()},
-                                      **{f"dynamics.{k}": v for k, v in r.dynamics.items()},
-                                      **({"dynamics": "none"} if r.without_dynamics else {})}}
+        changes = r.changes()
+        if RUNGS[r.name].skills == "paper" and r.skills != "paper":
+            changes["segmentation"] = "paper = the task's own (no state-rule skills)"
+        record[r.name] = {**summary[r.name], "paper": r.paper, "changes": changes}
         print(f"[ladder:{task.name}] {r.name}: {summary[r.name]['success_rate_mean']:.2f} "
               f"(default {record['default']['success_rate_mean']:.2f})")
     write_json(ctx.metrics_path("ladder"), record)

@@ -9,7 +9,7 @@ import torch
 from synthetic_demos import random_walk_demos
 
 from nodeil.config import OptimConfig
-from nodeil.experiments.ladder import RUNGS, check_rungs, control_config
+from nodeil.experiments.ladder import RUNGS, check_rungs, control_config, paper_skills
 from nodeil.methods.node_il import (
     ControlConfig,
     DynamicsConfig,
@@ -103,3 +103,45 @@ def test_a_paper_goal_fit_plans_with_the_paper_goal_after_a_round_trip(tmp_path,
         plans[goal] = policy.act(x, 2)
         assert np.isfinite(plans[goal]).all()
     assert not np.array_equal(plans["derived"], plans["paper"])
+
+
+@pytest.mark.parametrize("name", task_names())
+def test_paper_skills_merge_the_state_rule_skills_and_change_nothing_else(name):
+    task = get_task(name)
+    paper = paper_skills(task)
+    if not task.entry_rules:  # Beaker Filling, Excavating, Hanging: the paper's distance rule is the task's own
+        assert paper is task
+        rung = RUNGS["segmentation_paper"].on(task)
+        assert rung.skills == "task" and not rung.refits_control and not rung.refits_dynamics
+        assert RUNGS["paper_pure"].on(task).skills == "task" and RUNGS["paper_pure"].on(task).refits_control
+        return
+    assert paper.skills == ("reach", "grasp", "reach_target")
+    assert paper.entry_rules == {} and paper.exit_rules == {}
+    assert get_task(name).skills == task.skills and len(task.skills) > 3  # the registry's task keeps its own
+    x = np.random.default_rng(2).normal(size=(5, task.state_dim))
+    for variant in ("derived", "paper"):  # the merged skill's goal is reach_target's, in both goal variants
+        for k in range(3):
+            np.testing.assert_array_equal(paper.with_goal(variant).goal(x, k), task.with_goal(variant).goal(x, k))
+    assert paper.with_goal("paper").goal_dim == 7 and paper.policy_observation_dim([]) == (
+        task.policy_observation_dim([]) - (len(task.skills) - 3))
+    rung = RUNGS["segmentation_paper"].on(task)
+    assert rung.skills == "paper" and rung.refits_control and rung.refits_dynamics
+    assert rung.changes() == {"segmentation": "paper"}
+    assert rung.task_view(task).skills == paper.skills
+
+
+def test_a_merged_skill_fit_round_trips_with_the_paper_skills_only(tmp_path, peg):
+    """Both NODEs fit on the paper's three skills; the policy loads for that task view (skill 2 plans) and
+    not for the full task, whose insert skill has no model."""
+    paper = paper_skills(peg)
+    demos, bounds, splits = random_walk_demos(paper, 6, 12, (4, 6))
+    opt = OptimConfig(iterations=2, val_every=2, batch_size=4)
+    fit_dynamics(paper, demos, bounds, splits, DynamicsConfig(hidden=16, augment_dim=2, rollout_horizon=3,
+                                                              optim=opt), True, 0, tmp_path / "d.pt")
+    ccfg = ControlConfig(hidden=16, augment_dim=2, horizon=3, optim=opt, action_weight=10.0)
+    fit_control(paper, demos, bounds, splits, ccfg, tmp_path / "d.pt", 0, tmp_path / "c.pt")
+    policy = NodeILPolicy(paper, tmp_path / "c.pt", split=1)
+    assert sorted(policy.index) == [0, 1, 2]
+    assert np.isfinite(policy.act(demos[0].states[3], 2)).all()
+    with pytest.raises(ValueError):
+        NodeILPolicy(peg, tmp_path / "c.pt", split=1)  # (split, 3) is no member of the checkpoint

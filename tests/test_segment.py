@@ -112,3 +112,28 @@ def test_stall_detector_needs_a_full_window_at_rest(peg):
     assert not any(_stalled(peg, history, m, 3) for m in moving)
     results = [_stalled(peg, history, x + 0.0002 * (i % 2), 3) for i in range(5)]
     assert results == [False, False, True, True, True]  # the last 3 samples within 1 mm: stalled
+
+
+def test_the_papers_segmentation_merges_the_insert_skill_into_the_carry(peg):
+    """The ladder's segmentation_paper rung: the paper's gripper rule alone (reach, grasp, reach for the
+    target) labels the same trajectory's first two skills alike and gives the carry the insert's steps;
+    online, nothing sends the tracker back where the full task's insert exit rule would."""
+    from nodeil.experiments.ladder import paper_skills
+
+    paper = paper_skills(peg)
+    psi = [1] * 5 + [-1] * 8
+    opening = [0.08] * 6 + [0.06, 0.04, 0.0251, 0.025, 0.025, 0.025, 0.025, 0.025]
+    states, actions = _trajectory(peg, opening, psi, insert_from=11)
+    assert segment_demo(peg, states, actions, 2e-4, 0.02) == [(0, 6), (6, 9), (9, 11), (11, 13)]
+    assert segment_demo(paper, states, actions, 2e-4, 0.02) == [(0, 6), (6, 9), (9, 13)]
+    # without the insert rule the full task refuses this demo (no insert skill); the paper's rule takes it
+    states, actions = _trajectory(peg, opening, psi)
+    assert segment_demo(paper, states, actions, 2e-4, 0.02) == [(0, 6), (6, 9), (9, 13)]
+    # a head backing away from the hole, where the full task's tracker exits the insert: no exit rule here
+    states, actions = _trajectory(peg, opening, psi, insert_from=10)
+    states[12:, peg.part_slice("hole_pose").start] = STANDOFF + 0.07
+    tracker = SkillTracker(paper, 2e-4, 0.02)
+    for t in range(len(psi)):
+        tracker.observe(states[t])
+        tracker.commanded(psi[t])
+    assert tracker.skill == 2 and tracker.exits == 0

@@ -6,10 +6,17 @@ Control-NODE; the Dynamic-NODE too where it reads the changed key) and rolls the
 validate stage's initial states: each split's validation demos and the fresh validation seeds,
 never a test seed. The default itself is the validate stage's own NODE-IL row, on the same seeds.
 
+``segmentation_paper`` is the one rung that is code, not a param: the task seen through
+``paper_skills``, the paper's segmentation alone (Sec. IV-B: reach, grasp, reach for the target),
+its state-rule skills (Peg Insertion's insert, Kits Assembling's place and release) merged into
+reach_target. Both NODEs are refit on the demos segmented that way and rolled out with that task.
+A task without state-rule skills is segmented as the paper does already: there the rung is the
+default's own policy, rolled out again on the same seeds.
+
 ``without_dynamics`` is the Table V ablation on validation rollouts: the same Control-NODE trained
 on the demonstrated action sequences, no Dynamic-NODE in its loss. ``action_weight_annealed`` is no
 paper value but a probe of the same claim: the action anchor decays to 0 during training. Departures
-that are code, not a param, are listed in ``NOT_A_PARAM`` with the reason no rung runs them.
+that no rung runs are listed in ``NOT_A_PARAM`` with the reason.
 """
 
 from __future__ import annotations
@@ -17,7 +24,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from nodeil.tasks.base import Task
 
 
 @dataclass(frozen=True)
@@ -31,16 +41,37 @@ class Rung:
     dynamics: dict[str, Any] = field(default_factory=dict)
     #: the Control-NODE trained on the demonstrated actions, no Dynamic-NODE in its loss
     without_dynamics: bool = False
+    #: "paper": the task's skills as the paper's segmentation alone gives them (``paper_skills``)
+    skills: str = "task"
 
     @property
     def refits_dynamics(self) -> bool:
         """The Dynamic-NODE reads control.action_frame (its action features' frame): refit it with the
-        frame, or with the rung's own dynamics.* changes."""
-        return "action_frame" in self.control or bool(self.dynamics)
+        frame, or with the rung's own dynamics.* changes, or on other skills (one model per skill)."""
+        return "action_frame" in self.control or bool(self.dynamics) or self.skills == "paper"
 
     @property
     def refits_control(self) -> bool:
-        return bool(self.control) or self.without_dynamics
+        return bool(self.control) or self.without_dynamics or self.skills == "paper"
+
+    def task_view(self, task: Task) -> Task:
+        """The task as the rung's fits and rollouts see it."""
+        return paper_skills(task) if self.skills == "paper" else task
+
+    def on(self, task: Task) -> Rung:
+        """The rung as it applies to ``task``: the paper's skills dropped where they are the task's own
+        (no state-rule skills), so that nothing is refit for a change that changes nothing."""
+        if self.skills == "paper" and paper_skills(task) is task:
+            return dataclasses.replace(self, skills="task")
+        return self
+
+    def changes(self) -> dict[str, Any]:
+        """What the rung sets, by params key (``segmentation``: the ``skills`` field, code, not a param)."""
+        return {**{f"control.{k}": v for k, v in self.control.items()},
+                **{f"evaluate.{k}": v for k, v in self.evaluate.items()},
+                **{f"dynamics.{k}": v for k, v in self.dynamics.items()},
+                **({"dynamics": "none"} if self.without_dynamics else {}),
+                **({"segmentation": "paper"} if self.skills == "paper" else {})}
 
 
 _PAPER_CONTROL: dict[str, Any] = {"action_weight": 0.0, "first_state_weight": 0.0, "gripper_weight": 0.0,
@@ -67,19 +98,53 @@ RUNGS: dict[str, Rung] = {r.name: r for r in (
          "bed, the rod), not the TCP target the task derives from it", {"goal": "paper"}),
     Rung("solver_paper", "both NODEs solved with dopri5 + adjoint (Table I), not the default's midpoint",
          {"solver": _PAPER_SOLVER}, dynamics={"solver": _PAPER_SOLVER}),
+    Rung("segmentation_paper", "the paper's segmentation alone (Sec. IV-B: reach, grasp, reach for the target; "
+         "the gripper / distance rules): the state-rule skills merged into reach_target", skills="paper"),
     Rung("paper_pure", "every departure above at the paper's value at once, the solver excepted (solver_paper "
-         "alone: 7-30x slower fits)", dict(_PAPER_CONTROL), {"switch_signal": "first_action"}),
+         "alone: 7-30x slower fits)", dict(_PAPER_CONTROL), {"switch_signal": "first_action"}, skills="paper"),
     Rung("action_weight_annealed", "not a paper value, a probe of the Dynamic-NODE's role (issue 29): the "
          "action anchor decays linearly to 0 over training, so the final plans are shaped by the "
          "Dynamic-NODE's state loss alone", {"action_weight_schedule": "linear"}),
 )}
 
 #: departures of the default that no rung runs yet, and why
-NOT_A_PARAM: dict[str, str] = {
-    "extra state-rule skills": "Task.skills / entry_rules are code (Peg Insertion's insert, Kits Assembling's "
-                               "place and release): the paper's gripper / distance segmentation alone needs a "
-                               "segment param first",
-}
+NOT_A_PARAM: dict[str, str] = {}
+
+#: the skills the paper's gripper rule gives a grasping task (Sec. IV-B: "(1) reaching, (2) grasping, and (3)
+#: reaching for the target")
+PAPER_GRIPPER_SKILLS = 3
+
+
+def paper_skills(task: Task) -> Task:
+    """``task`` segmented by the paper's rule alone: for a grasping task with skills that a state rule enters
+    after reach_target (``Task.entry_rules``), a copy whose skills end at reach_target, without entry and exit
+    rules, so that segmentation and the online tracker merge those skills into it; any other task itself.
+
+    The merged skill keeps reach_target's goal: every task with state-rule skills gives them reach_target's
+    goal already (the TCP target at the hole or the slot; the paper's goal: the hole's or slot's pose), which
+    is checked on a random state, so that the merge changes the skills and nothing else."""
+    import copy
+
+    import numpy as np
+
+    if not task.entry_rules:
+        return task
+    if task.segmentation_rule != "gripper" or set(task.entry_rules) != set(task.skills[PAPER_GRIPPER_SKILLS:]):
+        raise ValueError(f"task {task.name!r}: paper_skills merges the state-rule skills after reach_target "
+                         f"(skills {task.skills}, entry rules {sorted(task.entry_rules)}); this task's do not fit")
+    x = np.random.default_rng(0).normal(size=(4, task.state_dim))
+    last = PAPER_GRIPPER_SKILLS - 1
+    for variant in ("derived", "paper"):
+        view = task.with_goal(variant)
+        for k in range(PAPER_GRIPPER_SKILLS, len(task.skills)):
+            if not np.allclose(view.goal(x, k), view.goal(x, last)):
+                raise ValueError(f"task {task.name!r}: skill {task.skills[k]}'s {variant} goal is not "
+                                 f"{task.skills[last]}'s; merging them would change the goal too")
+    merged = copy.copy(task)
+    merged.skills = task.skills[:PAPER_GRIPPER_SKILLS]
+    merged.paper_goal_parts = task.paper_goal_parts[:PAPER_GRIPPER_SKILLS]
+    merged.entry_rules, merged.exit_rules = {}, {}
+    return merged
 
 
 def _replaced(cfg: Any, changes: dict[str, Any]) -> Any:
@@ -104,13 +169,26 @@ def dynamics_path(task_dir: Path) -> Path:
     return Path(task_dir) / "dynamics" / DYNAMICS_FILE
 
 
+def rung_bounds(task: Task, demos: list, segment: Any) -> list:
+    """Every demo's skill bounds under ``task``'s rules (the segment stage's call, for a rung's task view)."""
+    from nodeil.data.segment import segment_demo
+
+    return [segment_demo(task, d.states, d.actions, segment.gripper_settle_tol, segment.distance_threshold,
+                         segment.min_segment_steps) for d in demos]
+
+
 def fit_rung(task_name: str, demos: list, bounds: list, splits: list[dict], rung: Rung, control: Any, dynamics: Any,
-             dynamics_path: str, seed: int, out: str) -> dict[str, str]:
-    """One job: the rung's models on ``splits``; {"control": path} for nodeil.methods' node_il loader."""
+             dynamics_path: str, seed: int, out: str, segment: Any = None) -> dict[str, str]:
+    """One job: the rung's models on ``splits``; {"control": path} for nodeil.methods' node_il loader.
+    ``segment`` (the segment section) resegments the demos for a rung with the paper's skills."""
     from nodeil.methods.node_il import fit_control, fit_dynamics
     from nodeil.tasks import get_task
 
-    task = get_task(task_name)
+    task = rung.task_view(get_task(task_name))
+    if rung.skills == "paper":
+        if segment is None:
+            raise ValueError(f"rung {rung.name}: resegmenting the demos needs the segment section")
+        bounds = rung_bounds(task, demos, segment)
     cfg = control_config(control, task_name, rung)
     out_dir = Path(out)
     dyn: Path | None = Path(dynamics_path)
@@ -122,6 +200,21 @@ def fit_rung(task_name: str, demos: list, bounds: list, splits: list[dict], rung
                      seed, dyn)
     fit_control(task, demos, bounds, splits, cfg, dyn, seed, out_dir / "control_node.pt")
     return {"control": str(out_dir / "control_node.pt")}
+
+
+def evaluate_rung_split(task_name: str, rung_name: str, method: str, artifacts: dict[str, str], split: int,
+                        seeds: list[int], opts: Any, noise_seed: int) -> list[dict]:
+    """One job: the rung's policy for ``split`` rolled out on ``seeds`` with the rung's task view
+    (nodeil.evaluate.run.evaluate_one_split's steps, noise-free, the task as the rung sees it)."""
+    from nodeil.evaluate.rollout import evaluate_policy
+    from nodeil.methods import load_policy
+    from nodeil.tasks import get_task
+
+    task = get_task(task_name)
+    task = RUNGS[rung_name].on(task).task_view(task)
+    policy = load_policy(method, {k: Path(v) for k, v in artifacts.items()}, task, split)
+    recs = evaluate_policy(task, policy, seeds, opts, 0.0, noise_seed, desc=f"{rung_name} split{split}")
+    return [r.to_dict() for r in recs]
 
 
 def check_rungs(names: list[str]) -> None:
