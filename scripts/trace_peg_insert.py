@@ -51,6 +51,9 @@ class Traced:
 
 
 def main(split: int, seed: int, every: int) -> None:
+    import torch
+
+    torch.set_num_threads(1)  # as the evaluate stage's pool workers plan: the same floats, the same episode
     p = load_checked(str(root / "params.yaml"))
     task = get_task("peg_insertion")
     opts = RolloutOptions.from_params(p, load_demos(root / "artifacts/peg_insertion/demos", task))
