@@ -28,13 +28,16 @@ from nodeil.tasks.peg_insertion import peg_geometry  # noqa: E402
 
 
 class Traced:
-    """The policy, recording each step's geometry and commands before it acts."""
+    """The policy, recording each step's geometry and commands before it acts (one row per env step: the
+    rollout asks for act, or for plan where evaluate.switch_signal plan_majority decides the reach skill)."""
 
     def __init__(self, policy, task):
         self.policy, self.task, self.rows = policy, task, []
 
     def act(self, x, skill):
-        u = self.policy.act(x, skill)
+        return self._record(x, skill, self.policy.act(x, skill))
+
+    def _record(self, x, skill, u):
         g = peg_geometry(self.task, x)
         tilt = float(np.degrees(np.arccos(np.clip(np.asarray(g["axis_in_hole"])[0], -1.0, 1.0))))
         tcp = x[self.task.part_slice("tcp_pose")][:3]
@@ -44,7 +47,9 @@ class Traced:
         return u
 
     def plan(self, x, skill, steps=None):
-        return self.policy.plan(x, skill, steps)
+        plan = self.policy.plan(x, skill, steps)
+        self._record(x, skill, plan[0])  # the rollout applies plan[0]
+        return plan
 
     def state_std(self, skill):
         return self.policy.state_std(skill)
