@@ -28,6 +28,7 @@ def main() -> None:
     demos, bounds, splits = training_data(ctx, task)
     splits = splits[: p.ladder.splits]
     out = ctx.art("ladder")
+    out.mkdir(parents=True, exist_ok=True)  # the declared output, also when no rung refits (one that only re-rolls)
     validated = read_json(ctx.metrics_path("validate"), "validate stage metrics")
     seeds = {int(k): v for k, v in validated["seeds"].items() if int(k) in {s["split"] for s in splits}}
     method = studied()
