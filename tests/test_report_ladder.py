@@ -107,3 +107,8 @@ def test_the_note_labels_a_rung_that_changed_other_things_on_another_task():
     assert "dopri5 + adjoint (Peg Insertion: too slow)" in note  # not run on one task only: labelled
     same = ladder_note({"peg_insertion": peg, "kits_assembling": peg}, ["peg_insertion", "kits_assembling"])
     assert "Rungs: without_dynamics: dynamics=none." in same and "dopri5 + adjoint (too slow)" in same
+    # three tasks, two texts: each text once, with the tasks that have it
+    three = ladder_note({"peg_insertion": peg, "kits_assembling": kits, "hanging": peg},
+                        ["peg_insertion", "kits_assembling", "hanging"])
+    assert ("without_dynamics: Peg Insertion, Hanging: dynamics=none / Kits Assembling: dynamics=none, control.x=1"
+            in three), three

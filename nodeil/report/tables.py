@@ -339,10 +339,18 @@ def ladder_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
 
 
 def _per_task(values: dict[str, dict[str, str]], tasks: list[str]) -> dict[str, str]:
-    """{key: {task: text}} -> {key: text}: the text where every task has the same, else each task's
-    text labelled with its task (tasks' ladders run on different code can differ)."""
-    return {k: next(iter(by.values())) if len(set(by.values())) == 1 and len(by) == len(tasks)
-            else " / ".join(f"{TASK_LABELS.get(t, t)}: {v}" for t, v in by.items()) for k, by in values.items()}
+    """{key: {task: text}} -> {key: text}: the text where every task has the same, else each distinct
+    text once, labelled with the tasks that have it (tasks' ladders run on different code can differ)."""
+    out = {}
+    for k, by in values.items():
+        if len(set(by.values())) == 1 and len(by) == len(tasks):
+            out[k] = next(iter(by.values()))
+            continue
+        groups: dict[str, list[str]] = {}
+        for t, v in by.items():
+            groups.setdefault(v, []).append(TASK_LABELS.get(t, t))
+        out[k] = " / ".join(f"{', '.join(names)}: {v}" for v, names in groups.items())
+    return out
 
 
 def ladder_note(metrics: dict, tasks: list[str]) -> str:
