@@ -85,6 +85,11 @@ def test_a_tasks_ladder_pieces_merge_and_a_later_run_of_a_rung_counts(tmp_path):
     assert {r: (c.k, c.n) for r, c in s.items()} == {"default": (18, 20), "without_dynamics": (20, 20),
                                                      "paper_pure": (5, 20), "goal_paper": (10, 20)}
     assert "Peg Insertion" in write(tmp_path) and (tmp_path / "fig_ladder.png").is_file()
+    # a third piece reruns the rung again: its run counts, the first's and the second's are both dropped
+    _piece(tmp_path, "ladder-segmentation", {"segmentation_paper": 12, "paper_pure": 2})
+    s = ladder_successes({"peg_insertion": merged_ladder(tmp_path / "peg_insertion")}, "peg_insertion")
+    assert (s["paper_pure"].k, s["paper_pure"].n) == (2, 20)
+    assert (s["segmentation_paper"].k, s["goal_paper"].k) == (12, 10)
 
 
 def test_a_piece_whose_default_moved_is_refused_by_name(tmp_path):

@@ -57,8 +57,9 @@ def merged_ladder(task_dir: Path) -> dict[str, Any]:
         if not _outcomes(m).equals(_outcomes(base)):
             raise ValueError(f"{piece}: its validate stage's NODE-IL outcomes differ from {pieces[0]}'s on the same "
                              f"seeds (other code or params): its rungs are not comparable with that default")
-        again = [r for r in set(m["ladder_episodes"].rung) if r in set(episodes[0].rung)]
-        episodes[0] = episodes[0][~episodes[0].rung.isin(again)]  # a rung rerun later: the later run counts
+        # a rung rerun later: the later run counts, whichever earlier piece (or pieces) ran it
+        again = set(m["ladder_episodes"].rung)
+        episodes = [e[~e.rung.isin(again)] for e in episodes]
         ladder.update({k: v for k, v in m["ladder"].items() if isinstance(v, dict) and "changes" in v})
         ladder["not_run"] = m["ladder"].get("not_run", {})
         episodes.append(m["ladder_episodes"])
