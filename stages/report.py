@@ -8,14 +8,8 @@ from pathlib import Path
 from nodeil.pipeline.io import atomic_path, write_json
 from nodeil.pipeline.stage import begin
 from nodeil.pipeline.tracking import start_run
-from nodeil.report.figures import (
-    fig4_errors,
-    fig5_data,
-    fig5_data_efficiency,
-    fig5_table,
-    fig6_noise,
-)
-from nodeil.report.piece import write_curves_section, write_ladder_section
+from nodeil.report.figures import fig4_errors, fig6_noise
+from nodeil.report.piece import write_curves_section, write_ladder_section, write_sweep_section
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
     ABLATION_NOTE,
@@ -31,7 +25,6 @@ from nodeil.report.tables import (
     ablation_rows,
     budget_note,
     contradiction_section,
-    dynamics_by_demos_sentence,
     failure_rows,
     fresh_note,
     fresh_rows,
@@ -91,16 +84,13 @@ def main() -> None:
     fig3_grid({t: (Path("metrics") / t / "snapshot_initial.png", Path("metrics") / t / "snapshot_final.png")
                for t in tasks},
               TASK_LABELS, out / "fig3_tasks.png")
-    fig5_data_efficiency(metrics, tasks, TASK_LABELS, out / "fig5_data_efficiency.png", METHOD_LABELS,
-                         paper_tables()["table2_success"])
-    fig5 = fig5_data(metrics, tasks, METHOD_LABELS, paper_tables()["table2_success"])
-    fig5_md = _write(fig5_table(fig5, TASK_LABELS, METHOD_LABELS), out, "fig5_data_efficiency",
-                     "Figure 5 as a table — success against train demos",
-                     f"Rate over all episodes [95 % Wilson interval] and n. Points below the full train set retrain on "
-                     f"{p.sweep.splits} split(s) and roll out {p.sweep.episodes_per_split or 'all'} test episode(s) "
-                     "per split; the full train set's point is the evaluate stage (NODE-IL w/o Dynamic-NODE: the "
-                     "ablate stage). The paper prints no Fig. 5 numbers; it claims NODE-IL succeeds at 20 demos where "
-                     "BC, BCO and GAIL are at zero. " + dynamics_by_demos_sentence(fig5))
+    fig5_md = write_sweep_section(
+        metrics, tasks, out,
+        f"Rate over all episodes [95 % Wilson interval] and n. Points below the full train set retrain on "
+        f"{p.sweep.splits} split(s) and roll out {p.sweep.episodes_per_split or 'all'} test episode(s) "
+        "per split; the full train set's point is the evaluate stage (NODE-IL w/o Dynamic-NODE: the "
+        "ablate stage). The paper prints no Fig. 5 numbers; it claims NODE-IL succeeds at 20 demos where "
+        "BC, BCO and GAIL are at zero.")
     fig4_errors(episodes, out / "fig4_errors.png", TASK_LABELS, METHOD_LABELS)
     fig6_noise({t: metrics[t]["ablate"] for t in ablated}, {t: same_episodes_success(metrics, t) for t in ablated},
                paper_tables()["table5_ablation"], out / "fig6_noise.png", TASK_LABELS)
@@ -125,7 +115,7 @@ def main() -> None:
               f"(definitions under each table). {geometry} Observation noise σ is in units of each state dimension's "
               "training std.\n\n" + contradiction_section(metrics, tasks, ablated)
               + "\n## Tables and figures\n\n![Figure 3](fig3_tasks.png)\n\n" + "\n".join(md)
-              + "\n![Figure 4](fig4_errors.png)\n\n![Figure 5](fig5_data_efficiency.png)\n\n" + fig5_md
+              + "\n![Figure 4](fig4_errors.png)\n\n" + fig5_md
               + "\n![Figure 6](fig6_noise.png)\n\n"
               + "![Baselines' learning curves](fig_curves.png)\n"
               + ("\n## Rollout videos: a success and a failure of every method (stage videos)\n\n" + "\n".join(sheets)

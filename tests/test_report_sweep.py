@@ -107,3 +107,78 @@ def test_the_summary_holds_each_tasks_table2_success_under_short_names():
                "kits_assembling": {}}
     assert summary_metrics(metrics, ["peg_insertion", "kits_assembling"]) == {
         "peg": {"node_il": 0.9333, "bc": 0.0}, "kits": {}}
+
+
+def _summary(k: int, n_splits: int, per_split: int) -> dict:
+    return {"success_rate_mean": k / (n_splits * per_split), "success_rate_std": 0.0, "n_splits": n_splits,
+            "episodes_per_split": per_split}
+
+
+def _run_dir(d, files: dict, episodes: dict, wall: str) -> None:
+    """A reproduce.sh run on disk: ``d``/metrics/ with JSON ``files`` and episode CSVs, and its wall_time.txt."""
+    import json
+
+    import pandas as pd
+
+    (d / "metrics").mkdir(parents=True)
+    for stem, data in files.items():
+        (d / "metrics" / f"{stem}.json").write_text(json.dumps(data))
+    for stem, rows in episodes.items():
+        pd.DataFrame(rows).to_csv(d / "metrics" / f"{stem}.csv", index=False)
+    (d / "wall_time.txt").write_text(wall + "\n")
+
+
+def test_reproduction_figure5_joins_the_sweep_piece_and_the_whole_run_on_the_same_test_episodes(tmp_path):
+    """The oracle: counted by hand. Two splits of 10 test episodes; at 10 demos NODE-IL 5/20, w/o the
+    Dynamic-NODE 15/20; at the full train set (30) the whole run's evaluate 18/20 and ablate 16/20."""
+    import pandas as pd
+
+    from nodeil.report.reproduction import merged_sweep, write
+
+    tests = [(k, 100 * k + i) for k in (0, 1) for i in range(10)]
+    sweep_rows = [{"method": m, "n_train": 10, "split": k, "seed": s, "success": 0.0} for m in ("node_il", "bc")
+                  for k, s in tests]
+    task = tmp_path / "peg_insertion"
+    _run_dir(task / "sweep", {"sweep": {"full_train": 30, "points": {
+        "node_il": {"10": _summary(5, 2, 10)}, "node_il_wo_dynamics": {"10": _summary(15, 2, 10)},
+        "bc": {"10": _summary(0, 2, 10)}}}}, {"sweep_episodes": sweep_rows}, "sweep piece, code of commit aaa")
+    _run_dir(task, {"evaluate": {"node_il": _summary(18, 2, 10), "bc": _summary(2, 2, 10)},
+                    "ablate": {"w/o Dynamic-NODE": _summary(16, 2, 10)}},
+             {"evaluate_episodes": [{"method": "node_il", "split": k, "seed": s, "success": 1.0} for k, s in tests]},
+             "whole run, code of commit bbb")
+    metrics, notes = merged_sweep(task)
+    assert set(metrics) == {"sweep", "evaluate", "ablate"}
+    assert "commit aaa" in notes[0] and "commit bbb" in notes[1]
+    md = write(tmp_path)
+    table = pd.read_csv(tmp_path / "fig5_data_efficiency.csv")
+    cell = dict(zip(zip(table["Method"], table["train demos"]), table["Peg Insertion"]))
+    assert cell["NODE-IL", 10].startswith("0.25 [") and cell["NODE-IL", 10].endswith("n=20")
+    assert cell["NODE-IL", 30].startswith("0.90 [") and cell["BC", 30].startswith("0.10 [")
+    assert cell["NODE-IL w/o Dynamic-NODE", 10].startswith("0.75 [")
+    assert cell["NODE-IL w/o Dynamic-NODE", 30].startswith("0.80 [")
+    assert "at 10 train demos (1 task(s)) w/o Dynamic-NODE 0.75 [" in md and "(15/20) is above NODE-IL's 0.25" in md
+    assert (tmp_path / "fig5_data_efficiency.png").stat().st_size > 0
+
+    # a whole run on other test episodes (another machine's demos, older splits): its point is not drawn
+    other = pd.DataFrame([{"method": "node_il", "split": k, "seed": s + 1, "success": 1.0} for k, s in tests])
+    other.to_csv(task / "metrics" / "evaluate_episodes.csv", index=False)
+    metrics, notes = merged_sweep(task)
+    assert set(metrics) == {"sweep"} and "other test episodes" in notes[1]
+    assert merged_sweep(tmp_path / "hanging") == ({}, [])
+
+
+def test_a_sweep_piece_writes_figure5_from_its_own_points(tmp_path):
+    import json
+
+    import pandas as pd
+
+    from nodeil.report.piece import write_piece
+
+    (tmp_path / "metrics" / "peg_insertion").mkdir(parents=True)
+    (tmp_path / "metrics" / "peg_insertion" / "sweep.json").write_text(json.dumps({"full_train": 30, "points": {
+        "node_il": {"10": _summary(5, 2, 10), "20": _summary(12, 2, 10)}}}))
+    written = write_piece("peg_insertion", "sweep", tmp_path / "out", tmp_path / "metrics")
+    assert [p.name for p in written] == ["fig5_data_efficiency.md", "fig5_data_efficiency.csv",
+                                         "fig5_data_efficiency.png"]
+    table = pd.read_csv(tmp_path / "out" / "fig5_data_efficiency.csv")
+    assert list(table["train demos"]) == [10, 20] and table["Peg Insertion"][1].startswith("0.60 [")

@@ -10,17 +10,19 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from nodeil.report.figures import fig_curves, fig_ladder
+from nodeil.report.figures import fig5_data, fig5_data_efficiency, fig5_table, fig_curves, fig_ladder
 from nodeil.report.tables import (
     CURVES_NOTE,
     METHOD_LABELS,
     TASK_LABELS,
     _write,
     curve_rows,
+    dynamics_by_demos_sentence,
     ladder_note,
     ladder_rows,
     ladder_successes,
     load_metrics,
+    paper_tables,
 )
 
 
@@ -49,10 +51,33 @@ def write_ladder_section(metrics: dict, tasks: list[str], out: Path) -> str:
     return md
 
 
+def write_sweep_section(metrics: dict, tasks: list[str], out: Path, note: str) -> str:
+    """Figure 5 (``fig5_data_efficiency.png``) and its table (``fig5_data_efficiency.{md,csv}``) under
+    ``out``: each task's sweep points, and its full train set's point where ``metrics`` hold the
+    evaluate (and ablate) stage's, beside the paper's Table II; ``note`` (what the points ran on) goes
+    under the table, then the Dynamic-NODE-by-demos sentence. Returns the figure's and the table's
+    markdown. The report stage and a reproduction piece both write Figure 5 through this."""
+    paper = paper_tables()["table2_success"]
+    fig5_data_efficiency(metrics, tasks, TASK_LABELS, out / "fig5_data_efficiency.png", METHOD_LABELS, paper)
+    fig5 = fig5_data(metrics, tasks, METHOD_LABELS, paper)
+    return "![Figure 5](fig5_data_efficiency.png)\n\n" + _write(
+        fig5_table(fig5, TASK_LABELS, METHOD_LABELS), out, "fig5_data_efficiency",
+        "Figure 5 as a table — success against train demos", note + " " + dynamics_by_demos_sentence(fig5))
+
+
+#: under a sweep piece's Figure 5: it holds the sweep's points only
+SWEEP_PIECE_NOTE = ("Rate over all episodes [95 % Wilson interval] and n. Each point retrains on a random subset of "
+                    "every split's train demos and rolls out that split's test episodes (stage sweep); the full "
+                    "train set's point is the evaluate stage's, which this piece did not run.")
+
+
 def write_piece(task: str, stage: str, out: Path, metrics_dir: Path = Path("metrics")) -> list[Path]:
     metrics = load_metrics(metrics_dir)
     if stage == "ladder" and write_ladder_section(metrics, [task], out):
         return [out / "ladder.md", out / "ladder.csv", out / "fig_ladder.png"]
+    if stage == "sweep" and "sweep" in metrics.get(task, {}):
+        write_sweep_section(metrics, [task], out, SWEEP_PIECE_NOTE)
+        return [out / "fig5_data_efficiency.md", out / "fig5_data_efficiency.csv", out / "fig5_data_efficiency.png"]
     if stage != "curves" or "curves" not in metrics.get(task, {}):
         return []
     write_curves_section(metrics, [task], out)

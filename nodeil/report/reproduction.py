@@ -4,7 +4,14 @@
 ``reproduction/<task>/<stage>[-<tag>]/metrics/``, each from its own run (tasks in different sessions,
 rungs added after a task's ladder ran). This reads every ladder piece of every task and writes
 ``reproduction/ladder.{md,csv}`` and ``reproduction/fig_ladder.png``: the departure ladder of all
-the tasks run so far, through the report stage's own table and figure code.
+the tasks run so far, through the report stage's own table and figure code. It reads every task's
+sweep piece (``reproduction/<task>/sweep/``) the same way and writes Figure 5 over the tasks swept so
+far: ``reproduction/fig5_data_efficiency.{png,md,csv}``.
+
+A sweep piece holds the points below the full train set. The full train set's point is the task's
+whole reproduction run (``reproduction/<task>/metrics/``, its evaluate and ablate stages) where that
+run rolled NODE-IL out on the sweep's own test episodes; otherwise the point is left out, and the
+note says so. The note quotes each run's wall_time.txt, which names its code.
 
 A task's later pieces add rungs to its first; the default row is the first piece's (the validate
 stage's NODE-IL on the ladder's seeds). A later piece must hold the same seeds, and, when its
@@ -22,7 +29,7 @@ import pandas as pd
 
 from nodeil.methods import studied
 from nodeil.pipeline.io import atomic_path
-from nodeil.report.piece import write_ladder_section
+from nodeil.report.piece import write_ladder_section, write_sweep_section
 from nodeil.report.tables import TASK_LABELS, dynamics_claim, load_metrics
 from nodeil.tasks import task_names
 
@@ -67,6 +74,41 @@ def merged_ladder(task_dir: Path) -> dict[str, Any]:
             "validate_episodes": base["validate_episodes"]}
 
 
+def _run_line(run_dir: Path) -> str:
+    """What a run's wall_time.txt says of it (its task, stage, time and code), or that it says nothing."""
+    f = run_dir / "wall_time.txt"
+    return f.read_text().strip() if f.is_file() else f"{run_dir}: no wall_time.txt"
+
+
+def _test_pairs(episodes: pd.DataFrame) -> set[tuple[int, int]]:
+    rows = episodes[episodes.method == studied().name]
+    return set(zip(rows["split"].astype(int), rows["seed"].astype(int)))
+
+
+def merged_sweep(task_dir: Path) -> tuple[dict[str, Any], list[str]]:
+    """The task's sweep piece, with the full train set's point from the task's whole run where that
+    run's NODE-IL episodes are the sweep's test episodes: (metrics as load_metrics gives them, the
+    note's sentences on where the points came from); ({}, []) where the task has no sweep piece."""
+    piece = task_dir / "sweep"
+    if not (piece / "metrics" / "sweep.json").is_file():
+        return {}, []
+    task = task_dir.name
+    m = _piece_metrics(piece, task)
+    metrics: dict[str, Any] = {"sweep": m["sweep"]}
+    notes = [f"{TASK_LABELS.get(task, task)}: below the full train set, {_run_line(piece)}."]
+    full = _piece_metrics(task_dir, task) if (task_dir / "metrics").is_dir() else {}
+    sweep_eps = piece / "metrics" / "sweep_episodes.csv"
+    if "evaluate_episodes" not in full or not sweep_eps.is_file():
+        notes.append("No whole run of the task: its full train set's point is not drawn.")
+    elif _test_pairs(full["evaluate_episodes"]) != _test_pairs(pd.read_csv(sweep_eps)):
+        notes.append(f"Its whole run ({_run_line(task_dir)}) rolled out other test episodes than the sweep "
+                     "(other demos or splits): its full train set's point is not drawn.")
+    else:
+        metrics.update({k: full[k] for k in ("evaluate", "ablate") if k in full})
+        notes.append(f"At the full train set, its whole run: {_run_line(task_dir)}.")
+    return metrics, notes
+
+
 def write(root: Path = Path("reproduction")) -> str:
     order = list(TASK_LABELS) + [t for t in task_names() if t not in TASK_LABELS]  # the paper's task order
     metrics = {t: m for t in order if (m := merged_ladder(root / t))}
@@ -76,9 +118,18 @@ def write(root: Path = Path("reproduction")) -> str:
         with atomic_path(root / "ladder.md") as tmp:
             tmp.write_text((root / "ladder.md").read_text() + "\n" + claim + "\n")
         md += "\n" + claim + "\n"
+    swept = {t: merged_sweep(root / t) for t in order}
+    swept = {t: v for t, v in swept.items() if v[0]}
+    if swept:
+        note = ("Rate over all episodes [95 % Wilson interval] and n, at the reproduction protocol: each point below "
+                "the full train set retrains on a random subset of every split's train demos and rolls out every "
+                "test episode of the split (stage sweep). " + " ".join(s for _, notes in swept.values() for s in notes)
+                + " The paper prints no Fig. 5 numbers; it claims NODE-IL succeeds at 20 demos where BC, BCO and "
+                "GAIL are at zero.")
+        md += "\n" + write_sweep_section({t: m for t, (m, _) in swept.items()}, list(swept), root, note)
     return md
 
 
 if __name__ == "__main__":
     md = write(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("reproduction"))
-    print(md or "no ladder pieces under reproduction/")
+    print(md or "no ladder or sweep pieces under reproduction/")
