@@ -144,7 +144,8 @@ def test_reproduction_figure5_joins_the_sweep_piece_and_the_whole_run_on_the_sam
         "bc": {"10": _summary(0, 2, 10)}}}}, {"sweep_episodes": sweep_rows}, "sweep piece, code of commit aaa")
     _run_dir(task, {"evaluate": {"node_il": _summary(18, 2, 10), "bc": _summary(2, 2, 10)},
                     "ablate": {"w/o Dynamic-NODE": _summary(16, 2, 10)}},
-             {"evaluate_episodes": [{"method": "node_il", "split": k, "seed": s, "success": 1.0} for k, s in tests]},
+             {"evaluate_episodes": [{"method": "node_il", "split": k, "seed": s, "success": 1.0} for k, s in tests],
+              "validate_episodes": [{"method": "node_il", "split": 0, "seed": 7, "success": 1.0}]},
              "whole run, code of commit bbb")
     metrics, notes = merged_sweep(task)
     assert set(metrics) == {"sweep", "evaluate", "ablate"}
@@ -164,6 +165,10 @@ def test_reproduction_figure5_joins_the_sweep_piece_and_the_whole_run_on_the_sam
     other.to_csv(task / "metrics" / "evaluate_episodes.csv", index=False)
     metrics, notes = merged_sweep(task)
     assert set(metrics) == {"sweep"} and "other test episodes" in notes[1]
+    # a whole run older than the validate stage (its baselines saw the state alone): not drawn either
+    (task / "metrics" / "validate_episodes.csv").unlink()
+    metrics, notes = merged_sweep(task)
+    assert set(metrics) == {"sweep"} and "predates the validate stage" in notes[1]
     assert merged_sweep(tmp_path / "hanging") == ({}, [])
 
 

@@ -174,7 +174,8 @@ def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dic
     not say its episode count); a star in the method's colour is the paper's Table II number."""
     method_labels = {**(method_labels or {}), WITHOUT_DYNAMICS: WITHOUT_DYNAMICS_LABEL}
     data = fig5_data(metrics, tasks, method_labels, paper)
-    fig, axes = plt.subplots(1, len(tasks), figsize=(3.4 * len(tasks), 3.2), squeeze=False)
+    # at least 6 in wide: a one-task figure (a reproduction piece) still fits its title
+    fig, axes = plt.subplots(1, len(tasks), figsize=(max(3.4 * len(tasks), 6.0), 3.5), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         d = data[data.task == task]
         for i, method in enumerate(dict.fromkeys(d["method"])):
@@ -193,8 +194,8 @@ def fig5_data_efficiency(metrics: dict[str, dict], tasks: list[str], labels: dic
         ax.set_ylim(-0.05, 1.05)
     axes[0][0].set_ylabel("success rate")
     axes[0][-1].legend(fontsize=7)
-    fig.suptitle("Figure 5 — data efficiency (rate over all episodes, 95 % Wilson interval; "
-                 "★ the paper's Table II, 70 train demos)")
+    fig.suptitle("Figure 5 — data efficiency\n(rate over all episodes, 95 % Wilson interval; "
+                 "★ the paper's Table II, 70 train demos)", fontsize=10)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)

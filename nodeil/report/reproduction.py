@@ -10,8 +10,9 @@ far: ``reproduction/fig5_data_efficiency.{png,md,csv}``.
 
 A sweep piece holds the points below the full train set. The full train set's point is the task's
 whole reproduction run (``reproduction/<task>/metrics/``, its evaluate and ablate stages) where that
-run rolled NODE-IL out on the sweep's own test episodes; otherwise the point is left out, and the
-note says so. The note quotes each run's wall_time.txt, which names its code.
+run rolled NODE-IL out on the sweep's own test episodes and ran the validate stage (code of
+2026-12-21 on: every method given the same inputs); otherwise the point is left out, and the note
+says so. The note quotes each run's wall_time.txt, which names its code.
 
 A task's later pieces add rungs to its first; the default row is the first piece's (the validate
 stage's NODE-IL on the ladder's seeds). A later piece must hold the same seeds, and, when its
@@ -100,6 +101,12 @@ def merged_sweep(task_dir: Path) -> tuple[dict[str, Any], list[str]]:
     sweep_eps = piece / "metrics" / "sweep_episodes.csv"
     if "evaluate_episodes" not in full or not sweep_eps.is_file():
         notes.append("No whole run of the task: its full train set's point is not drawn.")
+    elif "validate_episodes" not in full:
+        # a run without the validate stage is older than the reviewer issue's code (2026-12-21), on which
+        # every method gets the same inputs: its BC and GP-IL saw the state alone, the sweep's see (x, g)
+        notes.append(f"Its whole run ({_run_line(task_dir)}) predates the validate stage, on older code (the baselines "
+                     "saw the state alone): its full train set's point is not drawn; `bash scripts/reproduce.sh "
+                     f"{task}` reruns it.")
     elif _test_pairs(full["evaluate_episodes"]) != _test_pairs(pd.read_csv(sweep_eps)):
         notes.append(f"Its whole run ({_run_line(task_dir)}) rolled out other test episodes than the sweep "
                      "(other demos or splits): its full train set's point is not drawn.")
@@ -121,11 +128,13 @@ def write(root: Path = Path("reproduction")) -> str:
     swept = {t: merged_sweep(root / t) for t in order}
     swept = {t: v for t, v in swept.items() if v[0]}
     if swept:
+        full = ", ".join(sorted({str(m["sweep"]["full_train"]) for m, _ in swept.values()}))
         note = ("Rate over all episodes [95 % Wilson interval] and n, at the reproduction protocol: each point below "
                 "the full train set retrains on a random subset of every split's train demos and rolls out every "
                 "test episode of the split (stage sweep). " + " ".join(s for _, notes in swept.values() for s in notes)
-                + " The paper prints no Fig. 5 numbers; it claims NODE-IL succeeds at 20 demos where BC, BCO and "
-                "GAIL are at zero.")
+                + f" The paper's Table II (★, 70 train demos) is drawn at our full train set ({full}: of the paper's "
+                "70 train demos, 10 are our validation demos). The paper prints no Fig. 5 numbers; it claims NODE-IL "
+                "succeeds at 20 demos where BC, BCO and GAIL are at zero.")
         md += "\n" + write_sweep_section({t: m for t, (m, _) in swept.items()}, list(swept), root, note)
     return md
 
