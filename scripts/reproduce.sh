@@ -114,6 +114,14 @@ EOF
     printf 'task %s, profile reproduction: dvc repro %d s wall (%s -> %s, %s cores, code of commit %s%s)\n' "$task" \
       $((end - start)) "$(date -u -d @"$start" +%H:%M)" "$(date -u -d @"$end" +%H:%M)" "$(nproc)" "$commit" "$dirty" \
       | tee "$out.tmp/wall_time.txt"
+    # the task's pieces (reproduction/<task>/<stage>[-<tag>]/, each from its own --only run) and
+    # hand-written notes (*.md the report does not write) outlive a rerun of the whole task
+    if [ -d "$out" ]; then
+      for kept in "$out"/*/ "$out"/*.md; do
+        name=$(basename "$kept")
+        [ -e "$kept" ] && [ "$name" != metrics ] && [ ! -e "$out.tmp/$name" ] && cp -r "$kept" "$out.tmp/$name"
+      done
+    fi
     rm -rf "$out" && mv "$out.tmp" "$out"
   )
 done
