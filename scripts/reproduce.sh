@@ -111,7 +111,7 @@ EOF
     rm -rf "$out.tmp" && mkdir -p "$out.tmp"
     cp -r reports/. "$out.tmp/"
     mkdir -p "$out.tmp/metrics" && cp metrics/"$task"/*.json metrics/"$task"/*.csv "$out.tmp/metrics/"
-    printf 'task %s, profile reproduction: dvc repro %d s wall (%s -> %s, %s cores, code of commit %s%s)\n' "$task" \
+    printf 'task %s, profile reproduction%s: dvc repro %d s wall (%s -> %s, %s cores, code of commit %s%s)\n' "$task" "${sets[*]:+ --set ${sets[*]}}" \
       $((end - start)) "$(date -u -d @"$start" +%H:%M)" "$(date -u -d @"$end" +%H:%M)" "$(nproc)" "$commit" "$dirty" \
       | tee "$out.tmp/wall_time.txt"
     # the task's pieces (reproduction/<task>/<stage>[-<tag>]/, each from its own --only run) and
