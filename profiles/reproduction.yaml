@@ -24,7 +24,7 @@ videos:
   max_frames: 300
 ablate:
   episodes_per_split: 0  # = evaluate.episodes_per_split
-sweep:                   # Fig. 5 at the paper's points (10 ... 70 demos, 5 splits, every test episode; 70 = evaluate's point), NODE-IL w/o Dynamic-NODE at each (issue 29); bash scripts/reproduce.sh --only sweep <task>: ~1.7 h per task on 2 cores (estimate)
+sweep:                   # Fig. 5 at the paper's points (10 ... 70 demos, 5 splits, every test episode; 70 = evaluate's point), NODE-IL w/o Dynamic-NODE at each (issue 29); bash scripts/reproduce.sh --only sweep <task>: about 1 h per task on 2 cores (Peg Insertion: 3651 s)
   train_demos: [10, 20, 30, 50]
   methods: [node_il, bc, gp_il]   # paper: also BCO, GAIL (at zero below 70 demos in the paper; ~1.5 h more per task here)
   splits: 5
