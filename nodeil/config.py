@@ -518,6 +518,14 @@ def _validate_semantics(p: Params) -> None:
         raise ParamsError(f"base.val_fraction={p.base.val_fraction} holds out {n_val} of the {n_train} train demos "
                           f"(demos.n_demos={p.demos.n_demos} x base.train_fraction={p.base.train_fraction}), leaving "
                           "none to fit on; lower base.val_fraction or raise demos.n_demos")
+    full_train = n_train - n_val
+    # the sweep stage fits only below the full train set (that point is the evaluate stage's); with no
+    # such point it would write no output and DVC would fail it at the end of a whole run, not here
+    if not any(n < full_train for n in p.sweep.train_demos):
+        example = max(1, full_train // 6)
+        raise ParamsError(f"sweep.train_demos: {p.sweep.train_demos} has no point below the full train set "
+                          f"({full_train} demos per split, the evaluate stage's point), so the sweep stage has nothing "
+                          f"to fit; give at least one number in [1, {full_train - 1}], e.g. [{example}]")
     for t, per_method in p.budgets.factor_per_task.items():
         for m, f in per_method.items():
             if f <= 0:

@@ -73,6 +73,9 @@ def _mutate(d, path, value):
     ("videos.methods", ["node_il", "dagger"],
      "videos.methods[1]: 'dagger' is not evaluated; allowed (evaluate.methods): node_il, bc"),
     ("sweep.train_demos", [10, 0], "sweep.train_demos[1]: 0 is out of range; allowed: [1, inf)"),
+    # a whole run with no sweep point failed in DVC after every other stage had run (no sweep output)
+    ("sweep.train_demos", [], "sweep.train_demos: [] has no point below the full train set (60 demos per split"),
+    ("sweep.train_demos", [60, 70], "give at least one number in [1, 59], e.g. [10]"),
     ("sweep.splits", 9, "sweep.splits: 9 exceeds base.n_splits"),
     ("control.action_weight_per_task", {"juggling": 5.0},
      "control.action_weight_per_task: unknown task 'juggling'; allowed tasks: "),
