@@ -16,6 +16,7 @@ from nodeil.report.tables import (
     bootstrap_mean_interval,
     contradiction_section,
     fresh_rows,
+    ladder_successes,
     load_metrics,
     ranking_notes,
     same_episodes,
@@ -165,3 +166,15 @@ def test_load_metrics_reads_the_rollout_stages_episodes(tmp_path):
     m = load_metrics(tmp_path)["peg_insertion"]
     assert set(m) == {"evaluate", "evaluate_episodes"} and list(m["evaluate_episodes"]["success"]) == [1.0, 0.0, 1.0]
     assert math.isclose(m["evaluate"]["node_il"]["success_rate_mean"], 0.5)
+
+
+def test_load_metrics_skips_a_rollout_stage_that_had_nothing_to_roll_out(tmp_path):
+    # ladder.rungs: [] (a whole reproduction run that leaves the ladder to its piece) writes a ladder.json
+    # and an episodes CSV with no row, as pandas writes an empty frame; the report failed reading it
+    (tmp_path / "peg_insertion").mkdir()
+    (tmp_path / "peg_insertion" / "ladder.json").write_text(json.dumps({"default": {}, "seeds": {"0": [5]}}))
+    pd.DataFrame([]).to_csv(tmp_path / "peg_insertion" / "ladder_episodes.csv", index=False)
+    _episodes("node_il", [1, 0], splits=1).to_csv(tmp_path / "peg_insertion" / "validate_episodes.csv", index=False)
+    m = load_metrics(tmp_path)
+    assert "ladder_episodes" not in m["peg_insertion"] and "validate_episodes" in m["peg_insertion"]
+    assert ladder_successes(m, "peg_insertion") == {}

@@ -53,6 +53,8 @@ def load_metrics(metrics_dir: Path) -> dict[str, dict[str, Any]]:
         out.setdefault(f.parent.name, {})[f.stem] = json.loads(f.read_text())
     for stage in EPISODE_STAGES:
         for f in sorted(metrics_dir.glob(f"*/{stage}_episodes.csv")):
+            if not f.read_text().strip():  # a stage with nothing to roll out (e.g. ladder.rungs: []) wrote no row
+                continue
             out.setdefault(f.parent.name, {})[f.stem] = pd.read_csv(f)
     return out
 
