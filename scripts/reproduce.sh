@@ -48,8 +48,10 @@ assert t in task_names(), f'unknown task {t!r}; allowed: {\", \".join(task_names
   mkdir -p "$work"
   # this checkout's tracked files (and untracked ones git does not ignore); the copy keeps its
   # own dvc.lock, cache, artifacts and metrics from an earlier run of the same task
-  git ls-files -co --exclude-standard | grep -v -e '^dvc.lock$' -e '^metrics/' -e '^reports/' \
-    | tar -cf - -T - | tar -xf - -C "$work"
+  # (not reproduction/: the pieces are the copies' outputs, and another task's run may be rewriting them;
+  # a tracked file deleted in the work tree is left out rather than failing tar)
+  git ls-files -co --exclude-standard | grep -v -e '^dvc.lock$' -e '^metrics/' -e '^reports/' -e '^reproduction/' \
+    | while IFS= read -r f; do if [ -e "$f" ]; then printf '%s\n' "$f"; fi; done | tar -cf - -T - | tar -xf - -C "$work"
   (
     cd "$work"
     [ -d .git ] || git init -q
