@@ -9,7 +9,7 @@ from nodeil.pipeline.io import atomic_path, write_json
 from nodeil.pipeline.stage import begin
 from nodeil.pipeline.tracking import start_run
 from nodeil.report.figures import fig4_errors, fig6_noise
-from nodeil.report.piece import write_curves_section, write_ladder_section, write_sweep_section
+from nodeil.report.piece import PAPER_FIG5_CLAIM, write_curves_section, write_ladder_section, write_sweep_section
 from nodeil.report.snapshots import fig3_grid
 from nodeil.report.tables import (
     ABLATION_NOTE,
@@ -89,8 +89,7 @@ def main() -> None:
         f"Rate over all episodes [95 % Wilson interval] and n. Points below the full train set retrain on "
         f"{p.sweep.splits} split(s) and roll out {p.sweep.episodes_per_split or 'all'} test episode(s) "
         "per split; the full train set's point is the evaluate stage (NODE-IL w/o Dynamic-NODE: the "
-        "ablate stage). The paper prints no Fig. 5 numbers; it claims NODE-IL succeeds at 20 demos where "
-        "BC, BCO and GAIL are at zero.")
+        "ablate stage). " + PAPER_FIG5_CLAIM)
     fig4_errors(episodes, out / "fig4_errors.png", TASK_LABELS, METHOD_LABELS)
     fig6_noise({t: metrics[t]["ablate"] for t in ablated}, {t: same_episodes_success(metrics, t) for t in ablated},
                paper_tables()["table5_ablation"], out / "fig6_noise.png", TASK_LABELS)

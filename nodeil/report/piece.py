@@ -65,6 +65,10 @@ def write_sweep_section(metrics: dict, tasks: list[str], out: Path, note: str) -
         "Figure 5 as a table — success against train demos", note + " " + dynamics_by_demos_sentence(fig5))
 
 
+#: the last sentence of Figure 5's note in the report and in the gathered reproduction figure
+PAPER_FIG5_CLAIM = ("The paper prints no Fig. 5 numbers; it claims NODE-IL succeeds at 20 demos where BC, BCO and "
+                    "GAIL are at zero.")
+
 #: under a sweep piece's Figure 5: it holds the sweep's points only
 SWEEP_PIECE_NOTE = ("Rate over all episodes [95 % Wilson interval] and n. Each point retrains on a random subset of "
                     "every split's train demos and rolls out that split's test episodes (stage sweep); the full "

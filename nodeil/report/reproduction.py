@@ -30,7 +30,7 @@ import pandas as pd
 
 from nodeil.methods import studied
 from nodeil.pipeline.io import atomic_path
-from nodeil.report.piece import write_ladder_section, write_sweep_section
+from nodeil.report.piece import PAPER_FIG5_CLAIM, write_ladder_section, write_sweep_section
 from nodeil.report.tables import TASK_LABELS, dynamics_claim, load_metrics
 from nodeil.tasks import task_names
 
@@ -133,8 +133,7 @@ def write(root: Path = Path("reproduction")) -> str:
                 "the full train set retrains on a random subset of every split's train demos and rolls out every "
                 "test episode of the split (stage sweep). " + " ".join(s for _, notes in swept.values() for s in notes)
                 + f" The paper's Table II (★, 70 train demos) is drawn at our full train set ({full}: of the paper's "
-                "70 train demos, 10 are our validation demos). The paper prints no Fig. 5 numbers; it claims NODE-IL "
-                "succeeds at 20 demos where BC, BCO and GAIL are at zero.")
+                "70 train demos, 10 are our validation demos). " + PAPER_FIG5_CLAIM)
         md += "\n" + write_sweep_section({t: m for t, (m, _) in swept.items()}, list(swept), root, note)
     return md
 

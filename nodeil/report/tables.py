@@ -53,9 +53,11 @@ def load_metrics(metrics_dir: Path) -> dict[str, dict[str, Any]]:
         out.setdefault(f.parent.name, {})[f.stem] = json.loads(f.read_text())
     for stage in EPISODE_STAGES:
         for f in sorted(metrics_dir.glob(f"*/{stage}_episodes.csv")):
-            if not f.read_text().strip():  # a stage with nothing to roll out (e.g. ladder.rungs: []) wrote no row
+            try:
+                episodes = pd.read_csv(f)
+            except pd.errors.EmptyDataError:  # a stage with nothing to roll out (e.g. ladder.rungs: []) wrote no row
                 continue
-            out.setdefault(f.parent.name, {})[f.stem] = pd.read_csv(f)
+            out.setdefault(f.parent.name, {})[f.stem] = episodes
     return out
 
 
