@@ -117,3 +117,50 @@ def test_the_note_labels_a_rung_that_changed_other_things_on_another_task():
                         ["peg_insertion", "kits_assembling", "hanging"])
     assert ("without_dynamics: Peg Insertion, Hanging: dynamics=none / Kits Assembling: dynamics=none, control.x=1"
             in three), three
+
+
+def test_a_rung_that_changes_nothing_on_a_task_shows_the_defaults_cell_and_a_stale_reason_is_dropped():
+    from nodeil.report.tables import ladder_note
+
+    peg = _metrics(18, 20)["peg_insertion"]
+    stale = {"extra state-rule skills": "needs a segment param first"}
+    peg = {**peg, "ladder": {**peg["ladder"], "not_run": stale}}
+    seg = peg["ladder_episodes"].assign(rung="segmentation_paper")
+    with_seg = {**peg, "ladder_episodes": pd.concat([peg["ladder_episodes"], seg])}
+    # Beaker Filling has no state-rule skills: segmentation_paper is its default's own policy
+    metrics = {"peg_insertion": peg, "beaker_filling": peg, "excavating": with_seg}
+    tasks = list(metrics)
+    rows = ladder_rows(metrics, tasks).set_index("Rung (back to the paper's value)")
+    assert rows.loc["segmentation_paper", "Beaker Filling"] == rows.loc["default", "Beaker Filling"] + " (= default)"
+    assert rows.loc["segmentation_paper", "Peg Insertion"] == "not run"  # insert merged into the carry: must run
+    note = ladder_note(metrics, tasks)
+    assert "segmentation_paper on Beaker Filling: = default" in note
+    # the stale reason stays where the rung is still to run, and only there
+    assert "extra state-rule skills (Peg Insertion: needs a segment param first)" in note
+
+
+def test_the_committed_reruns_of_a_rung_that_changes_nothing_match_the_default_episode_for_episode():
+    """The oracle behind "= default": where the ladder did roll segmentation_paper out on a task without
+    state-rule skills (Excavating, Hanging at the reproduction protocol), every episode is the default's."""
+    from pathlib import Path
+
+    from nodeil.report.reproduction import merged_ladder
+    from nodeil.report.tables import _same_as_default
+
+    root = Path(__file__).resolve().parents[1] / "reproduction"
+    checked = 0
+    for task in ("excavating", "hanging"):
+        if not (root / task / "ladder").is_dir():
+            continue
+        assert _same_as_default("segmentation_paper", task)
+        m = merged_ladder(root / task)
+        rung = m["ladder_episodes"][m["ladder_episodes"].rung == "segmentation_paper"]
+        default = m["validate_episodes"][m["validate_episodes"].method == "node_il"]
+        both = rung.merge(default, on=["split", "seed"], suffixes=("_rung", "_default"))
+        assert len(both) == len(rung) > 0
+        for col in ("success", "length", "translation_error_m"):
+            assert (both[f"{col}_rung"] == both[f"{col}_default"]).all(), (task, col)
+        checked += 1
+    assert checked, "no committed ladder piece of Excavating or Hanging to check against"
+    assert not _same_as_default("segmentation_paper", "peg_insertion")
+    assert not _same_as_default("without_dynamics", "excavating")

@@ -320,6 +320,25 @@ def ladder_successes(metrics: dict, task: str) -> dict[str, Successes]:
     return out
 
 
+#: not_run entries that ladder runs on older code recorded, and the rung that runs the departure since: the
+#: table shows that rung's row (measured, or "= default" where it changes nothing) instead of the stale reason
+SUPERSEDED_NOT_RUN = {"extra state-rule skills": "segmentation_paper"}
+
+
+def _same_as_default(rung: str, task: str) -> bool:
+    """True when ``rung`` on ``task`` refits nothing and rolls out nothing differently: the ladder stage would
+    roll the default's own policy out again on the same seeds (segmentation_paper on a task without state-rule
+    skills: the paper's segmentation is the task's own; Excavating's and Hanging's reruns of it match the
+    default episode for episode)."""
+    from nodeil.experiments.ladder import RUNGS
+    from nodeil.tasks import get_task
+
+    if rung not in RUNGS:
+        return False
+    on = RUNGS[rung].on(get_task(task))
+    return not (on.refits_control or on.refits_dynamics or on.evaluate)
+
+
 def ladder_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
     """The departure ladder (stage ladder): a row per rung, a column per task, each cell the rung's
     validation success with its Wilson interval and an arrow where its interval is apart from the
@@ -334,7 +353,9 @@ def ladder_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
         for t in tasks:
             cell = per_task[t].get(r)
             if cell is None:
-                row[TASK_LABELS.get(t, t)] = "not run"
+                # a rung that is the default's own policy on this task has the default's outcomes (not rerun)
+                same = per_task[t] and _same_as_default(r, t)
+                row[TASK_LABELS.get(t, t)] = per_task[t][DEFAULT_RUNG].cell() + " (= default)" if same else "not run"
                 continue
             rel = _compare(cell.interval, per_task[t][DEFAULT_RUNG].interval) if r != DEFAULT_RUNG else 0
             row[TASK_LABELS.get(t, t)] = cell.cell() + {-1: " ↓", 0: "", 1: " ↑"}[rel]
@@ -360,20 +381,30 @@ def _per_task(values: dict[str, dict[str, str]], tasks: list[str]) -> dict[str, 
 def ladder_note(metrics: dict, tasks: list[str]) -> str:
     changes_by: dict[str, dict[str, str]] = {}
     not_run_by: dict[str, dict[str, str]] = {}
+    per_task = {t: ladder_successes(metrics, t) for t in tasks}
     for t in tasks:
         lad = metrics.get(t, {}).get("ladder") or {}
         for r, v in lad.items():
             if isinstance(v, dict) and "changes" in v:
                 changes_by.setdefault(r, {})[t] = ", ".join(f"{k}={x}" for k, x in v["changes"].items())
         for k, why in lad.get("not_run", {}).items():
-            not_run_by.setdefault(k, {})[t] = why
+            # a reason recorded before a rung ran the departure: stale once the task's row has that rung
+            if not (k in SUPERSEDED_NOT_RUN and (SUPERSEDED_NOT_RUN[k] in per_task[t]
+                                                 or _same_as_default(SUPERSEDED_NOT_RUN[k], t))):
+                not_run_by.setdefault(k, {})[t] = why
     changes, not_run = _per_task(changes_by, tasks), _per_task(not_run_by, tasks)
     what = "; ".join(f"{r}: {c}" for r, c in changes.items())
+    rungs = [r for by_rung in per_task.values() for r in by_rung]
+    same = {r: [TASK_LABELS.get(t, t) for t, by_rung in per_task.items()
+                if by_rung and r not in by_rung and _same_as_default(r, t)] for r in dict.fromkeys(rungs)}
+    same_text = "".join(f" {r} on {', '.join(ts)}: = default (on these tasks the rung refits nothing and rolls out "
+                        "nothing differently, so its episodes are the default's; not rerun)." for r, ts in same.items()
+                        if ts)
     return (f"Stage ladder: each rung refits NODE-IL with one departure set back to the paper's value and rolls it "
             f"out on the validate stage's seeds (each split's validation demos and fresh validation seeds; never a "
             f"test seed); `default` is the validate stage's NODE-IL on the same splits and seeds. {WILSON}; ↓ / ↑: "
             f"interval below / above the default's. Rungs: {what or 'none'}. Not run: "
-            + ("; ".join(f"{k} ({v})" for k, v in not_run.items()) or "nothing") + ".")
+            + ("; ".join(f"{k} ({v})" for k, v in not_run.items()) or "nothing") + "." + same_text)
 
 
 def dynamics_claim(metrics: dict, tasks: list[str], ablated: list[str]) -> str:
