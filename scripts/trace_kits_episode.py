@@ -1,0 +1,79 @@
+"""Per-step trace of one Kits Assembling episode of a NODE-IL model: the skill, the gripper, and where
+the piece is against its slot, to read how an episode fails (the sweep's dropped / stalled places).
+
+    python scripts/trace_kits_episode.py CHECKOUT CONTROL_PT SPLIT SEED [EVERY]
+
+CHECKOUT is a checkout whose params.yaml and artifacts/kits_assembling/demos hold a Kits Assembling run
+(e.g. the reproduction copy .reproduction/kits_assembling); its own code is used. CONTROL_PT is a NODE-IL
+control_node.pt, e.g. CHECKOUT/artifacts/kits_assembling/sweep/node_il_n30/control_node.pt (NODE-IL fitted on 30
+train demos) or .../node_il_wo_dynamics_n30/control_node.pt (the same without the Dynamic-NODE). Prints a
+row every EVERY steps (default 5) and on every skill change: skill, gripper opening (mm), holding, the
+commanded gripper, the piece's X-Y distance (mm), yaw error (deg) and height (mm) against the slot.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+root = Path(sys.argv[1]).resolve()
+sys.path.insert(0, str(root))
+
+from nodeil.data.demos import load_demos  # noqa: E402
+from nodeil.evaluate.rollout import RolloutOptions, rollout  # noqa: E402
+from nodeil.methods import load_policy  # noqa: E402
+from nodeil.registries import load_checked  # noqa: E402
+from nodeil.tasks import get_task  # noqa: E402
+from nodeil.tasks.kits_assembling import kits_geometry  # noqa: E402
+
+
+class Traced:
+    """The policy, recording each step's state and command before it acts (the rollout asks for act,
+    or for plan where evaluate.switch_signal plan_majority decides the reach skill)."""
+
+    def __init__(self, policy, task):
+        self.policy, self.task, self.rows = policy, task, []
+
+    def act(self, x, skill):
+        return self._record(x, skill, self.policy.act(x, skill))
+
+    def _record(self, x, skill, u):
+        g = kits_geometry(self.task, x)
+        self.rows.append((skill, g["opening"] * 1000, self.task.holding(x), float(u[-1]), g["xy_err"] * 1000,
+                          g["yaw_err_deg"], g["height"] * 1000))
+        return u
+
+    def plan(self, x, skill, steps=None):
+        plan = self.policy.plan(x, skill, steps)
+        self._record(x, skill, plan[0])  # the rollout applies plan[0]
+        return plan
+
+    def state_std(self, skill):
+        return self.policy.state_std(skill)
+
+
+def main(control: Path, split: int, seed: int, every: int) -> None:
+    import torch
+
+    torch.set_num_threads(1)  # as the evaluate stage's pool workers plan: the same floats, the same episode
+    p = load_checked(str(root / "params.yaml"))
+    task = get_task("kits_assembling")
+    opts = RolloutOptions.from_params(p, load_demos(root / "artifacts/kits_assembling/demos", task))
+    policy = Traced(load_policy("node_il", {"control": control}, task, split), task)
+    rec = rollout(task, task.make_env("pd_ee_pose", opts.max_steps + 10), policy, seed, opts)
+    print(f"{control.parent.name} split {split} seed {seed}: success {rec.success:.0f}, {rec.failure}, "
+          f"{rec.length} steps")
+    print("step skill | opening (mm) holding | gripper cmd | piece xy (mm) yaw (deg) height (mm)")
+    last = None
+    for i, (k, opening, held, grip, xy, yaw, h) in enumerate(policy.rows):
+        if i % every == 0 or k != last or i >= len(policy.rows) - 3:
+            print(f"{i:4d} {task.skills[k]:>12} | {opening:5.1f} {held!s:>5} | {grip:6.2f} | "
+                  f"{xy:6.1f} {yaw:6.1f} {h:6.1f}")
+        last = k
+
+
+if __name__ == "__main__":
+    if len(sys.argv) not in (5, 6):
+        raise SystemExit(__doc__.splitlines()[2].strip())
+    main(Path(sys.argv[2]).resolve(), int(sys.argv[3]), int(sys.argv[4]),
+         int(sys.argv[5]) if len(sys.argv) == 6 else 5)
