@@ -14,8 +14,6 @@ commanded gripper, the piece's X-Y distance (mm), yaw error (deg) and height (mm
 import sys
 from pathlib import Path
 
-import numpy as np
-
 root = Path(sys.argv[1]).resolve()
 sys.path.insert(0, str(root))
 
