@@ -124,3 +124,16 @@ def test_figure5_table_says_not_run_where_a_task_lacks_a_point():
                        METHOD_LABELS).set_index(["Method", "train demos"])
     assert table.loc[("NODE-IL w/o Dynamic-NODE", 60), "Hanging"] == "not run"
     assert table.loc[("NODE-IL w/o Dynamic-NODE", 60), "Peg"].startswith("1.00 [")
+
+
+def test_the_dynamics_sentence_names_a_task_that_goes_against_the_pool():
+    """Pooled over two tasks the variants can tie while one task has w/o Dynamic-NODE clearly above: the
+    sentence says so task by task (counted by hand: 20/20 against 5/20 is apart, 10/20 against 11/20 not)."""
+    rows = [("kits_assembling", "node_il", 10, 5), ("kits_assembling", "node_il_wo_dynamics", 10, 20),
+            ("peg_insertion", "node_il", 10, 11), ("peg_insertion", "node_il_wo_dynamics", 10, 10)]
+    d = pd.DataFrame([{"task": t, "method": m, "source": "sweep", "n_train": n, "k": k, "n": 20}
+                      for t, m, n, k in rows])
+    sentence = dynamics_by_demos_sentence(d)
+    assert ("Task by task (intervals apart): Kits Assembling: w/o Dynamic-NODE above NODE-IL at 10 train demos; "
+            "tied at every point on Peg Insertion.") in sentence
+    assert "Task by task" not in dynamics_by_demos_sentence(d[d.task == "peg_insertion"])  # one task: the pool is it

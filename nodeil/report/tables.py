@@ -466,7 +466,38 @@ def dynamics_by_demos_sentence(fig5: pd.DataFrame) -> str:
                      f"NODE-IL's {a.fraction()}")
     if not parts:
         return "The sweep ran no NODE-IL w/o Dynamic-NODE point (sweep.without_dynamics) in this profile."
-    return "Pooled over tasks: " + "; ".join(parts) + "."
+    return "Pooled over tasks: " + "; ".join(parts) + "." + _dynamics_by_task(ours)
+
+
+def _dynamics_by_task(ours: pd.DataFrame) -> str:
+    """Task by task, the sweep points where w/o Dynamic-NODE's interval is apart from NODE-IL's (a pool over
+    tasks can hide one task that goes against the others); "" for a single task (the pooled sentence is it)."""
+    from nodeil.experiments.sweep import WITHOUT_DYNAMICS
+
+    tasks = list(dict.fromkeys(ours.task))
+    if len(tasks) < 2:
+        return ""
+    texts, tied = [], []
+    for task in tasks:
+        t = ours[ours.task == task]
+        apart: dict[int, list[str]] = {-1: [], 1: []}
+        for n_train in sorted(set(t.n_train)):
+            a = t[(t.n_train == n_train) & (t.method == studied().name)]
+            b = t[(t.n_train == n_train) & (t.method == WITHOUT_DYNAMICS)]
+            if len(a) != 1 or len(b) != 1:
+                continue
+            rel = _compare(Successes(int(b.k.iloc[0]), int(b.n.iloc[0])).interval,
+                           Successes(int(a.k.iloc[0]), int(a.n.iloc[0])).interval)
+            if rel:
+                apart[rel].append(str(int(n_train)))
+        label = TASK_LABELS.get(task, task)
+        if not apart[1] and not apart[-1]:
+            tied.append(label)
+        texts += [f"{label}: w/o Dynamic-NODE {word} NODE-IL at {', '.join(ns)} train demos"
+                  for rel, word in ((1, "above"), (-1, "below")) if (ns := apart[rel])]
+    if tied:
+        texts.append(f"tied at every point on {', '.join(tied)}")
+    return " Task by task (intervals apart): " + "; ".join(texts) + "."
 
 
 def split_mean_std(episodes: pd.DataFrame, column: str) -> tuple[float, float]:
