@@ -17,6 +17,8 @@ from pathlib import Path
 root = Path(sys.argv[1]).resolve()
 sys.path.insert(0, str(root))
 
+from episode_trace import Traced  # noqa: E402  (scripts/, beside this file)
+
 from nodeil.data.demos import load_demos  # noqa: E402
 from nodeil.evaluate.rollout import RolloutOptions, rollout  # noqa: E402
 from nodeil.methods import load_policy  # noqa: E402
@@ -25,29 +27,14 @@ from nodeil.tasks import get_task  # noqa: E402
 from nodeil.tasks.kits_assembling import kits_geometry  # noqa: E402
 
 
-class Traced:
-    """The policy, recording each step's state and command before it acts (the rollout asks for act,
-    or for plan where evaluate.switch_signal plan_majority decides the reach skill)."""
-
-    def __init__(self, policy, task):
-        self.policy, self.task, self.rows = policy, task, []
-
-    def act(self, x, skill):
-        return self._record(x, skill, self.policy.act(x, skill))
-
-    def _record(self, x, skill, u):
-        g = kits_geometry(self.task, x)
-        self.rows.append((skill, g["opening"] * 1000, self.task.holding(x), float(u[-1]), g["xy_err"] * 1000,
-                          g["yaw_err_deg"], g["height"] * 1000))
-        return u
-
-    def plan(self, x, skill, steps=None):
-        plan = self.policy.plan(x, skill, steps)
-        self._record(x, skill, plan[0])  # the rollout applies plan[0]
-        return plan
-
-    def state_std(self, skill):
-        return self.policy.state_std(skill)
+def kits_row(task):
+    """What a trace row holds at each step: skill, opening (mm), holding, gripper command, the piece's X-Y
+    distance (mm), yaw error (deg) and height (mm) against the slot."""
+    def row(x, skill, u):
+        g = kits_geometry(task, x)
+        return (skill, g["opening"] * 1000, task.holding(x), float(u[-1]), g["xy_err"] * 1000, g["yaw_err_deg"],
+                g["height"] * 1000)
+    return row
 
 
 def main(control: Path, split: int, seed: int, every: int) -> None:
@@ -57,7 +44,7 @@ def main(control: Path, split: int, seed: int, every: int) -> None:
     p = load_checked(str(root / "params.yaml"))
     task = get_task("kits_assembling")
     opts = RolloutOptions.from_params(p, load_demos(root / "artifacts/kits_assembling/demos", task))
-    policy = Traced(load_policy("node_il", {"control": control}, task, split), task)
+    policy = Traced(load_policy("node_il", {"control": control}, task, split), kits_row(task))
     rec = rollout(task, task.make_env("pd_ee_pose", opts.max_steps + 10), policy, seed, opts)
     print(f"{control.parent.name} split {split} seed {seed}: success {rec.success:.0f}, {rec.failure}, "
           f"{rec.length} steps")

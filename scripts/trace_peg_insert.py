@@ -18,6 +18,8 @@ import numpy as np
 root = Path(sys.argv[1]).resolve()
 sys.path.insert(0, str(root))
 
+from episode_trace import Traced  # noqa: E402  (scripts/, beside this file)
+
 from nodeil.data.demos import load_demos  # noqa: E402
 from nodeil.evaluate.rollout import RolloutOptions, rollout  # noqa: E402
 from nodeil.experts.peg_feedback import expert_action  # noqa: E402
@@ -27,32 +29,17 @@ from nodeil.tasks import get_task  # noqa: E402
 from nodeil.tasks.peg_insertion import peg_geometry  # noqa: E402
 
 
-class Traced:
-    """The policy, recording each step's geometry and commands before it acts (one row per env step: the
-    rollout asks for act, or for plan where evaluate.switch_signal plan_majority decides the reach skill)."""
-
-    def __init__(self, policy, task):
-        self.policy, self.task, self.rows = policy, task, []
-
-    def act(self, x, skill):
-        return self._record(x, skill, self.policy.act(x, skill))
-
-    def _record(self, x, skill, u):
-        g = peg_geometry(self.task, x)
+def peg_row(task):
+    """What a trace row holds at each step: skill, the peg head in the hole's frame (mm), its tilt (deg), the
+    policy's TCP offset and the expert's (mm, world frame)."""
+    def row(x, skill, u):
+        g = peg_geometry(task, x)
         tilt = float(np.degrees(np.arccos(np.clip(np.asarray(g["axis_in_hole"])[0], -1.0, 1.0))))
-        tcp = x[self.task.part_slice("tcp_pose")][:3]
-        cmd = (self.task.denormalize_pos(u[:3]) - tcp) * 1000
-        expert = (self.task.denormalize_pos(expert_action(self.task, x)[:3]) - tcp) * 1000
-        self.rows.append((skill, np.asarray(g["head_in_hole"]) * 1000, tilt, cmd, expert))
-        return u
-
-    def plan(self, x, skill, steps=None):
-        plan = self.policy.plan(x, skill, steps)
-        self._record(x, skill, plan[0])  # the rollout applies plan[0]
-        return plan
-
-    def state_std(self, skill):
-        return self.policy.state_std(skill)
+        tcp = x[task.part_slice("tcp_pose")][:3]
+        cmd = (task.denormalize_pos(u[:3]) - tcp) * 1000
+        expert = (task.denormalize_pos(expert_action(task, x)[:3]) - tcp) * 1000
+        return (skill, np.asarray(g["head_in_hole"]) * 1000, tilt, cmd, expert)
+    return row
 
 
 def main(split: int, seed: int, every: int) -> None:
@@ -63,7 +50,7 @@ def main(split: int, seed: int, every: int) -> None:
     task = get_task("peg_insertion")
     opts = RolloutOptions.from_params(p, load_demos(root / "artifacts/peg_insertion/demos", task))
     policy = Traced(load_policy("node_il", {"control": root / "artifacts/peg_insertion/control/control_node.pt"},
-                                task, split), task)
+                                task, split), peg_row(task))
     rec = rollout(task, task.make_env("pd_ee_pose", opts.max_steps + 10), policy, seed, opts)
     print(f"split {split} seed {seed}: success {rec.success:.0f}, {rec.failure}, {rec.length} steps")
     print("step skill | head x y z (mm) | tilt (deg) | policy dTCP (mm) | expert dTCP (mm)")
