@@ -1,7 +1,7 @@
 """Per-step trace of one Kits Assembling episode of a NODE-IL model: the skill, the gripper, and where
 the piece is against its slot, to read how an episode fails (the sweep's dropped / stalled places).
 
-    python scripts/trace_kits_episode.py CHECKOUT CONTROL_PT SPLIT SEED [EVERY]
+    python scripts/trace_kits_episode.py [--rung RUNG] CHECKOUT CONTROL_PT SPLIT SEED [EVERY]
 
 CHECKOUT is a checkout whose params.yaml and artifacts/kits_assembling/demos hold a Kits Assembling run
 (e.g. the reproduction copy .reproduction/kits_assembling); its own code is used. CONTROL_PT is a NODE-IL
@@ -9,10 +9,19 @@ control_node.pt, e.g. CHECKOUT/artifacts/kits_assembling/sweep/node_il_n30/contr
 train demos) or .../node_il_wo_dynamics_n30/control_node.pt (the same without the Dynamic-NODE). Prints a
 row every EVERY steps (default 5) and on every skill change: skill, gripper opening (mm), holding, the
 commanded gripper, the piece's X-Y distance (mm), yaw error (deg) and height (mm) against the slot.
+--rung RUNG: CONTROL_PT is a ladder rung's (CHECKOUT/artifacts/kits_assembling/ladder/RUNG/control_node.pt), rolled
+out as the ladder stage does, on the rung's view of the task (segmentation_paper: place and release merged
+into reach_target) with its evaluate.* changes.
 """
 
+import dataclasses
 import sys
 from pathlib import Path
+
+rung_name = None
+if sys.argv[1:2] == ["--rung"]:
+    rung_name = sys.argv[2]
+    del sys.argv[1:3]
 
 root = Path(sys.argv[1]).resolve()
 sys.path.insert(0, str(root))
@@ -21,6 +30,7 @@ from episode_trace import Traced  # noqa: E402  (scripts/, beside this file)
 
 from nodeil.data.demos import load_demos  # noqa: E402
 from nodeil.evaluate.rollout import RolloutOptions, rollout  # noqa: E402
+from nodeil.experiments.ladder import RUNGS  # noqa: E402
 from nodeil.methods import load_policy  # noqa: E402
 from nodeil.registries import load_checked  # noqa: E402
 from nodeil.tasks import get_task  # noqa: E402
@@ -44,9 +54,12 @@ def main(control: Path, split: int, seed: int, every: int) -> None:
     p = load_checked(str(root / "params.yaml"))
     task = get_task("kits_assembling")
     opts = RolloutOptions.from_params(p, load_demos(root / "artifacts/kits_assembling/demos", task))
+    if rung_name is not None:  # as nodeil.experiments.ladder.evaluate_rung_split rolls a rung out
+        rung = RUNGS[rung_name].on(task)
+        task, opts = rung.task_view(task), dataclasses.replace(opts, **rung.evaluate)
     policy = Traced(load_policy("node_il", {"control": control}, task, split), kits_row(task))
     rec = rollout(task, task.make_env("pd_ee_pose", opts.max_steps + 10), policy, seed, opts)
-    print(f"{control.parent.name} split {split} seed {seed}: success {rec.success:.0f}, {rec.failure}, "
+    print(f"{rung_name or control.parent.name} split {split} seed {seed}: success {rec.success:.0f}, {rec.failure}, "
           f"{rec.length} steps")
     print("step skill | opening (mm) holding | gripper cmd | piece xy (mm) yaw (deg) height (mm)")
     last = None
