@@ -339,6 +339,12 @@ def _same_as_default(rung: str, task: str) -> bool:
     return not (on.refits_control or on.refits_dynamics or on.evaluate)
 
 
+def _default_by_construction(per_task: dict[str, dict[str, Successes]], rung: str, task: str) -> bool:
+    """The task's ladder ran and did not roll ``rung`` out, which changes nothing there: its cell is the
+    default's. ``per_task``: {task: ladder_successes}."""
+    return bool(per_task[task]) and rung not in per_task[task] and _same_as_default(rung, task)
+
+
 def ladder_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
     """The departure ladder (stage ladder): a row per rung, a column per task, each cell the rung's
     validation success with its Wilson interval and an arrow where its interval is apart from the
@@ -354,7 +360,7 @@ def ladder_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
             cell = per_task[t].get(r)
             if cell is None:
                 # a rung that is the default's own policy on this task has the default's outcomes (not rerun)
-                same = per_task[t] and _same_as_default(r, t)
+                same = _default_by_construction(per_task, r, t)
                 row[TASK_LABELS.get(t, t)] = per_task[t][DEFAULT_RUNG].cell() + " (= default)" if same else "not run"
                 continue
             rel = _compare(cell.interval, per_task[t][DEFAULT_RUNG].interval) if r != DEFAULT_RUNG else 0
@@ -390,13 +396,13 @@ def ladder_note(metrics: dict, tasks: list[str]) -> str:
         for k, why in lad.get("not_run", {}).items():
             # a reason recorded before a rung ran the departure: stale once the task's row has that rung
             if not (k in SUPERSEDED_NOT_RUN and (SUPERSEDED_NOT_RUN[k] in per_task[t]
-                                                 or _same_as_default(SUPERSEDED_NOT_RUN[k], t))):
+                                                 or _default_by_construction(per_task, SUPERSEDED_NOT_RUN[k], t))):
                 not_run_by.setdefault(k, {})[t] = why
     changes, not_run = _per_task(changes_by, tasks), _per_task(not_run_by, tasks)
     what = "; ".join(f"{r}: {c}" for r, c in changes.items())
     rungs = [r for by_rung in per_task.values() for r in by_rung]
-    same = {r: [TASK_LABELS.get(t, t) for t, by_rung in per_task.items()
-                if by_rung and r not in by_rung and _same_as_default(r, t)] for r in dict.fromkeys(rungs)}
+    same = {r: [TASK_LABELS.get(t, t) for t in tasks if _default_by_construction(per_task, r, t)]
+            for r in dict.fromkeys(rungs)}
     same_text = "".join(f" {r} on {', '.join(ts)}: = default (on these tasks the rung refits nothing and rolls out "
                         "nothing differently, so its episodes are the default's; not rerun)." for r, ts in same.items()
                         if ts)
