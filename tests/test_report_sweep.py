@@ -172,6 +172,51 @@ def test_reproduction_figure5_joins_the_sweep_piece_and_the_whole_run_on_the_sam
     assert merged_sweep(tmp_path / "hanging") == ({}, [])
 
 
+def test_a_tasks_sweep_split_over_sessions_merges_its_pieces_and_a_rerun_point_counts_from_the_later_piece(tmp_path):
+    """The oracle: counted by hand. sweep/ holds 10 demos (NODE-IL 5/20), sweep-b/ 20 demos (12/20) and a
+    rerun of NODE-IL at 10 (8/20): the merged sweep has 10 -> 8/20 and 20 -> 12/20 and BC's 10 from
+    sweep/; a piece on another full train set or other test episodes is refused by name."""
+    import json
+
+    import pandas as pd
+    import pytest
+
+    from nodeil.report.reproduction import merged_sweep
+
+    tests = [(k, 100 * k + i) for k in (0, 1) for i in range(10)]
+
+    def rows(method, n, wins):
+        return [{"method": method, "n_train": n, "split": k, "seed": s, "success": float(i < wins)}
+                for i, (k, s) in enumerate(tests)]
+
+    task = tmp_path / "hanging"
+    _run_dir(task / "sweep", {"sweep": {"full_train": 30, "points": {
+        "node_il": {"10": _summary(5, 2, 10)}, "bc": {"10": _summary(1, 2, 10)}}}},
+        {"sweep_episodes": rows("node_il", 10, 5) + rows("bc", 10, 1)}, "sweep piece, code of commit aaa")
+    _run_dir(task / "sweep-b", {"sweep": {"full_train": 30, "points": {
+        "node_il": {"20": _summary(12, 2, 10), "10": _summary(8, 2, 10)}}}},
+        {"sweep_episodes": rows("node_il", 20, 12) + rows("node_il", 10, 8)}, "sweep piece b, code of commit ccc")
+    metrics, notes = merged_sweep(task)
+    points = metrics["sweep"]["points"]
+    assert list(points["node_il"]) == ["10", "20"]
+    assert points["node_il"]["10"]["success_rate_mean"] == 8 / 20
+    assert points["node_il"]["20"]["success_rate_mean"] == 12 / 20
+    assert points["bc"]["10"]["success_rate_mean"] == 1 / 20
+    assert "at 10 train demos, sweep piece, code of commit aaa" in notes[0]
+    assert "at 10, 20 train demos, sweep piece b, code of commit ccc" in notes[1]
+    assert "No whole run" in notes[2]
+
+    (task / "sweep-c" / "metrics").mkdir(parents=True)
+    (task / "sweep-c" / "metrics" / "sweep.json").write_text(json.dumps({"full_train": 60, "points": {}}))
+    with pytest.raises(ValueError, match="sweep-c: its full train set is 60 demos"):
+        merged_sweep(task)
+    (task / "sweep-c" / "metrics" / "sweep.json").write_text(json.dumps({"full_train": 30, "points": {}}))
+    shifted = [{**r, "seed": r["seed"] + 1} for r in rows("node_il", 30, 20)]
+    pd.DataFrame(shifted).to_csv(task / "sweep-c" / "metrics" / "sweep_episodes.csv", index=False)
+    with pytest.raises(ValueError, match="sweep-c: it rolled out other test episodes"):
+        merged_sweep(task)
+
+
 def test_a_sweep_piece_writes_figure5_from_its_own_points(tmp_path):
     import json
 

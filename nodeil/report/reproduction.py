@@ -5,8 +5,9 @@
 rungs added after a task's ladder ran). This reads every ladder piece of every task and writes
 ``reproduction/ladder.{md,csv}`` and ``reproduction/fig_ladder.png``: the departure ladder of all
 the tasks run so far, through the report stage's own table and figure code. It reads every task's
-sweep piece (``reproduction/<task>/sweep/``) the same way and writes Figure 5 over the tasks swept so
-far: ``reproduction/fig5_data_efficiency.{png,md,csv}``.
+sweep pieces (``reproduction/<task>/sweep/``, then ``sweep-<tag>/``: a task's sweep split by train demos
+over sessions) the same way and writes Figure 5 over the tasks swept so far:
+``reproduction/fig5_data_efficiency.{png,md,csv}``.
 
 A sweep piece holds the points below the full train set. The full train set's point is the task's
 whole reproduction run (``reproduction/<task>/metrics/``, its evaluate and ablate stages) where that
@@ -86,20 +87,56 @@ def _test_pairs(episodes: pd.DataFrame) -> set[tuple[int, int]]:
     return set(zip(rows["split"].astype(int), rows["seed"].astype(int)))
 
 
+def _sweep_pieces(task_dir: Path) -> list[Path]:
+    """The task's sweep pieces: ``sweep`` first, then ``sweep-*`` by name (points run in later sessions,
+    e.g. a task whose whole sweep does not fit one session, split by train demos)."""
+    pieces = sorted(p for p in task_dir.glob("sweep*") if (p / "metrics" / "sweep.json").is_file())
+    return sorted(pieces, key=lambda p: p.name != "sweep")
+
+
+def _sweep_demos(sweep: dict[str, Any]) -> str:
+    counts = sorted({int(n) for points in sweep["points"].values() for n in points})
+    return ", ".join(str(n) for n in counts)
+
+
 def merged_sweep(task_dir: Path) -> tuple[dict[str, Any], list[str]]:
-    """The task's sweep piece, with the full train set's point from the task's whole run where that
-    run's NODE-IL episodes are the sweep's test episodes: (metrics as load_metrics gives them, the
-    note's sentences on where the points came from); ({}, []) where the task has no sweep piece."""
-    piece = task_dir / "sweep"
-    if not (piece / "metrics" / "sweep.json").is_file():
+    """The task's sweep pieces merged (a point a later piece reran counts from that piece), with the
+    full train set's point from the task's whole run where that run's NODE-IL episodes are the sweep's
+    test episodes: (metrics as load_metrics gives them, the note's sentences on where the points came
+    from); ({}, []) where the task has no sweep piece. A piece of another full train set or on other test
+    episodes (other demos or splits) is refused, naming the piece."""
+    pieces = _sweep_pieces(task_dir)
+    if not pieces:
         return {}, []
     task = task_dir.name
-    m = _piece_metrics(piece, task)
-    metrics: dict[str, Any] = {"sweep": m["sweep"]}
-    notes = [f"{TASK_LABELS.get(task, task)}: below the full train set, {_run_line(piece)}."]
+    label = TASK_LABELS.get(task, task)
+    sweep: dict[str, Any] = {}
+    tests: set[tuple[int, int]] | None = None  # the (split, seed) pairs every point rolls out
+    notes = []
+    for piece in pieces:
+        m = _piece_metrics(piece, task)["sweep"]
+        if sweep and m["full_train"] != sweep["full_train"]:
+            raise ValueError(f"{piece}: its full train set is {m['full_train']} demos, {pieces[0]}'s "
+                             f"{sweep['full_train']}: other demos or splits; rerun it on the same protocol")
+        eps = piece / "metrics" / "sweep_episodes.csv"
+        if eps.is_file():
+            pairs = _test_pairs(pd.read_csv(eps))
+            if tests is not None and pairs != tests:
+                raise ValueError(f"{piece}: it rolled out other test episodes than {pieces[0]} (other demos or "
+                                 "splits): its points are not comparable; rerun it on the same protocol")
+            tests = pairs
+        sweep.setdefault("full_train", m["full_train"])
+        points = sweep.setdefault("points", {})
+        for method, by_demos in m["points"].items():
+            points.setdefault(method, {}).update(by_demos)
+        notes.append(f"{label}: at {_sweep_demos(m)} train demos, {_run_line(piece)}.")
+    for points in sweep["points"].values():  # in train-demo order, whichever piece ran a point
+        ordered = dict(sorted(points.items(), key=lambda kv: int(kv[0])))
+        points.clear()
+        points.update(ordered)
+    metrics: dict[str, Any] = {"sweep": sweep}
     full = _piece_metrics(task_dir, task) if (task_dir / "metrics").is_dir() else {}
-    sweep_eps = piece / "metrics" / "sweep_episodes.csv"
-    if "evaluate_episodes" not in full or not sweep_eps.is_file():
+    if "evaluate_episodes" not in full or tests is None:
         notes.append("No whole run of the task: its full train set's point is not drawn.")
     elif "validate_episodes" not in full:
         # a run without the validate stage is older than the reviewer issue's code (2026-12-21), on which
@@ -107,7 +144,7 @@ def merged_sweep(task_dir: Path) -> tuple[dict[str, Any], list[str]]:
         notes.append(f"Its whole run ({_run_line(task_dir)}) predates the validate stage, on older code (the baselines "
                      "saw the state alone): its full train set's point is not drawn; `bash scripts/reproduce.sh "
                      f"{task}` reruns it.")
-    elif _test_pairs(full["evaluate_episodes"]) != _test_pairs(pd.read_csv(sweep_eps)):
+    elif _test_pairs(full["evaluate_episodes"]) != tests:
         notes.append(f"Its whole run ({_run_line(task_dir)}) rolled out other test episodes than the sweep "
                      "(other demos or splits): its full train set's point is not drawn.")
     else:
