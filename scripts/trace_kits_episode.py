@@ -14,7 +14,6 @@ out as the ladder stage does, on the rung's view of the task (segmentation_paper
 into reach_target) with its evaluate.* changes.
 """
 
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -26,14 +25,8 @@ if sys.argv[1:2] == ["--rung"]:
 root = Path(sys.argv[1]).resolve()
 sys.path.insert(0, str(root))
 
-from episode_trace import Traced  # noqa: E402  (scripts/, beside this file)
+from episode_trace import shown, trace_episode  # noqa: E402  (scripts/, beside this file)
 
-from nodeil.data.demos import load_demos  # noqa: E402
-from nodeil.evaluate.rollout import RolloutOptions, rollout  # noqa: E402
-from nodeil.experiments.ladder import RUNGS  # noqa: E402
-from nodeil.methods import load_policy  # noqa: E402
-from nodeil.registries import load_checked  # noqa: E402
-from nodeil.tasks import get_task  # noqa: E402
 from nodeil.tasks.kits_assembling import kits_geometry  # noqa: E402
 
 
@@ -48,26 +41,12 @@ def kits_row(task):
 
 
 def main(control: Path, split: int, seed: int, every: int) -> None:
-    import torch
-
-    torch.set_num_threads(1)  # as the evaluate stage's pool workers plan: the same floats, the same episode
-    p = load_checked(str(root / "params.yaml"))
-    task = get_task("kits_assembling")
-    opts = RolloutOptions.from_params(p, load_demos(root / "artifacts/kits_assembling/demos", task))
-    if rung_name is not None:  # as nodeil.experiments.ladder.evaluate_rung_split rolls a rung out
-        rung = RUNGS[rung_name].on(task)
-        task, opts = rung.task_view(task), dataclasses.replace(opts, **rung.evaluate)
-    policy = Traced(load_policy("node_il", {"control": control}, task, split), kits_row(task))
-    rec = rollout(task, task.make_env("pd_ee_pose", opts.max_steps + 10), policy, seed, opts)
+    task, rec, rows = trace_episode(root, "kits_assembling", control, split, seed, kits_row, rung_name)
     print(f"{rung_name or control.parent.name} split {split} seed {seed}: success {rec.success:.0f}, {rec.failure}, "
           f"{rec.length} steps")
     print("step skill | opening (mm) holding | gripper cmd | piece xy (mm) yaw (deg) height (mm)")
-    last = None
-    for i, (k, opening, held, grip, xy, yaw, h) in enumerate(policy.rows):
-        if i % every == 0 or k != last or i >= len(policy.rows) - 3:
-            print(f"{i:4d} {task.skills[k]:>12} | {opening:5.1f} {held!s:>5} | {grip:6.2f} | "
-                  f"{xy:6.1f} {yaw:6.1f} {h:6.1f}")
-        last = k
+    for i, (k, opening, held, grip, xy, yaw, h) in shown(rows, every):
+        print(f"{i:4d} {task.skills[k]:>12} | {opening:5.1f} {held!s:>5} | {grip:6.2f} | {xy:6.1f} {yaw:6.1f} {h:6.1f}")
 
 
 if __name__ == "__main__":

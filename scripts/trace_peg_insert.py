@@ -18,14 +18,9 @@ import numpy as np
 root = Path(sys.argv[1]).resolve()
 sys.path.insert(0, str(root))
 
-from episode_trace import Traced  # noqa: E402  (scripts/, beside this file)
+from episode_trace import trace_episode  # noqa: E402  (scripts/, beside this file)
 
-from nodeil.data.demos import load_demos  # noqa: E402
-from nodeil.evaluate.rollout import RolloutOptions, rollout  # noqa: E402
 from nodeil.experts.peg_feedback import expert_action  # noqa: E402
-from nodeil.methods import load_policy  # noqa: E402
-from nodeil.registries import load_checked  # noqa: E402
-from nodeil.tasks import get_task  # noqa: E402
 from nodeil.tasks.peg_insertion import peg_geometry  # noqa: E402
 
 
@@ -43,19 +38,12 @@ def peg_row(task):
 
 
 def main(split: int, seed: int, every: int) -> None:
-    import torch
-
-    torch.set_num_threads(1)  # as the evaluate stage's pool workers plan: the same floats, the same episode
-    p = load_checked(str(root / "params.yaml"))
-    task = get_task("peg_insertion")
-    opts = RolloutOptions.from_params(p, load_demos(root / "artifacts/peg_insertion/demos", task))
-    policy = Traced(load_policy("node_il", {"control": root / "artifacts/peg_insertion/control/control_node.pt"},
-                                task, split), peg_row(task))
-    rec = rollout(task, task.make_env("pd_ee_pose", opts.max_steps + 10), policy, seed, opts)
+    _, rec, rows = trace_episode(root, "peg_insertion", root / "artifacts/peg_insertion/control/control_node.pt",
+                                 split, seed, peg_row)
     print(f"split {split} seed {seed}: success {rec.success:.0f}, {rec.failure}, {rec.length} steps")
     print("step skill | head x y z (mm) | tilt (deg) | policy dTCP (mm) | expert dTCP (mm)")
-    for i, (k, h, tilt, cmd, expert) in enumerate(policy.rows):
-        if i % every == 0 or i >= len(policy.rows) - 3:
+    for i, (k, h, tilt, cmd, expert) in enumerate(rows):
+        if i % every == 0 or i >= len(rows) - 3:
             print(f"{i:4d} {k} | {h[0]:7.1f} {h[1]:6.1f} {h[2]:6.1f} | {tilt:4.1f} | "
                   f"{cmd[0]:6.1f} {cmd[1]:6.1f} {cmd[2]:6.1f} | {expert[0]:6.1f} {expert[1]:6.1f} {expert[2]:6.1f}")
 
