@@ -453,20 +453,15 @@ def dynamics_by_demos_sentence(fig5: pd.DataFrame) -> str:
     """Figure 5's Dynamic-NODE sentence: at each number of train demos where the sweep ran both, NODE-IL
     against NODE-IL w/o Dynamic-NODE, pooled over tasks (k of n episodes, Wilson intervals), "tied" where
     the intervals overlap. ``fig5``: ``nodeil.report.figures.fig5_data``."""
-    from nodeil.experiments.sweep import WITHOUT_DYNAMICS
-
     # sweep points only: the same subsets and test episodes for both (the full-train point of w/o
     # Dynamic-NODE is the ablate stage's subset of evaluate's episodes; the claim sentence compares those)
     ours = fig5[(fig5.source == "sweep") & fig5["n"].notna()]
     parts = []
     for n_train in sorted(set(ours.n_train)):
-        at = ours[ours.n_train == n_train]
-        with_dyn, without = at[at.method == studied().name], at[at.method == WITHOUT_DYNAMICS]
-        both = sorted(set(with_dyn.task) & set(without.task))
-        if not both:
+        pair = _with_and_without_dynamics(ours[ours.n_train == n_train])
+        if pair is None:
             continue
-        a = Successes(int(with_dyn[with_dyn.task.isin(both)].k.sum()), int(with_dyn[with_dyn.task.isin(both)].n.sum()))
-        b = Successes(int(without[without.task.isin(both)].k.sum()), int(without[without.task.isin(both)].n.sum()))
+        a, b, both = pair
         word = {-1: "below", 0: "tied with", 1: "above"}[_compare(b.interval, a.interval)]
         parts.append(f"at {int(n_train)} train demos ({len(both)} task(s)) w/o Dynamic-NODE {b.fraction()} is {word} "
                      f"NODE-IL's {a.fraction()}")
@@ -475,11 +470,22 @@ def dynamics_by_demos_sentence(fig5: pd.DataFrame) -> str:
     return "Pooled over tasks: " + "; ".join(parts) + "." + _dynamics_by_task(ours)
 
 
+def _with_and_without_dynamics(at: pd.DataFrame) -> tuple[Successes, Successes, list[str]] | None:
+    """Figure 5 rows of one number of train demos: NODE-IL's and NODE-IL w/o Dynamic-NODE's successes pooled
+    over the tasks that ran both, and those tasks; None where no task ran both."""
+    from nodeil.experiments.sweep import WITHOUT_DYNAMICS
+
+    with_dyn, without = at[at.method == studied().name], at[at.method == WITHOUT_DYNAMICS]
+    both = sorted(set(with_dyn.task) & set(without.task))
+    if not both:
+        return None
+    a, b = with_dyn[with_dyn.task.isin(both)], without[without.task.isin(both)]
+    return Successes(int(a.k.sum()), int(a.n.sum())), Successes(int(b.k.sum()), int(b.n.sum())), both
+
+
 def _dynamics_by_task(ours: pd.DataFrame) -> str:
     """Task by task, the sweep points where w/o Dynamic-NODE's interval is apart from NODE-IL's (a pool over
     tasks can hide one task that goes against the others); "" for a single task (the pooled sentence is it)."""
-    from nodeil.experiments.sweep import WITHOUT_DYNAMICS
-
     tasks = list(dict.fromkeys(ours.task))
     if len(tasks) < 2:
         return ""
@@ -488,13 +494,8 @@ def _dynamics_by_task(ours: pd.DataFrame) -> str:
         t = ours[ours.task == task]
         apart: dict[int, list[str]] = {-1: [], 1: []}
         for n_train in sorted(set(t.n_train)):
-            a = t[(t.n_train == n_train) & (t.method == studied().name)]
-            b = t[(t.n_train == n_train) & (t.method == WITHOUT_DYNAMICS)]
-            if len(a) != 1 or len(b) != 1:
-                continue
-            rel = _compare(Successes(int(b.k.iloc[0]), int(b.n.iloc[0])).interval,
-                           Successes(int(a.k.iloc[0]), int(a.n.iloc[0])).interval)
-            if rel:
+            pair = _with_and_without_dynamics(t[t.n_train == n_train])
+            if pair is not None and (rel := _compare(pair[1].interval, pair[0].interval)):
                 apart[rel].append(str(int(n_train)))
         label = TASK_LABELS.get(task, task)
         if not apart[1] and not apart[-1]:
@@ -815,7 +816,9 @@ FAILURE_NOTE = ("Outcomes count every test episode of every split. Grasping task
                 "tasks: stalled_in_<skill> / timed_out_in_<skill>, the skill the episode ended in. 'grasp held': "
                 "share of episodes with the object held for >= 5 consecutive steps. Skills entered / completed: "
                 "share of episodes whose skill tracker entered skill k / went past it (the last skill: the task "
-                "succeeded); an empty grasp sends the tracker back to the reach skill.")
+                "succeeded, so it can exceed the share that entered it where a task succeeds with the tracker still "
+                "in an earlier skill: a Hanging strip let go early that falls onto the rod); an empty grasp sends "
+                "the tracker back to the reach skill.")
 
 
 def skill_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
