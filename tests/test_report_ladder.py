@@ -27,7 +27,9 @@ def test_ladder_counts_the_default_on_the_ladders_own_seeds():
     s = ladder_successes(_metrics(18, 20), "peg_insertion")
     assert (s["default"].k, s["default"].n, s["without_dynamics"].k, s["without_dynamics"].n) == (18, 20, 20, 20)
     rows = ladder_rows(_metrics(18, 20), ["peg_insertion"])
-    assert list(rows.iloc[:, 0]) == ["default", "without_dynamics"]
+    # solver_paper, run on no task for its cost, keeps a row of "not run" (COSTLY_RUNGS); other unrun rungs: note only
+    assert list(rows.iloc[:, 0]) == ["default", "without_dynamics", "solver_paper"]
+    assert rows.iloc[2, 1] == "not run"
     assert rows.iloc[0, 1].startswith("0.90 [") and rows.iloc[1, 1].endswith("n=20")  # tied: no arrow
     assert "↓" in ladder_rows(_metrics(20, 5), ["peg_insertion"]).iloc[1, 1]
 
@@ -164,3 +166,22 @@ def test_the_committed_reruns_of_a_rung_that_changes_nothing_match_the_default_e
     assert checked, "no committed ladder piece of Excavating or Hanging to check against"
     assert not _same_as_default("segmentation_paper", "peg_insertion")
     assert not _same_as_default("without_dynamics", "excavating")
+
+
+def test_the_note_names_every_rung_no_task_ran_and_a_costly_rung_once_run_shows_its_cells():
+    from nodeil.experiments.ladder import RUNGS
+    from nodeil.report.tables import COSTLY_RUNGS, ladder_note
+
+    metrics = _metrics(18, 20)
+    note = ladder_note(metrics, ["peg_insertion"])
+    assert f"solver_paper ({COSTLY_RUNGS['solver_paper']})" in note
+    unrun = [r for r in RUNGS if r not in ("without_dynamics", "solver_paper")]
+    assert f"{', '.join(unrun)} (not in this profile's ladder.rungs" in note
+    # a profile that ran the rung (a bigger machine): its measured cells, and no cost reason
+    peg = metrics["peg_insertion"]
+    ran = peg["ladder_episodes"].assign(rung="solver_paper", success=0.0)
+    metrics = {"peg_insertion": {**peg, "ladder_episodes": pd.concat([peg["ladder_episodes"], ran])}}
+    rows = ladder_rows(metrics, ["peg_insertion"]).set_index("Rung (back to the paper's value)")
+    cell = rows.loc["solver_paper", "Peg Insertion"]
+    assert cell.startswith("0.00 [0.00, ") and cell.endswith("↓")  # 0/20 against the default's 18/20
+    assert COSTLY_RUNGS["solver_paper"] not in ladder_note(metrics, ["peg_insertion"])

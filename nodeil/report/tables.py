@@ -320,6 +320,23 @@ def ladder_successes(metrics: dict, task: str) -> dict[str, Successes]:
     return out
 
 
+#: rungs of nodeil.experiments.ladder.RUNGS that a profile may leave out for their cost, and that cost as
+#: measured: the ladder table keeps their row ("not run" where no task ran them), so that a reader sees the
+#: departure untested rather than absent. Measured 2026-12-25 on this project's 2-core machine.
+COSTLY_RUNGS = {"solver_paper": "dopri5 + adjoint fits are 32x / 81x slower per Dynamic- / Control-NODE iteration "
+                                "than the default's solver, about 7.5 h of single-threaded fits per task at the "
+                                "ladder's budgets (Excavating, 3 splits: `python benchmarks/bench_solver_rung.py`, "
+                                "docs/speed.md); not run on 2 cores"}
+
+
+def _unrun_rungs(per_task: dict[str, dict[str, Successes]]) -> list[str]:
+    """The rungs of nodeil.experiments.ladder.RUNGS that no task's ladder ran (a rung that is the default's
+    own policy on one task is still to run on the others)."""
+    from nodeil.experiments.ladder import RUNGS
+
+    return [r for r in RUNGS if not any(r in by_rung for by_rung in per_task.values())]
+
+
 #: not_run entries that ladder runs on older code recorded, and the rung that runs the departure since: the
 #: table shows that rung's row (measured, or "= default" where it changes nothing) instead of the stale reason
 SUPERSEDED_NOT_RUN = {"extra state-rule skills": "segmentation_paper"}
@@ -353,6 +370,7 @@ def ladder_rows(metrics: dict, tasks: list[str]) -> pd.DataFrame:
     rungs: list[str] = []
     for by_rung in per_task.values():
         rungs += [r for r in by_rung if r not in rungs]
+    rungs += [r for r in _unrun_rungs(per_task) if r in COSTLY_RUNGS]  # a row of "not run": why is in the note
     rows = []
     for r in rungs:
         row = {"Rung (back to the paper's value)": r}
@@ -399,6 +417,11 @@ def ladder_note(metrics: dict, tasks: list[str]) -> str:
                                                  or _default_by_construction(per_task, SUPERSEDED_NOT_RUN[k], t))):
                 not_run_by.setdefault(k, {})[t] = why
     changes, not_run = _per_task(changes_by, tasks), _per_task(not_run_by, tasks)
+    unrun = _unrun_rungs(per_task)
+    not_run.update({r: COSTLY_RUNGS[r] for r in unrun if r in COSTLY_RUNGS})
+    elsewhere = [r for r in unrun if r not in COSTLY_RUNGS]
+    if elsewhere:
+        not_run[", ".join(elsewhere)] = "not in this profile's ladder.rungs; profiles/reproduction.yaml runs them"
     what = "; ".join(f"{r}: {c}" for r, c in changes.items())
     rungs = [r for by_rung in per_task.values() for r in by_rung]
     same = {r: [TASK_LABELS.get(t, t) for t in tasks if _default_by_construction(per_task, r, t)]
