@@ -40,6 +40,30 @@ def test_maniskills_replay_tool_replays_the_exported_demos(tmp_path, task_name):
     assert main(["replay", "--traj-path", str(tmp_path / "ms" / TRAJECTORY), "--count", "1"]) == 0
 
 
+def test_an_atomic_temporary_whose_name_holds_h5_still_exports_both_files(tmp_path, monkeypatch):
+    """Seen in CI: atomic_path's temporary ".ms.h5jmaoi7.tmp" (random part starting "h5") made ManiSkill's
+    RecordEpisode write its .json sidecar to ".ms.jsonjmaoi7.tmp", which does not exist. Every temporary
+    made here now starts its random part with "h5": the export must still write trajectory.{h5,json}."""
+    import json
+    import tempfile
+
+    made = []
+
+    def h5_first(prefix=None, suffix=None, dir=None):
+        made.append(path := real(prefix=(prefix or "") + "h5", suffix=suffix, dir=dir))
+        return path
+
+    real = tempfile.mkdtemp
+    task, tail = _demos(tmp_path, "hanging", n=1)
+    monkeypatch.setattr(tempfile, "mkdtemp", h5_first)
+    export_demos(task, tmp_path / "demos", tmp_path / "ms", STEPS, NOISE, tail)
+    assert any(".ms.h5" in p for p in made)  # the case that failed: atomic_path's own temporary
+    assert len(json.loads((tmp_path / "ms" / "trajectory.json").read_text())["episodes"]) == 1
+    with h5py.File(tmp_path / "ms" / TRAJECTORY) as f:
+        assert list(f) == ["traj_0"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demos", "ms"]  # no temporary left behind
+
+
 def test_a_demo_that_does_not_reproduce_from_its_seed_is_not_exported(tmp_path):
     task, tail = _demos(tmp_path, "hanging", n=2)
     with h5py.File(tmp_path / "demos" / "trajectory.h5", "a") as f:

@@ -19,8 +19,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import os
 import re
+import shutil
 import sys
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import h5py
@@ -72,6 +76,22 @@ def _record_chunk(task_name: str, items: list[tuple[int, int, np.ndarray, np.nda
     return paths
 
 
+@contextlib.contextmanager
+def _h5_safe_folder(out_dir: Path) -> Iterator[Path]:
+    """A scratch folder beside ``out_dir`` (removed afterwards) whose path holds no ".h5": ManiSkill's
+    RecordEpisode and merge_trajectories name each .json sidecar by replacing ".h5" anywhere in the .h5
+    file's path, so a temporary folder named ".maniskill.h5…tmp" (atomic_path's random part starting
+    "h5", about one run in 1400) sent the sidecar to a folder that does not exist."""
+    work = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-export-", suffix=".tmp", dir=out_dir.parent))
+    try:
+        if ".h5" in str(work):
+            raise ValueError(f"{work}: its path holds '.h5', which ManiSkill's trajectory tools rewrite to '.json'; "
+                             "put the output in a folder whose path has no '.h5'")
+        yield work
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
 def export_demos(task, demo_dir: Path, out_dir: Path, max_episode_steps: int, action_noise: float, tail_steps: int,
                  workers: int = 1, chunk: int = 10, max_demos: int | None = None) -> dict[str, float]:
     """Write ``out_dir/trajectory.{h5,json}`` (atomically) from the (first ``max_demos``) demos in ``demo_dir``."""
@@ -85,8 +105,10 @@ def export_demos(task, demo_dir: Path, out_dir: Path, max_episode_steps: int, ac
     demos = load_demos(demo_dir, task)
     items = [(i, d.seed, d.states.astype(np.float32), d.actions.astype(np.float32))
              for i, d in enumerate(demos[:max_demos])]
-    with atomic_path(out_dir) as tmp:
-        parts = tmp.parent / "episodes"
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out_dir) as tmp, _h5_safe_folder(out_dir) as work:
+        parts = work / "episodes"
         parts.mkdir()
         pbar = bar(total=len(items), desc=f"maniskill {task.name}")
         paths: list[str] = []
@@ -97,9 +119,11 @@ def export_demos(task, demo_dir: Path, out_dir: Path, max_episode_steps: int, ac
                 paths += job.result()
                 pbar.update(len(paths) - pbar.n)
         pbar.close()
-        tmp.mkdir()
         with contextlib.redirect_stdout(io.StringIO()):
-            merge_trajectories(str(tmp / TRAJECTORY), paths)
+            merge_trajectories(str(work / TRAJECTORY), paths)
+        tmp.mkdir()
+        for name in (TRAJECTORY, Path(TRAJECTORY).with_suffix(".json").name):
+            os.replace(work / name, tmp / name)
         with h5py.File(tmp / TRAJECTORY, "a") as f:
             for i, (_, _, _, actions) in enumerate(items):
                 f[f"traj_{i}"].create_dataset(TCP_ACTIONS_KEY, data=actions)
