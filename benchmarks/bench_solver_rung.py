@@ -5,12 +5,13 @@
 
 Fits the task's Dynamic-NODE and Control-NODE ensembles on the ladder's splits (the first ``--splits``
 of artifacts/<task>/segment/splits.json; the reproduction profile's ladder runs 3) exactly as the ladder
-stage's ``fit_rung`` does, once with the default's solver and once with the rung's, each for a few
-iterations, side by side in one process on one thread (a ladder fit is one single-threaded pool job),
-and prints the seconds per iteration of each, their ratio, and the rung's fit time projected to the
-params' iterations. Quote the ratio: these machines are shared. The projection is rough in one
-direction: dopri5 picks its steps from the model, and a trained model needs more of them than a fresh
-one (benchmarks/bench_node.py: 226 function evaluations per Dynamic-NODE step after training).
+stage's ``fit_rung`` does, with the default's solver, with the rung's, and with the rung's dopri5 but
+direct backprop instead of the adjoint (the adjoint's share of the cost), each for a few iterations,
+side by side in one process on one thread (a ladder fit is one single-threaded pool job), and prints
+the seconds per iteration of each, their ratios, and the fit time projected to the params' iterations.
+Quote the ratio: these machines are shared. The projection is rough in one direction: dopri5 picks
+its steps from the model, and a trained model needs more of them than a fresh one
+(benchmarks/bench_node.py: 226 function evaluations per Dynamic-NODE step after training).
 """
 
 from __future__ import annotations
@@ -57,13 +58,18 @@ def main() -> None:
     def shortened(cfg, its):  # the same model and batch, ``its`` iterations, one validation pass at the end
         return dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim, iterations=its, val_every=its))
 
+    # the paper's solver with direct backprop instead of the adjoint (the solver_dopri5 rung): the adjoint's
+    # share of the cost (its gradients equal direct backprop's within 0.2 %: benchmarks/bench_node.py)
+    direct_rung = RUNGS["solver_dopri5"].on(task)
+    settings = [("default (midpoint x1, direct)", p.dynamics, control_config(p.control, task.name, base)),
+                ("solver_dopri5 (dopri5, direct)", _replaced(p.dynamics, direct_rung.dynamics),
+                 control_config(p.control, task.name, direct_rung)),
+                ("solver_paper (dopri5 + adjoint)", _replaced(p.dynamics, rung.dynamics),
+                 control_config(p.control, task.name, rung))]
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name, dyn_cfg, ctl_cfg in (
-                ("default (midpoint x1, direct)", p.dynamics, control_config(p.control, task.name, base)),
-                ("solver_paper (dopri5 + adjoint)", _replaced(p.dynamics, rung.dynamics),
-                 control_config(p.control, task.name, rung))):
-            out = Path(tmp) / name.split()[0]
+        for name, dyn_cfg, ctl_cfg in settings:
+            out = Path(tmp) / name.split()[0].strip(",")
             out.mkdir()
             t0 = time.perf_counter()
             _, dm = fit_dynamics(task, demos, bounds, splits, shortened(dyn_cfg, args.dynamics_its),
@@ -75,14 +81,15 @@ def main() -> None:
             print(f"[bench] {name}: {rows[name][0]:.3f} s / Dynamic-NODE iteration, {rows[name][1]:.3f} s / "
                   f"Control-NODE iteration", flush=True)
 
-    (d0, c0, _), (d1, c1, _) = rows.values()
+    (d0, c0, _), (dd, cd, _), (d1, c1, _) = rows.values()
     members = args.splits * len(task.skills)
     print(f"\n{args.task}: {args.splits} splits x {len(task.skills)} skills = {members} members per ensemble, "
           f"{full_dyn} Dynamic-NODE and {full_ctl} Control-NODE iterations (params.yaml)")
     print(f"{'':34s} {'dyn s/it':>9s} {'ctl s/it':>9s} {'fit h (projected)':>18s}")
     for name, (d, c, _) in rows.items():
         print(f"{name:34s} {d:9.3f} {c:9.3f} {(d * full_dyn + c * full_ctl) / 3600:18.2f}")
-    print(f"ratio solver_paper / default: Dynamic-NODE {d1 / d0:.0f}x, Control-NODE {c1 / c0:.0f}x per iteration")
+    print(f"ratio solver_paper / default: Dynamic-NODE {d1 / d0:.0f}x, Control-NODE {c1 / c0:.0f}x per iteration; "
+          f"dopri5 direct / default: {dd / d0:.1f}x, {cd / c0:.1f}x")
 
 
 if __name__ == "__main__":

@@ -16,9 +16,9 @@ validate:
 fresh:
   episodes_per_split: 10  # 50 fresh seeds per task
 ladder:                  # bash scripts/reproduce.sh --only ladder <task>: every rung, 3 splits
-  # every rung but solver_paper (dopri5 + adjoint: 32x / 81x slower fit iterations, ~7.5 h per task on 2 cores, docs/speed.md; on a bigger
+  # every rung but solver_paper (dopri5 + adjoint: 33x / 75x slower fit iterations, ~7 h per task on 2 cores, docs/speed.md; on a bigger
   # machine or a cluster: -S 'ladder.rungs=[solver_paper]')
-  rungs: [without_dynamics, action_weight_0, first_state_weight_0, gripper_weight_0, input_noise_0, hidden_state_parts_none, switch_oversample_1, action_frame_absolute, switch_signal_first_action, goal_paper, segmentation_paper, paper_pure, action_weight_annealed]
+  rungs: [without_dynamics, action_weight_0, first_state_weight_0, gripper_weight_0, input_noise_0, hidden_state_parts_none, switch_oversample_1, action_frame_absolute, switch_signal_first_action, goal_paper, solver_dopri5, segmentation_paper, paper_pure, action_weight_annealed]
   splits: 3
 videos:
   max_frames: 300

@@ -76,6 +76,10 @@ def test_rung_configs_change_what_they_name_and_nothing_else():
     assert (solver.method, solver.adjoint, solver.rtol, solver.atol) == ("dopri5", True, 1e-3, 1e-3)
     assert solver.steps_per_interval == control.solver.steps_per_interval and solver.dtype == control.solver.dtype
     assert RUNGS["solver_paper"].refits_dynamics and not RUNGS["goal_paper"].refits_dynamics
+    # solver_dopri5: the paper's solver but for the gradient method, on both NODEs
+    direct = control_config(control, "peg_insertion", RUNGS["solver_dopri5"]).solver
+    assert dataclasses.replace(direct, adjoint=True) == solver and not direct.adjoint
+    assert RUNGS["solver_dopri5"].dynamics == {"solver": {**RUNGS["solver_paper"].dynamics["solver"], "adjoint": False}}
     assert control_config(control, "hanging", RUNGS["goal_paper"]).goal == "paper"
     assert control_config(control, "hanging", RUNGS["goal_paper"]).action_weight == 100.0  # the task's own entry
     pure = control_config(control, "peg_insertion", RUNGS["paper_pure"])

@@ -176,7 +176,7 @@ def test_the_note_names_every_rung_no_task_ran_and_a_costly_rung_once_run_shows_
     note = ladder_note(metrics, ["peg_insertion"])
     assert f"solver_paper ({COSTLY_RUNGS['solver_paper']})" in note
     unrun = [r for r in RUNGS if r not in ("without_dynamics", "solver_paper")]
-    assert f"{', '.join(unrun)} (not in this profile's ladder.rungs" in note
+    assert f"{', '.join(unrun)} (no task's ladder ran them here" in note
     # a profile that ran the rung (a bigger machine): its measured cells, and no cost reason
     peg = metrics["peg_insertion"]
     ran = peg["ladder_episodes"].assign(rung="solver_paper", success=0.0)

@@ -79,6 +79,9 @@ _PAPER_CONTROL: dict[str, Any] = {"action_weight": 0.0, "first_state_weight": 0.
                                   "action_frame": "absolute", "goal": "paper"}
 #: the paper's solver (Table I): dopri5, rtol = atol = 1e-3, gradients by the adjoint method
 _PAPER_SOLVER: dict[str, Any] = {"method": "dopri5", "rtol": 1e-3, "atol": 1e-3, "adjoint": True}
+#: the paper's solver with its gradients by direct backprop through the solver's steps: the adjoint's gradients
+#: equal these within 0.2 % (benchmarks/bench_node.py), at 1/14 of its cost (benchmarks/bench_solver_rung.py)
+_PAPER_SOLVER_DIRECT: dict[str, Any] = {**_PAPER_SOLVER, "adjoint": False}
 
 RUNGS: dict[str, Rung] = {r.name: r for r in (
     Rung("without_dynamics", "NODE-IL w/o Dynamic-NODE (Table V): below NODE-IL", without_dynamics=True),
@@ -98,6 +101,10 @@ RUNGS: dict[str, Rung] = {r.name: r for r in (
          "bed, the rod), not the TCP target the task derives from it", {"goal": "paper"}),
     Rung("solver_paper", "both NODEs solved with dopri5 + adjoint (Table I), not the default's midpoint",
          {"solver": _PAPER_SOLVER}, dynamics={"solver": _PAPER_SOLVER}),
+    Rung("solver_dopri5", "both NODEs solved with the paper's dopri5 (rtol = atol = 1e-3), in training and at test "
+         "time, its gradients by direct backprop instead of the adjoint (the same gradients within 0.2 %, 1/14 of "
+         "the adjoint's cost): the solver's effect on success where solver_paper is too slow to run",
+         {"solver": _PAPER_SOLVER_DIRECT}, dynamics={"solver": _PAPER_SOLVER_DIRECT}),
     Rung("segmentation_paper", "the paper's segmentation alone (Sec. IV-B: reach, grasp, reach for the target; "
          "the gripper / distance rules): the state-rule skills merged into reach_target", skills="paper"),
     Rung("paper_pure", "every departure above at the paper's value at once, the solver excepted (solver_paper "

@@ -323,10 +323,11 @@ def ladder_successes(metrics: dict, task: str) -> dict[str, Successes]:
 #: rungs of nodeil.experiments.ladder.RUNGS that a profile may leave out for their cost, and that cost as
 #: measured: the ladder table keeps their row ("not run" where no task ran them), so that a reader sees the
 #: departure untested rather than absent. Measured 2026-12-25 on this project's 2-core machine.
-COSTLY_RUNGS = {"solver_paper": "dopri5 + adjoint fits are 32x / 81x slower per Dynamic- / Control-NODE iteration "
-                                "than the default's solver, about 7.5 h of single-threaded fits per task at the "
+COSTLY_RUNGS = {"solver_paper": "dopri5 + adjoint fits are 33x / 75x slower per Dynamic- / Control-NODE iteration "
+                                "than the default's solver, about 7 h of single-threaded fits per task at the "
                                 "ladder's budgets (Excavating, 3 splits: `python benchmarks/bench_solver_rung.py`, "
-                                "docs/speed.md); not run on 2 cores"}
+                                "docs/speed.md); not run on 2 cores. solver_dopri5 is the same solver with direct "
+                                "backprop (the same gradients within 0.2 %), 14x cheaper"}
 
 
 def _unrun_rungs(per_task: dict[str, dict[str, Successes]]) -> list[str]:
@@ -421,7 +422,9 @@ def ladder_note(metrics: dict, tasks: list[str]) -> str:
     not_run.update({r: COSTLY_RUNGS[r] for r in unrun if r in COSTLY_RUNGS})
     elsewhere = [r for r in unrun if r not in COSTLY_RUNGS]
     if elsewhere:
-        not_run[", ".join(elsewhere)] = "not in this profile's ladder.rungs; profiles/reproduction.yaml runs them"
+        not_run[", ".join(elsewhere)] = ("no task's ladder ran them here: `bash scripts/reproduce.sh --only ladder "
+                                         "--set 'ladder.rungs=[<rung>]' --tag <name> <task>` runs one at the "
+                                         "reproduction protocol")
     what = "; ".join(f"{r}: {c}" for r, c in changes.items())
     rungs = [r for by_rung in per_task.values() for r in by_rung]
     same = {r: [TASK_LABELS.get(t, t) for t in tasks if _default_by_construction(per_task, r, t)]
