@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import tempfile
-import time
 from pathlib import Path
 
 
@@ -71,22 +70,20 @@ def main() -> None:
         for name, dyn_cfg, ctl_cfg in settings:
             out = Path(tmp) / name.split()[0].strip(",")
             out.mkdir()
-            t0 = time.perf_counter()
             _, dm = fit_dynamics(task, demos, bounds, splits, shortened(dyn_cfg, args.dynamics_its),
                                  ctl_cfg.action_frame == "relative", p.base.seed, out / "dynamic_node.pt")
             _, cm = fit_control(task, demos, bounds, splits, shortened(ctl_cfg, args.control_its),
                                 out / "dynamic_node.pt", p.base.seed, out / "control_node.pt")
-            rows[name] = (dm["train_seconds"] / args.dynamics_its, cm["train_seconds"] / args.control_its,
-                          time.perf_counter() - t0)
+            rows[name] = (dm["train_seconds"] / args.dynamics_its, cm["train_seconds"] / args.control_its)
             print(f"[bench] {name}: {rows[name][0]:.3f} s / Dynamic-NODE iteration, {rows[name][1]:.3f} s / "
                   f"Control-NODE iteration", flush=True)
 
-    (d0, c0, _), (dd, cd, _), (d1, c1, _) = rows.values()
+    (d0, c0), (dd, cd), (d1, c1) = rows.values()
     members = args.splits * len(task.skills)
     print(f"\n{args.task}: {args.splits} splits x {len(task.skills)} skills = {members} members per ensemble, "
           f"{full_dyn} Dynamic-NODE and {full_ctl} Control-NODE iterations (params.yaml)")
     print(f"{'':34s} {'dyn s/it':>9s} {'ctl s/it':>9s} {'fit h (projected)':>18s}")
-    for name, (d, c, _) in rows.items():
+    for name, (d, c) in rows.items():
         print(f"{name:34s} {d:9.3f} {c:9.3f} {(d * full_dyn + c * full_ctl) / 3600:18.2f}")
     print(f"ratio solver_paper / default: Dynamic-NODE {d1 / d0:.0f}x, Control-NODE {c1 / c0:.0f}x per iteration; "
           f"dopri5 direct / default: {dd / d0:.1f}x, {cd / c0:.1f}x")

@@ -106,8 +106,7 @@ def export_demos(task, demo_dir: Path, out_dir: Path, max_episode_steps: int, ac
     items = [(i, d.seed, d.states.astype(np.float32), d.actions.astype(np.float32))
              for i, d in enumerate(demos[:max_demos])]
     out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out_dir) as tmp, _h5_safe_folder(out_dir) as work:
+    with atomic_path(out_dir) as tmp, _h5_safe_folder(out_dir) as work:  # atomic_path makes the parent first
         parts = work / "episodes"
         parts.mkdir()
         pbar = bar(total=len(items), desc=f"maniskill {task.name}")

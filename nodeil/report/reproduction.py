@@ -53,8 +53,7 @@ def _outcomes(m: dict[str, Any]) -> pd.DataFrame:
 def merged_ladder(task_dir: Path) -> dict[str, Any]:
     """The task's ladder pieces (``ladder``, then ``ladder-*`` by name) merged into one metrics dict:
     rungs of later pieces added to the first's; {} where the task has no ladder piece."""
-    pieces = sorted(p for p in task_dir.glob("ladder*") if (p / "metrics" / "ladder.json").is_file())
-    pieces.sort(key=lambda p: p.name != "ladder")
+    pieces = _pieces(task_dir, "ladder")
     if not pieces:
         return {}
     base = _piece_metrics(pieces[0], task_dir.name)
@@ -87,11 +86,11 @@ def _test_pairs(episodes: pd.DataFrame) -> set[tuple[int, int]]:
     return set(zip(rows["split"].astype(int), rows["seed"].astype(int)))
 
 
-def _sweep_pieces(task_dir: Path) -> list[Path]:
-    """The task's sweep pieces: ``sweep`` first, then ``sweep-*`` by name (points run in later sessions,
-    e.g. a task whose whole sweep does not fit one session, split by train demos)."""
-    pieces = sorted(p for p in task_dir.glob("sweep*") if (p / "metrics" / "sweep.json").is_file())
-    return sorted(pieces, key=lambda p: p.name != "sweep")
+def _pieces(task_dir: Path, stage: str) -> list[Path]:
+    """The task's pieces of ``stage`` (those holding metrics/<stage>.json): ``<stage>`` first, then
+    ``<stage>-*`` by name (run in later sessions: rungs added to a ladder, a sweep split by train demos)."""
+    pieces = sorted(p for p in task_dir.glob(f"{stage}*") if (p / "metrics" / f"{stage}.json").is_file())
+    return sorted(pieces, key=lambda p: p.name != stage)
 
 
 def _sweep_demos(sweep: dict[str, Any]) -> str:
@@ -105,7 +104,7 @@ def merged_sweep(task_dir: Path) -> tuple[dict[str, Any], list[str]]:
     test episodes: (metrics as load_metrics gives them, the note's sentences on where the points came
     from); ({}, []) where the task has no sweep piece. A piece of another full train set or on other test
     episodes (other demos or splits) is refused, naming the piece."""
-    pieces = _sweep_pieces(task_dir)
+    pieces = _pieces(task_dir, "sweep")
     if not pieces:
         return {}, []
     task = task_dir.name
